@@ -1,0 +1,1 @@
+"""Slip labels, windows, balancing, splits and dataset exports."""

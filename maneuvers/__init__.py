@@ -1,0 +1,1 @@
+"""Sliding paths, force regulation, the arm's safety envelope and campaign plans."""

@@ -1,0 +1,1 @@
+"""Device drivers, buffering handlers, the synchronising loop and `slipkit record`."""

@@ -1,0 +1,1 @@
+"""The shared vocabulary: message definitions, topics and the trial-file contract."""

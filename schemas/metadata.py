@@ -1,0 +1,219 @@
+"""Typed, validated metadata records of a trial: `trial`, `rig`, `calibration`, `software`, `timing`.
+
+Each record is stored as an MCAP metadata record whose values are the JSON encoding of each field,
+so any MCAP tool shows them as readable key/value pairs and they load back as the same dataclass.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Self
+
+from schemas.errors import MetadataError
+
+SURFACE_KINDS = ("planar", "sphere", "cylinder")
+CYLINDER_AXES = ("x", "y")
+MANEUVERS = ("static", "translation", "rotation", "asterisk", "pendulum", "imported", "free")
+
+
+def _finite(name: str, value: float | None) -> None:
+    if value is not None and not math.isfinite(value):
+        raise MetadataError(f"{name} must be finite, got {value!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class MetadataRecord:
+    """Base of the metadata dataclasses: JSON-per-field encoding and validation."""
+
+    record_name: ClassVar[str] = ""
+
+    def to_record(self) -> dict[str, str]:
+        """The MCAP metadata map: each field's JSON encoding."""
+        return {f.name: json.dumps(getattr(self, f.name), sort_keys=True) for f in dataclasses.fields(self)}
+
+    @classmethod
+    def from_record(cls, record: dict[str, str]) -> Self:
+        """Rebuild from an MCAP metadata map; unknown keys are ignored (newer writers)."""
+        kwargs: dict[str, Any] = {}
+        names = {f.name: f for f in dataclasses.fields(cls)}
+        for key, raw in record.items():
+            if key not in names:
+                continue
+            try:
+                value = json.loads(raw)
+            except json.JSONDecodeError as exc:
+                raise MetadataError(f"{cls.record_name}.{key}: not JSON: {raw[:40]!r}") from exc
+            kwargs[key] = tuple(value) if isinstance(value, list) and _is_tuple_field(names[key]) else value
+        try:
+            return cls(**kwargs)
+        except TypeError as exc:
+            raise MetadataError(f"{cls.record_name}: {exc}") from exc
+
+
+def _is_tuple_field(f: dataclasses.Field[Any]) -> bool:
+    return str(f.type).startswith("tuple")
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrialInfo(MetadataRecord):
+    """What was done in this trial."""
+
+    record_name: ClassVar[str] = "trial"
+    trial_id: str
+    maneuver: str = "free"
+    surface: str = "planar"
+    surface_radius_m: float | None = None
+    surface_axis: str | None = None
+    material: str = "plastic"
+    speed_mps: float | None = None
+    angular_speed_radps: float | None = None
+    direction_deg: float | None = None
+    target_force_n: float | None = None
+    stroke_length_m: float | None = None
+    repeat: int = 0
+    operator: str = ""
+    notes: str = ""
+    started_at: str = ""      # ISO 8601 wall-clock time of the start
+    source: str = "recorded"  # "recorded", "simulated" or "imported"
+    imported_from: str = ""   # for imported trials: the source bag(s)
+    plan: str = ""            # campaign plan name and entry, when run from a plan
+
+    def __post_init__(self) -> None:
+        if not self.trial_id or "/" in self.trial_id:
+            raise MetadataError(f"trial.trial_id must be a non-empty name without '/', got {self.trial_id!r}")
+        if self.maneuver not in MANEUVERS:
+            raise MetadataError(f"trial.maneuver must be one of {', '.join(MANEUVERS)}, got {self.maneuver!r}")
+        if self.surface not in SURFACE_KINDS:
+            raise MetadataError(f"trial.surface must be one of {', '.join(SURFACE_KINDS)}, got {self.surface!r}")
+        if self.surface == "cylinder" and self.surface_axis not in CYLINDER_AXES:
+            raise MetadataError(f"trial.surface_axis must be x or y for a cylinder, got {self.surface_axis!r}")
+        if self.surface != "planar" and (self.surface_radius_m is None or self.surface_radius_m <= 0):
+            raise MetadataError(f"trial.surface_radius_m must be > 0 for a {self.surface}")
+        for name in ("surface_radius_m", "speed_mps", "angular_speed_radps", "direction_deg",
+                     "target_force_n", "stroke_length_m"):
+            _finite(f"trial.{name}", getattr(self, name))
+        if self.target_force_n is not None and self.target_force_n < 0:
+            raise MetadataError(f"trial.target_force_n must be >= 0, got {self.target_force_n}")
+
+    @property
+    def curvature_label(self) -> str:
+        """planar, sphere, cylinder-x or cylinder-y: the condition used by the labeller."""
+        return f"cylinder-{self.surface_axis}" if self.surface == "cylinder" else self.surface
+
+
+@dataclass(frozen=True, kw_only=True)
+class RigInfo(MetadataRecord):
+    """The hardware (or simulated hardware) the trial was recorded on."""
+
+    record_name: ClassVar[str] = "rig"
+    takktile_url: str = ""
+    takktile_serial: str = ""
+    takktile_firmware: str = ""
+    alive_map: tuple[int, ...] = (0,) * 8   # per row, bitmask of alive columns (bit c = column c)
+    unit: int = 0                            # the row feeding /sync/sample
+    robot_url: str = ""
+    controller_version: str = ""
+    rtde_frequency_hz: float = 0.0
+    tcp_offset: tuple[float, ...] = (0.0,) * 6     # x y z rx ry rz of the TCP in the flange frame
+    sensor_to_tcp: tuple[float, ...] = (0.0,) * 6  # pose of the sensor frame in the TCP frame
+    force_source: str = "tcp"                      # "tcp" (controller) or a wrist sensor name
+    frame_rate_hz: float = 100.0
+
+    def __post_init__(self) -> None:
+        if len(self.alive_map) != 8 or any(not 0 <= m < 64 for m in self.alive_map):
+            raise MetadataError(f"rig.alive_map must be 8 bitmasks of 6 bits, got {self.alive_map!r}")
+        if not 0 <= self.unit < 8:
+            raise MetadataError(f"rig.unit must be a row 0..7, got {self.unit}")
+        for name in ("tcp_offset", "sensor_to_tcp"):
+            value = getattr(self, name)
+            if len(value) != 6 or not all(math.isfinite(v) for v in value):
+                raise MetadataError(f"rig.{name} must be 6 finite numbers, got {value!r}")
+        if self.frame_rate_hz <= 0:
+            raise MetadataError(f"rig.frame_rate_hz must be > 0, got {self.frame_rate_hz}")
+
+    @property
+    def alive(self) -> list[tuple[int, int]]:
+        """Alive (row, column) pairs in row-major order: the order of the raw stream's arrays."""
+        return [(r, c) for r in range(8) for c in range(6) if self.alive_map[r] >> c & 1]
+
+
+@dataclass(frozen=True, kw_only=True)
+class BarometerCalibration:
+    """One MPL115A2's coefficients (decoded) and its tare."""
+
+    row: int
+    column: int
+    a0: float
+    b1: float
+    b2: float
+    c12: float
+    zero_kpa: float = 0.0
+    zero_adc: int = 0
+
+
+@dataclass(frozen=True, kw_only=True)
+class Calibration(MetadataRecord):
+    """Per-barometer compensation coefficients and zero offsets, row-major like the raw stream."""
+
+    record_name: ClassVar[str] = "calibration"
+    barometers: tuple[BarometerCalibration, ...] = ()
+    legacy_fold: bool = False
+    unwrap: bool = False
+
+    def to_record(self) -> dict[str, str]:
+        return {
+            "barometers": json.dumps([dataclasses.asdict(b) for b in self.barometers]),
+            "legacy_fold": json.dumps(self.legacy_fold),
+            "unwrap": json.dumps(self.unwrap),
+        }
+
+    @classmethod
+    def from_record(cls, record: dict[str, str]) -> Self:
+        try:
+            barometers = tuple(BarometerCalibration(**b) for b in json.loads(record.get("barometers", "[]")))
+            return cls(
+                barometers=barometers,
+                legacy_fold=bool(json.loads(record.get("legacy_fold", "false"))),
+                unwrap=bool(json.loads(record.get("unwrap", "false"))),
+            )
+        except (json.JSONDecodeError, TypeError) as exc:
+            raise MetadataError(f"calibration: {exc}") from exc
+
+
+@dataclass(frozen=True, kw_only=True)
+class SoftwareInfo(MetadataRecord):
+    """What wrote the file."""
+
+    record_name: ClassVar[str] = "software"
+    slipkit_version: str
+    git_revision: str = ""
+    python: str = ""
+    configuration: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TimingReport(MetadataRecord):
+    """The recording loop's timing report, written at finish."""
+
+    record_name: ClassVar[str] = "timing"
+    duration_s: float = 0.0
+    samples: int = 0
+    effective_rate_hz: float = 0.0
+    overruns: int = 0
+    interval_error_p50_ns: int = 0
+    interval_error_p99_ns: int = 0
+    skew_p50_ns: int = 0
+    skew_p99_ns: int = 0
+    dropped: dict[str, int] = field(default_factory=dict)    # per stream
+    gaps: dict[str, int] = field(default_factory=dict)       # per stream
+    reconnects: dict[str, int] = field(default_factory=dict)
+    stage_p99_ns: dict[str, int] = field(default_factory=dict)
+    stream_rate_hz: dict[str, float] = field(default_factory=dict)
+
+
+METADATA_TYPES: dict[str, type[MetadataRecord]] = {
+    cls.record_name: cls for cls in (TrialInfo, RigInfo, Calibration, SoftwareInfo, TimingReport)
+}

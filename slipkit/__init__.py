@@ -1,0 +1,1 @@
+"""The slipkit command line: assembles each package's commands."""

@@ -1,0 +1,1 @@
+"""One module per `slipkit` command; each exposes `register(app)`."""

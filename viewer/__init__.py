@@ -1,0 +1,1 @@
+"""Rerun logging of trials, offline and live."""
