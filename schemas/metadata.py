@@ -76,24 +76,36 @@ class TrialInfo(MetadataRecord):
     repeat: int = 0
     operator: str = ""
     notes: str = ""
-    started_at: str = ""      # ISO 8601 wall-clock time of the start
+    started_at: str = ""  # ISO 8601 wall-clock time of the start
     source: str = "recorded"  # "recorded", "simulated" or "imported"
-    imported_from: str = ""   # for imported trials: the source bag(s)
-    plan: str = ""            # campaign plan name and entry, when run from a plan
+    imported_from: str = ""  # for imported trials: the source bag(s)
+    plan: str = ""  # campaign plan name and entry, when run from a plan
 
     def __post_init__(self) -> None:
         if not self.trial_id or "/" in self.trial_id:
             raise MetadataError(f"trial.trial_id must be a non-empty name without '/', got {self.trial_id!r}")
         if self.maneuver not in MANEUVERS:
-            raise MetadataError(f"trial.maneuver must be one of {', '.join(MANEUVERS)}, got {self.maneuver!r}")
+            raise MetadataError(
+                f"trial.maneuver must be one of {', '.join(MANEUVERS)}, got {self.maneuver!r}"
+            )
         if self.surface not in SURFACE_KINDS:
-            raise MetadataError(f"trial.surface must be one of {', '.join(SURFACE_KINDS)}, got {self.surface!r}")
+            raise MetadataError(
+                f"trial.surface must be one of {', '.join(SURFACE_KINDS)}, got {self.surface!r}"
+            )
         if self.surface == "cylinder" and self.surface_axis not in CYLINDER_AXES:
-            raise MetadataError(f"trial.surface_axis must be x or y for a cylinder, got {self.surface_axis!r}")
+            raise MetadataError(
+                f"trial.surface_axis must be x or y for a cylinder, got {self.surface_axis!r}"
+            )
         if self.surface != "planar" and (self.surface_radius_m is None or self.surface_radius_m <= 0):
             raise MetadataError(f"trial.surface_radius_m must be > 0 for a {self.surface}")
-        for name in ("surface_radius_m", "speed_mps", "angular_speed_radps", "direction_deg",
-                     "target_force_n", "stroke_length_m"):
+        for name in (
+            "surface_radius_m",
+            "speed_mps",
+            "angular_speed_radps",
+            "direction_deg",
+            "target_force_n",
+            "stroke_length_m",
+        ):
             _finite(f"trial.{name}", getattr(self, name))
         if self.target_force_n is not None and self.target_force_n < 0:
             raise MetadataError(f"trial.target_force_n must be >= 0, got {self.target_force_n}")
@@ -112,14 +124,14 @@ class RigInfo(MetadataRecord):
     takktile_url: str = ""
     takktile_serial: str = ""
     takktile_firmware: str = ""
-    alive_map: tuple[int, ...] = (0,) * 8   # per row, bitmask of alive columns (bit c = column c)
-    unit: int = 0                            # the row feeding /sync/sample
+    alive_map: tuple[int, ...] = (0,) * 8  # per row, bitmask of alive columns (bit c = column c)
+    unit: int = 0  # the row feeding /sync/sample
     robot_url: str = ""
     controller_version: str = ""
     rtde_frequency_hz: float = 0.0
-    tcp_offset: tuple[float, ...] = (0.0,) * 6     # x y z rx ry rz of the TCP in the flange frame
+    tcp_offset: tuple[float, ...] = (0.0,) * 6  # x y z rx ry rz of the TCP in the flange frame
     sensor_to_tcp: tuple[float, ...] = (0.0,) * 6  # pose of the sensor frame in the TCP frame
-    force_source: str = "tcp"                      # "tcp" (controller) or a wrist sensor name
+    force_source: str = "tcp"  # "tcp" (controller) or a wrist sensor name
     frame_rate_hz: float = 100.0
 
     def __post_init__(self) -> None:
@@ -207,8 +219,8 @@ class TimingReport(MetadataRecord):
     interval_error_p99_ns: int = 0
     skew_p50_ns: int = 0
     skew_p99_ns: int = 0
-    dropped: dict[str, int] = field(default_factory=dict)    # per stream
-    gaps: dict[str, int] = field(default_factory=dict)       # per stream
+    dropped: dict[str, int] = field(default_factory=dict)  # per stream
+    gaps: dict[str, int] = field(default_factory=dict)  # per stream
     reconnects: dict[str, int] = field(default_factory=dict)
     stage_p99_ns: dict[str, int] = field(default_factory=dict)
     stream_rate_hz: dict[str, float] = field(default_factory=dict)

@@ -40,7 +40,8 @@ def _version(value: bool) -> None:
 @app.callback()
 def _root(
     version: Annotated[
-        bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit.")
+        bool,
+        typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit."),
     ] = False,
     verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Log debug messages to stderr.")] = False,
 ) -> None:
@@ -82,7 +83,7 @@ def main() -> None:
     """Console-script entry point."""
     _register_commands()
     try:
-        app(standalone_mode=False)
+        code = app(standalone_mode=False)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
     except typer.Abort:
@@ -92,14 +93,12 @@ def main() -> None:
         stderr.print("error: interrupted")
         sys.exit(130)
     except Exception as exc:
-        import click
-
-        if isinstance(exc, click.ClickException):
-            exc.show()
-            sys.exit(exc.exit_code)
+        if isinstance(exc, typer.TyperException) and hasattr(exc, "show"):
+            exc.show()  # usage errors from argument parsing
+            sys.exit(getattr(exc, "exit_code", 2))
         if isinstance(exc, _known_errors()):
             code = getattr(exc, "exit_code", 1)
             stderr.print(f"error: {exc}", markup=False)
             sys.exit(code if isinstance(code, int) and code > 0 else 1)
         raise
-    sys.exit(0)
+    sys.exit(code if isinstance(code, int) else 0)

@@ -1,0 +1,119 @@
+"""What `slipkit info` reports about a trial: streams, rates, gaps, metadata and file health."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from schemas.mcapindex import channel_log_times, verify_chunk_crcs
+from schemas.reader import TrialReader
+
+GAP_FACTOR = 2.0  # an interval longer than this many median intervals counts as a gap
+
+
+@dataclass(frozen=True)
+class TopicSummary:
+    """One stream of a trial."""
+
+    topic: str
+    typename: str
+    messages: int
+    duration_s: float
+    rate_median_hz: float | None
+    rate_min_hz: float | None
+    rate_max_hz: float | None
+    gaps: int
+    longest_gap_s: float
+
+
+@dataclass(frozen=True)
+class TrialSummary:
+    """A trial file at a glance."""
+
+    path: str
+    size_bytes: int
+    health: str  # "finished", "partial" or "recovered"
+    crc: str  # "ok", "failed (N chunks)", "not checked"
+    torn_tail: bool
+    topics: list[TopicSummary]
+    metadata: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def topic_summary(topic: str, typename: str, times_ns: npt.NDArray[np.int64]) -> TopicSummary:
+    """Rates and gaps from the log times of one stream."""
+    count = len(times_ns)
+    if count < 2:
+        return TopicSummary(topic, typename, count, 0.0, None, None, None, 0, 0.0)
+    intervals = np.diff(np.sort(times_ns)).astype(np.float64) / 1e9
+    positive = intervals[intervals > 0]
+    median = float(np.median(positive)) if len(positive) else 0.0
+    gap_mask = intervals > GAP_FACTOR * median if median > 0 else np.zeros(len(intervals), bool)
+    return TopicSummary(
+        topic=topic,
+        typename=typename,
+        messages=count,
+        duration_s=float((times_ns.max() - times_ns.min()) / 1e9),
+        rate_median_hz=1.0 / median if median > 0 else None,
+        rate_min_hz=float(1.0 / positive.max()) if len(positive) else None,
+        rate_max_hz=float(1.0 / positive.min()) if len(positive) else None,
+        gaps=int(gap_mask.sum()),
+        longest_gap_s=float(intervals[gap_mask].max()) if gap_mask.any() else 0.0,
+    )
+
+
+def summarize(path: Path | str, *, check_crc: bool = True) -> TrialSummary:
+    """Summarise a trial file (finished or partial)."""
+    path = Path(path)
+    with TrialReader(path) as reader:
+        times: dict[int, list[int]] = {}
+        crc = "not checked"
+        view = reader.indexed_view()
+        if view is not None:
+            buf, summary = view
+            arrays = {
+                c.channel_id: channel_log_times(buf, summary.chunk_indexes, c.channel_id)
+                for c in reader.channels.values()
+            }
+            if check_crc:
+                checked, bad = verify_chunk_crcs(buf, summary.chunk_indexes)
+                crc = "ok" if not bad else f"failed ({len(bad)} of {checked} chunks)"
+        else:
+            for log_time, channel_id, _ in reader.iter_raw():
+                times.setdefault(channel_id, []).append(log_time)
+            arrays = {cid: np.asarray(t, np.int64) for cid, t in times.items()}
+        topics = [
+            topic_summary(info.topic, info.typename, arrays.get(info.channel_id, np.empty(0, np.int64)))
+            for info in sorted(reader.channels.values(), key=lambda c: c.topic)
+        ]
+        health = (
+            "recovered" if "recovery" in reader.metadata else ("finished" if reader.finished else "partial")
+        )
+        metadata = {name: _decode(values) for name, values in sorted(reader.metadata.items())}
+        return TrialSummary(
+            path=str(path),
+            size_bytes=path.stat().st_size,
+            health=health,
+            crc=crc,
+            torn_tail=reader.torn_tail,
+            topics=topics,
+            metadata=metadata,
+        )
+
+
+def _decode(values: dict[str, str]) -> dict[str, Any]:
+    import json
+
+    out: dict[str, Any] = {}
+    for key, raw in values.items():
+        try:
+            out[key] = json.loads(raw)
+        except json.JSONDecodeError:
+            out[key] = raw
+    return out

@@ -1,0 +1,340 @@
+"""TrialWriter: the one place that writes trial files (MCAP, profile ros2, ros2msg + cdr, zstd).
+
+Durability: data goes to `NAME.mcap.partial`, the open chunk is flushed at least every
+`flush_interval_s` (on the next write, and by a background timer when writes pause), and the file
+is renamed to `NAME.mcap` only after a clean finish. A killed writer loses at most one flush
+interval; `schemas.recover` turns the `.partial` into a valid, indexed file.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any, BinaryIO, Self
+
+from mcap.writer import CompressionType, Writer
+
+from schemas.errors import SchemaMismatchError, TrialError, TrialExistsError
+from schemas.metadata import (
+    Calibration,
+    MetadataRecord,
+    RigInfo,
+    SoftwareInfo,
+    TimingReport,
+    TrialInfo,
+)
+from schemas.topics import TOPIC_TYPES
+from schemas.types import message_class, schema_text, serialize
+
+log = logging.getLogger(__name__)
+
+PROFILE = "ros2"
+SCHEMA_ENCODING = "ros2msg"
+MESSAGE_ENCODING = "cdr"
+PARTIAL_SUFFIX = ".partial"
+LIBRARY = "slipkit"
+
+
+@dataclass(frozen=True, kw_only=True)
+class WriterConfig:
+    """How a trial file is written."""
+
+    flush_interval_s: float = 0.5
+    chunk_size: int = 1024 * 1024
+    compression: str = "zstd"  # "zstd", "lz4" or "none"
+    fsync: bool = False  # fsync on every flush: only power loss needs it
+
+    def __post_init__(self) -> None:
+        if not 0.01 <= self.flush_interval_s <= 0.5:
+            raise ValueError(f"flush_interval_s must be within 0.01..0.5 s, got {self.flush_interval_s}")
+        if self.chunk_size < 1024:
+            raise ValueError(f"chunk_size must be >= 1024 bytes, got {self.chunk_size}")
+        if self.compression not in ("zstd", "lz4", "none"):
+            raise ValueError(f"compression must be zstd, lz4 or none, got {self.compression!r}")
+
+
+def partial_path(path: Path) -> Path:
+    """The in-progress name of a trial file."""
+    return path.with_name(path.name + PARTIAL_SUFFIX)
+
+
+class TrialWriter:
+    """Writes one trial. Use as a context manager; thread-safe.
+
+    `stamp_ns` arguments are host `time.monotonic_ns()` values; the MCAP log time is the wall
+    clock anchored once at start, so a clock step mid-trial cannot reorder data.
+    """
+
+    def __init__(
+        self,
+        path: Path | str,
+        *,
+        trial: TrialInfo,
+        rig: RigInfo | None = None,
+        calibration: Calibration | None = None,
+        software: SoftwareInfo | None = None,
+        config: WriterConfig | None = None,
+        monotonic_ns: Callable[[], int] = time.monotonic_ns,
+        wall_ns: Callable[[], int] = time.time_ns,
+    ) -> None:
+        self.path = Path(path)
+        if self.path.suffix != ".mcap":
+            raise TrialError(f"trial files end in .mcap, got {self.path.name}")
+        self.partial = partial_path(self.path)
+        self.config = config or WriterConfig()
+        self._records: list[MetadataRecord] = [r for r in (trial, rig, calibration, software) if r]
+        self._monotonic_ns = monotonic_ns
+        self._wall_ns = wall_ns
+        self._lock = threading.RLock()
+        self._file: BinaryIO | None = None
+        self._writer: Any = None  # mcap.writer.Writer (partly untyped)
+        self._channels: dict[str, tuple[int, str]] = {}
+        self._sequence: dict[int, int] = {}
+        self._timing: TimingReport | None = None
+        self._anchor_mono_ns = 0
+        self._anchor_wall_ns = 0
+        self._last_flush_ns = 0
+        self._dirty = False
+        self._failed: BaseException | None = None
+        self._stop_timer = threading.Event()
+        self._timer: threading.Thread | None = None
+        self.messages_written = 0
+
+    # -- lifecycle -------------------------------------------------------------------------
+    def open(self) -> Self:
+        """Create the `.partial` file and write the header and metadata."""
+        if self.path.exists():
+            raise TrialExistsError(f"{self.path} already exists; refusing to overwrite a trial")
+        if self.partial.exists():
+            raise TrialExistsError(
+                f"{self.partial} exists (an interrupted recording?); recover it with "
+                f"`slipkit recover {self.partial}` or move it away"
+            )
+        if not self.path.parent.is_dir():
+            raise TrialError(f"output directory {self.path.parent} does not exist")
+        try:
+            self._file = open(self.partial, "xb")  # noqa: SIM115 - closed in finish()/abort()
+            self._writer = Writer(
+                self._file,
+                chunk_size=self.config.chunk_size,
+                compression={"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}.get(
+                    self.config.compression, CompressionType.NONE
+                ),
+            )
+            self._writer.start(profile=PROFILE, library=LIBRARY)
+            self._anchor_mono_ns = self._monotonic_ns()
+            self._anchor_wall_ns = self._wall_ns()
+            for record in self._records:
+                self._writer.add_metadata(record.record_name, record.to_record())
+            self._flush_locked()
+        except OSError as exc:
+            self._close_file()
+            raise TrialError(f"cannot write {self.partial}: {exc.strerror or exc}") from exc
+        self._timer = threading.Thread(target=self._flush_timer, name="trial-flush", daemon=True)
+        self._timer.start()
+        return self
+
+    def __enter__(self) -> Self:
+        return self.open()
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        # Even when the block raised (Ctrl-C, a device error) the data so far is worth a valid
+        # file; only a writer that itself failed (disk full) leaves its .partial for recovery.
+        if self._writer is None:
+            return
+        if self._failed is not None:
+            self.abort()
+            return
+        self.finish()
+
+    def finish(self) -> Path:
+        """Write the timing record and the summary, close, rename `.partial` → `.mcap`."""
+        with self._lock:
+            writer = self._require_open()
+            self._stop_timer.set()
+            try:
+                if self._timing is not None:
+                    writer.add_metadata(self._timing.record_name, self._timing.to_record())
+                writer.finish()
+                assert self._file is not None
+                self._file.flush()
+                os.fsync(self._file.fileno())
+            except OSError as exc:
+                self._failed = exc
+                self._close_file()
+                raise TrialError(
+                    f"could not finish {self.partial}: {exc.strerror or exc}; "
+                    f"the data written so far is recoverable with `slipkit recover`"
+                ) from exc
+            self._close_file()
+        try:
+            # link + unlink never replaces a file that appeared meanwhile.
+            os.link(self.partial, self.path)
+            os.unlink(self.partial)
+        except FileExistsError as exc:
+            raise TrialExistsError(
+                f"{self.path} appeared while recording; data kept in {self.partial}"
+            ) from exc
+        log.info("finished %s (%d messages)", self.path, self.messages_written)
+        return self.path
+
+    def abort(self) -> Path:
+        """Stop writing without finishing: the `.partial` stays on disk, recoverable."""
+        with self._lock:
+            self._stop_timer.set()
+            if self._writer is not None and self._failed is None:
+                try:
+                    self._writer.flush()
+                except OSError as exc:
+                    log.warning("final flush of %s failed: %s", self.partial, exc)
+            self._close_file()
+        return self.partial
+
+    def _close_file(self) -> None:
+        self._stop_timer.set()
+        if self._file is not None:
+            try:
+                self._file.close()
+            except OSError as exc:
+                log.warning("closing %s failed: %s", self.partial, exc)
+        self._file = None
+        self._writer = None
+
+    # -- time ------------------------------------------------------------------------------
+    def wall_ns(self, mono_ns: int) -> int:
+        """The wall-clock time (MCAP log time) of a host monotonic time."""
+        return self._anchor_wall_ns + (mono_ns - self._anchor_mono_ns)
+
+    def header(self, mono_ns: int, frame_id: str = "") -> Any:
+        """A std_msgs/Header stamped with the wall-anchored time of `mono_ns`."""
+        wall = self.wall_ns(mono_ns)
+        time_cls = message_class("builtin_interfaces/msg/Time")
+        header_cls = message_class("std_msgs/msg/Header")
+        return header_cls(
+            stamp=time_cls(sec=wall // 1_000_000_000, nanosec=wall % 1_000_000_000),
+            frame_id=frame_id,
+        )
+
+    @property
+    def anchor(self) -> tuple[int, int]:
+        """(monotonic ns, wall ns) at the start of the trial."""
+        return self._anchor_mono_ns, self._anchor_wall_ns
+
+    # -- writing ---------------------------------------------------------------------------
+    def register_topic(self, topic: str, typename: str) -> None:
+        """Declare a topic outside `schemas.topics` (one type per topic)."""
+        with self._lock:
+            self._channel(topic, typename)
+
+    def write(self, topic: str, message: object, stamp_ns: int) -> None:
+        """Serialize and write one message; `stamp_ns` is its host monotonic time."""
+        typename = getattr(message, "__msgtype__", None)
+        if not isinstance(typename, str):
+            raise SchemaMismatchError(f"{topic}: {type(message).__name__} is not a typestore message")
+        self.write_cdr(topic, typename, serialize(message, typename), stamp_ns)
+
+    def write_cdr(self, topic: str, typename: str, data: bytes, stamp_ns: int) -> None:
+        """Write an already serialized message (the fast path for fixed-layout encoders)."""
+        with self._lock:
+            writer = self._require_open()
+            channel_id = self._channel(topic, typename)
+            log_time = self.wall_ns(stamp_ns)
+            sequence = self._sequence[channel_id]
+            self._sequence[channel_id] = sequence + 1
+            try:
+                writer.add_message(
+                    channel_id,
+                    log_time=log_time,
+                    data=data,
+                    publish_time=log_time,
+                    sequence=sequence,
+                )
+                self.messages_written += 1
+                self._dirty = True
+                now = self._monotonic_ns()
+                if now - self._last_flush_ns >= self.config.flush_interval_s * 1e9:
+                    self._flush_locked()
+            except OSError as exc:
+                self._fail(exc)
+
+    def flush(self) -> None:
+        """Close the open chunk and hand everything to the OS now."""
+        with self._lock:
+            self._require_open()
+            try:
+                self._flush_locked()
+            except OSError as exc:
+                self._fail(exc)
+
+    def set_timing(self, timing: TimingReport) -> None:
+        """The timing report to write at finish."""
+        with self._lock:
+            self._timing = timing
+
+    # -- internals -------------------------------------------------------------------------
+    def _require_open(self) -> Any:
+        if self._failed is not None:
+            raise TrialError(f"writing {self.partial} failed earlier: {self._failed}")
+        if self._writer is None:
+            raise TrialError(f"{self.path.name} is not open for writing")
+        return self._writer
+
+    def _fail(self, exc: OSError) -> None:
+        self._failed = exc
+        reason = "the disk is full" if exc.errno == 28 else (exc.strerror or str(exc))
+        raise TrialError(
+            f"writing {self.partial} failed: {reason}; the data up to the failure is recoverable "
+            f"with `slipkit recover {self.partial}`"
+        ) from exc
+
+    def _channel(self, topic: str, typename: str) -> int:
+        known = self._channels.get(topic)
+        if known is not None:
+            if known[1] != typename:
+                raise SchemaMismatchError(f"{topic} carries {known[1]}; refusing a second type {typename}")
+            return known[0]
+        expected = TOPIC_TYPES.get(topic)
+        if expected is not None and expected != typename:
+            raise SchemaMismatchError(f"{topic} must carry {expected}, got {typename}")
+        writer = self._require_open()
+        schema_id = writer.register_schema(typename, SCHEMA_ENCODING, schema_text(typename).encode())
+        channel_id: int = writer.register_channel(topic, MESSAGE_ENCODING, schema_id)
+        self._channels[topic] = (channel_id, typename)
+        self._sequence[channel_id] = 0
+        return channel_id
+
+    def _flush_locked(self) -> None:
+        assert self._writer is not None and self._file is not None
+        self._writer.flush()
+        if self.config.fsync:
+            os.fsync(self._file.fileno())
+        self._last_flush_ns = self._monotonic_ns()
+        self._dirty = False
+
+    def _flush_timer(self) -> None:
+        period = self.config.flush_interval_s / 4
+        while not self._stop_timer.wait(period):
+            with self._lock:
+                if self._writer is None or self._failed is not None:
+                    return
+                if (
+                    self._dirty
+                    and self._monotonic_ns() - self._last_flush_ns >= self.config.flush_interval_s * 1e9
+                ):
+                    try:
+                        self._flush_locked()
+                    except OSError as exc:
+                        self._failed = exc
+                        log.error("flushing %s failed: %s", self.partial, exc)
+                        return
