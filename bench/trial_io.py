@@ -7,23 +7,14 @@ the per-message rosbags path, with their ratio (medians over repeats, measured i
 from __future__ import annotations
 
 import argparse
-import statistics
 import tempfile
 import time
 from pathlib import Path
 
+from bench._report import median_time, report
 from schemas.reader import TrialReader
 from schemas.topics import SYNC_SAMPLE
 from sim.synthetic import SyntheticTrial, write_synthetic_trial
-
-
-def _median_time(fn: object, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()  # type: ignore[operator]
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def main() -> None:
@@ -38,18 +29,23 @@ def main() -> None:
         write_s = time.perf_counter() - start
         with TrialReader(path) as reader:
             n = reader.frame(SYNC_SAMPLE).height
-            fast = _median_time(lambda: reader.frame(SYNC_SAMPLE), args.repeats)
-            slow = _median_time(
-                lambda: reader.frame(SYNC_SAMPLE, vectorised=False), max(1, args.repeats // 2)
-            )
+            fast = median_time(lambda: reader.frame(SYNC_SAMPLE), args.repeats)
+            slow = median_time(lambda: reader.frame(SYNC_SAMPLE, vectorised=False), max(1, args.repeats // 2))
             assert reader.frame(SYNC_SAMPLE).equals(reader.frame(SYNC_SAMPLE, vectorised=False))
         size_mb = path.stat().st_size / 1e6
-    print(f"trial_io: {n} samples ({args.minutes:g} min at 100 Hz)")
-    print(f"  write             {write_s:8.3f} s   ({write_s / n * 1e6:.1f} us/sample)")
-    print(f"  file size         {size_mb:8.2f} MB  ({size_mb * 1e6 / n:.0f} B/sample)")
-    print(f"  read vectorised   {fast:8.3f} s   (median of {args.repeats})")
-    print(f"  read per message  {slow:8.3f} s   (rosbags deserialiser)")
-    print(f"  ratio             {slow / fast:8.1f} x  (per-message / vectorised)")
+    report(
+        "trial_io",
+        {
+            "samples": n,
+            "write s": write_s,
+            "write us/sample": write_s / n * 1e6,
+            "file MB": size_mb,
+            "read vectorised s (median)": fast,
+            "read per-message s (median)": slow,
+        },
+        ratio=("per-message / vectorised read", slow / fast),
+        targets={"read vectorised s (median)": "<= 0.2 s for 60 000"},
+    )
 
 
 if __name__ == "__main__":

@@ -1,0 +1,103 @@
+"""Run every benchmark and print one table of their figures and ratios.
+
+Each benchmark runs as `python -m bench.<name>` in its own process (so one's memory and threads do
+not disturb the next) and reports through `bench._report`; the `BENCH-JSON` lines are collected
+here. `--quick` passes each benchmark's shortening flags.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.table import Table
+
+BENCHES: dict[str, list[str]] = {  # name -> flags for --quick
+    "trial_io": ["--minutes", "2"],
+    "sim": ["--seconds", "3"],
+    "record": ["--seconds", "10"],
+    "force": ["--quick"],
+    "export": ["--hours", "0.25"],
+    "view": ["--minutes", "2"],
+    "import": ["--seconds", "120"],
+}
+
+
+def run_one(name: str, flags: list[str], timeout_s: float) -> tuple[list[dict[str, Any]], str, float]:
+    start = time.perf_counter()
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", f"bench.{name}", *flags],
+            capture_output=True,
+            text=True,
+            timeout=timeout_s,
+            cwd=Path(__file__).resolve().parent.parent,
+            check=False,
+        )
+    except subprocess.TimeoutExpired:
+        return [], f"timed out after {timeout_s:.0f} s", time.perf_counter() - start
+    results = [
+        json.loads(line.removeprefix("BENCH-JSON "))
+        for line in proc.stdout.splitlines()
+        if line.startswith("BENCH-JSON ")
+    ]
+    status = (
+        "ok" if proc.returncode == 0 and results else (proc.stderr.strip().splitlines() or ["failed"])[-1]
+    )
+    return results, status, time.perf_counter() - start
+
+
+def _fmt(value: Any) -> str:
+    return f"{value:.4g}" if isinstance(value, float) else str(value)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--quick", action="store_true", help="shortened runs (a few minutes in all)")
+    parser.add_argument("--only", nargs="*", default=None, help="benchmark names to run")
+    parser.add_argument("--timeout", type=float, default=900.0, help="per benchmark, seconds")
+    args = parser.parse_args()
+    console = Console(highlight=False)
+    table = Table(
+        title=f"slipkit benchmarks — {platform.node()} ({platform.processor() or platform.machine()}, "
+        f"Python {platform.python_version()})",
+        show_lines=False,
+    )
+    for column in ("benchmark", "figure", "value", "target"):
+        table.add_column(column)
+    failures = 0
+    for name, quick_flags in BENCHES.items():
+        if args.only and name not in args.only:
+            continue
+        if not (Path(__file__).parent / f"{name}.py").exists():
+            table.add_row(name, "-", "not present", "")
+            continue
+        console.print(f"running bench.{name} …")
+        results, status, elapsed = run_one(name, quick_flags if args.quick else [], args.timeout)
+        if status != "ok":
+            failures += 1
+            table.add_row(name, "status", status, "")
+            continue
+        for result in results:
+            targets = result.get("targets", {})
+            for key, value in result["figures"].items():
+                table.add_row(result["name"], key, _fmt(value), targets.get(key, ""))
+            if result.get("ratio"):
+                label, value = result["ratio"]
+                table.add_row(result["name"], f"ratio: {label}", f"{value:.3g}x", "")
+        table.add_row(name, "wall time of the benchmark", f"{elapsed:.1f} s", "", end_section=True)
+    console.print(table)
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
