@@ -1,0 +1,112 @@
+"""The barometers of an emulated TakkTile board: coefficients, and the frame bytes they produce.
+
+Each alive sensor gets factory-like coefficients drawn from a seed (rounded to the chip's
+fixed-point formats, so the host decodes exactly what the chip uses), and turns a true pressure
+and temperature into Padc/Tadc the way an MPL115A2 does: the inverse of the compensation, noise,
+rounding and the 10-bit wrap.
+"""
+
+from __future__ import annotations
+
+import zlib
+from collections.abc import Sequence
+
+import numpy as np
+
+from recorder.mpl115a2 import (
+    Coefficients,
+    decode_coefficients,
+    encode_coefficients,
+    encode_frame,
+    padc_for_pressure,
+    tadc_for_temperature,
+    wrap_adc,
+)
+from sim.takktile_sources import ROOM_TEMPERATURE_C, SampleLike
+
+# Typical coefficients and their spread across chips (takktile.md §10 "simulator tuning").
+_TYPICAL = {"a0": (2000.0, 60.0), "b1": (-2.4, 0.08), "b2": (-0.9, 0.04), "c12": (8e-4, 4e-5)}
+_COEFFICIENT_BUFFER_BYTES = 256  # the firmware's uint8-indexed coefficient buffer (§4)
+
+
+def alive_sensors(alive_map: Sequence[int]) -> list[tuple[int, int]]:
+    """(row, column) of each alive sensor, row-major: the order of a frame's chunks."""
+    return [(r, c) for r, mask in enumerate(alive_map) for c in range(6) if mask >> c & 1]
+
+
+class SensorBank:
+    """The alive MPL115A2s of one board."""
+
+    def __init__(
+        self,
+        *,
+        alive: Sequence[tuple[int, int]],
+        serial: str,
+        seed: int,
+        fed_rows: Sequence[int],
+        ambient_kpa: float,
+        noise_counts: float,
+        temperature_noise_counts: float,
+        failed: Sequence[tuple[int, int]] = (),
+    ) -> None:
+        self.alive = list(alive)
+        stream = [seed, zlib.crc32(serial.encode())]
+        rng = np.random.default_rng(stream)
+        n = len(self.alive)
+        drawn = Coefficients.of(**{k: rng.normal(m, s, n) for k, (m, s) in _TYPICAL.items()})
+        self.coefficient_bytes = encode_coefficients(drawn)  # (n, 8): registers 0x04..0x0B
+        self.coefficients = decode_coefficients(self.coefficient_bytes)
+        self._noise = np.random.default_rng([*stream, 1])
+        self._noise_counts = noise_counts
+        self._temperature_noise_counts = temperature_noise_counts
+        self._fed = np.array([r in fed_rows for r, _ in self.alive], dtype=bool)
+        self._columns = np.array([c for _, c in self.alive], dtype=np.intp)
+        self._ambient_kpa = ambient_kpa
+        self._failed = np.array([rc in set(failed) for rc in self.alive], dtype=bool)
+
+    def true_pressures_kpa(self, sample: SampleLike | None) -> tuple[np.ndarray, float]:
+        """Per alive sensor the pressure it feels, and the board's temperature."""
+        if sample is None:
+            return np.full(len(self.alive), self._ambient_kpa), ROOM_TEMPERATURE_C
+        _, taxels_kpa, temperature_c = sample
+        taxels = np.asarray(taxels_kpa, dtype=np.float64)
+        if taxels.shape != (6,):
+            raise ValueError(f"a pressure sample holds 6 taxels, got shape {taxels.shape}")
+        kpa = np.where(self._fed, taxels[self._columns], self._ambient_kpa)
+        return kpa, float(temperature_c)
+
+    def frame(self, sample: SampleLike | None) -> bytes:
+        """One bulk frame: 4 bytes per alive sensor, row-major; failed sensors send zeros."""
+        kpa, temperature_c = self.true_pressures_kpa(sample)
+        n = len(self.alive)
+        t_noise = self._noise.normal(0.0, self._temperature_noise_counts, n)
+        tadc = np.clip(np.rint(tadc_for_temperature(temperature_c) + t_noise), 0, 1023)
+        p_noise = self._noise.normal(0.0, self._noise_counts, n)
+        padc = wrap_adc(padc_for_pressure(kpa, tadc, self.coefficients) + p_noise)
+        chunks = np.frombuffer(encode_frame(padc, tadc.astype(np.int32)), dtype=np.uint8)
+        chunks = chunks.reshape(-1, 4).copy()
+        chunks[self._failed] = 0
+        return chunks.tobytes()
+
+    def coefficients_at(self, row: int, column: int, *, buffer_bug: bool) -> bytes:
+        """The 8 bytes a GET_CALIBRATION(row, column) request returns (zeros for a dead cell).
+
+        With `buffer_bug` the firmware's layout is reproduced: offset 40*row + 8*column in a
+        256-byte buffer, written in row-major order, so with 6 columns a row's column 5 is
+        overwritten by the next row's column 0 and rows 6-7 wrap onto rows 0-1.
+        """
+        if not buffer_bug:
+            try:
+                return bytes(self.coefficient_bytes[self.alive.index((row, column))])
+            except ValueError:
+                return bytes(8)
+        buffer = bytearray(_COEFFICIENT_BUFFER_BYTES)
+        for (r, c), raw in zip(self.alive, self.coefficient_bytes, strict=True):
+            at = _buffer_offset(r, c)
+            buffer[at : at + 8] = bytes(raw)
+        at = _buffer_offset(row, column)
+        return bytes(buffer[at : at + 8])
+
+
+def _buffer_offset(row: int, column: int) -> int:
+    return (40 * row + 8 * column) & 0xFF

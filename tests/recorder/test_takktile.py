@@ -1,0 +1,371 @@
+"""TakkTileDriver over the real pyusb API, with the emulated board plugged in below it."""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable, Iterator
+
+import numpy as np
+import pytest
+
+from recorder import mpl115a2
+from recorder.errors import (
+    DeviceLostError,
+    DeviceNotFoundError,
+    DevicePermissionError,
+    DeviceProtocolError,
+    DeviceTimeoutError,
+    FrameLengthError,
+    RecorderConfigError,
+    RecorderError,
+)
+from recorder.sources import Source
+from recorder.takktile import TakkTileConfig, TakkTileDriver, find_boards
+from recorder.takktile_frames import FrameDecoder, TakkTileCalibrator
+from schemas.metadata import Calibration, RigInfo
+from sim.takktile_board import EmulatedTakkTileBackend
+from sim.takktile_firmware import BoardConfig
+from sim.takktile_sources import ConstantSource, PressureSample, PressureSource, ScriptedSource
+
+MakeBackend = Callable[..., EmulatedTakkTileBackend]
+TAXELS = (101.3, 96.0, 110.0, 121.5, 133.0, 140.0)
+
+
+class CounterSource:
+    """Numbers the frames: frame k carries k in taxels 0 and 1 (1 kPa per step, base 64)."""
+
+    def __init__(self) -> None:
+        self.stamps_ns: list[int] = []  # when frame k was sampled
+
+    def latest(self) -> PressureSample:
+        k = len(self.stamps_ns)
+        self.stamps_ns.append(time.monotonic_ns())
+        return PressureSample(
+            self.stamps_ns[-1], (60.0 + k % 64, 60.0 + k // 64 % 64, 101.3, 101.3, 101.3, 101.3), 25.0
+        )
+
+    @staticmethod
+    def number(kpa: np.ndarray) -> int:
+        return round(float(kpa[0]) - 60) + 64 * round(float(kpa[1]) - 60)
+
+
+@pytest.fixture
+def make_backend() -> Iterator[MakeBackend]:
+    made: list[EmulatedTakkTileBackend] = []
+
+    def make(
+        config: BoardConfig | None = None, source: PressureSource | None = None
+    ) -> EmulatedTakkTileBackend:
+        backend = EmulatedTakkTileBackend(config or BoardConfig(serial="A1"), source)
+        made.append(backend)
+        return backend
+
+    yield make
+    for backend in made:
+        backend.close()
+
+
+@pytest.fixture
+def drivers() -> Iterator[list[TakkTileDriver]]:
+    """Drivers to close after the test, even when it fails."""
+    opened: list[TakkTileDriver] = []
+    yield opened
+    for driver in opened:
+        driver.close()
+
+
+def open_driver(
+    backend: EmulatedTakkTileBackend, drivers: list[TakkTileDriver], **config: object
+) -> TakkTileDriver:
+    driver = TakkTileDriver(TakkTileConfig(**config), backend=backend)  # type: ignore[arg-type]
+    drivers.append(driver)
+    driver.connect()
+    return driver
+
+
+def test_picks_a_board_by_serial_or_by_index(
+    make_backend: MakeBackend, drivers: list[TakkTileDriver]
+) -> None:
+    backend = make_backend(BoardConfig(serial="B2"))
+    backend.add_board(BoardConfig(serial="A1", alive_map=(0x3F, 0, 0, 0, 0, 0, 0, 0)))
+    assert [s for s, _ in find_boards(backend)] == ["A1", "B2"]
+    by_index = open_driver(backend, drivers, index=1)
+    assert by_index.info.serial == "B2"
+    by_serial = open_driver(backend, drivers, serial="A1")
+    assert by_serial.info.serial == "A1"
+    assert by_serial.info.alive == tuple((0, c) for c in range(6))
+    with pytest.raises(
+        DeviceNotFoundError, match="No TakkTile board with serial 'C3': connected boards are A1, B2"
+    ):
+        open_driver(backend, drivers, serial="C3")
+    with pytest.raises(DeviceNotFoundError, match="board index 2"):
+        open_driver(backend, drivers, index=2)
+
+
+def test_connect_reads_identity_alive_map_and_coefficients(
+    make_backend: MakeBackend, drivers: list[TakkTileDriver]
+) -> None:
+    backend = make_backend(BoardConfig(serial="A1", firmware_version="v2-7439576"))
+    driver = TakkTileDriver(TakkTileConfig(), backend=backend)
+    assert not driver.connected and not backend.board().streaming  # the constructor did no I/O
+    drivers.append(driver)
+    with driver:
+        info = driver.info
+        assert (info.serial, info.hardware_version, info.firmware_version) == ("A1", "1.0", "v2-7439576")
+        assert info.alive_map == (0x3F, 0x3F, 0, 0, 0, 0, 0, 0)
+        assert info.row_indices(1) == (6, 7, 8, 9, 10, 11)
+        assert info.timer_value == 1070 and info.frame_rate_hz == pytest.approx(100.0)
+        rig = RigInfo(**info.rig_fields())
+        assert (rig.takktile_serial, rig.takktile_firmware, rig.alive) == (
+            "A1",
+            "v2-7439576",
+            list(info.alive),
+        )
+        board = backend.board()
+        assert board.streaming and board.period_ns == 10_000_000
+        assert np.array_equal(driver.calibrator.coefficients.a0, board.bank.coefficients.a0)
+        assert np.array_equal(driver.calibrator.coefficients.c12, board.bank.coefficients.c12)
+        assert isinstance(driver, Source)
+    assert not driver.connected and not backend.board().streaming  # close() stopped sampling
+    driver.close()  # idempotent
+    with pytest.raises(RecorderError, match="not connected"):
+        driver.read_frame()
+
+
+def test_decoded_kpa_matches_the_source(make_backend: MakeBackend, drivers: list[TakkTileDriver]) -> None:
+    exact = make_backend(
+        BoardConfig(serial="A1", noise_counts=0.0, temperature_noise_counts=0.0),
+        ConstantSource(TAXELS, temperature_c=30.0),
+    )
+    driver = open_driver(exact, drivers)
+    kpa, deg_c = driver.compensate(driver.read_frame())
+    assert np.abs(kpa[:6] - TAXELS).max() < 0.1  # Padc quantisation: ~0.13 kPa per count
+    assert np.abs(kpa[6:] - 101.325).max() < 0.1  # the second fingertip reads the atmosphere
+    assert np.abs(deg_c - 30.0).max() < 0.1
+
+    noisy = make_backend(BoardConfig(serial="N1"), ConstantSource(TAXELS))
+    driver = open_driver(noisy, drivers)
+    frames = [driver.read_frame() for _ in range(30)]
+    kpa = np.stack([driver.compensate(f)[0] for f in frames])
+    assert np.abs(kpa[:, :6] - TAXELS).max() < 0.7  # one count of noise, single frames
+    assert np.abs(np.median(kpa[:, :6], axis=0) - TAXELS).max() < 0.2
+
+
+def test_streams_at_the_set_rate(make_backend: MakeBackend, drivers: list[TakkTileDriver]) -> None:
+    backend = make_backend()
+    for rate_hz, n in ((100.0, 60), (400.0, 200)):
+        driver = open_driver(backend, drivers, rate_hz=rate_hz)
+        assert backend.board().period_ns == pytest.approx(1e9 / rate_hz, rel=0.01)
+        stamps = np.array([driver.read_frame().receive_ns for _ in range(n)])
+        # Median interval: robust to a scheduling hiccup on a loaded machine.
+        assert float(np.median(np.diff(stamps))) == pytest.approx(1e9 / rate_hz, rel=0.05)
+        driver.close()
+
+
+def test_tight_loop_gets_every_frame_once_and_starts_fresh(
+    make_backend: MakeBackend, drivers: list[TakkTileDriver]
+) -> None:
+    source = CounterSource()
+    backend = make_backend(BoardConfig(serial="A1", noise_counts=0.0), source)
+    driver = open_driver(backend, drivers, rate_hz=200)
+    time.sleep(0.15)  # the host is busy elsewhere: the board's pipe fills with old frames
+    before_ns = time.monotonic_ns()
+    frames = [driver.read_frame() for _ in range(80)]
+    numbers = [CounterSource.number(driver.compensate(f)[0]) for f in frames]
+    assert numbers[0] >= 8  # the initial drain discarded the queued frames ...
+    assert source.stamps_ns[numbers[0]] > before_ns  # ... so the first one was sampled after
+    assert np.all(np.diff(numbers) == 1), "a tight loop must see each frame exactly once"
+
+
+def test_slow_reader_receives_old_frames(make_backend: MakeBackend, drivers: list[TakkTileDriver]) -> None:
+    source = CounterSource()
+    backend = make_backend(BoardConfig(serial="A1", noise_counts=0.0), source)
+    driver = open_driver(backend, drivers, rate_hz=200, drain_on_start=False)
+    numbers: list[int] = []
+    ages_ns: list[int] = []
+    for _ in range(3):
+        time.sleep(0.1)  # 20 frame periods between reads
+        frame = driver.read_frame()
+        k = CounterSource.number(driver.compensate(frame)[0])
+        numbers.append(k)
+        ages_ns.append(frame.receive_ns - source.stamps_ns[k])
+    assert numbers == [0, 1, 2]  # the pipe hands out the oldest frame, not the newest
+    assert min(ages_ns) > 50_000_000  # ... sampled long before it was read
+    assert driver.drain() >= 7
+    fresh = driver.read_frame()
+    k = CounterSource.number(driver.compensate(fresh)[0])
+    assert fresh.receive_ns - source.stamps_ns[k] < 50_000_000
+
+
+def test_timeouts(make_backend: MakeBackend, drivers: list[TakkTileDriver]) -> None:
+    backend = make_backend()
+    driver = open_driver(backend, drivers)
+    driver.read_frame()
+    backend.stall(0.4)
+    driver.read(30)  # at most one frame was in flight when the stall began
+    with pytest.raises(DeviceTimeoutError, match="No frame from TakkTile board A1 within 30 ms"):
+        driver.read_frame(timeout_ms=30)
+    assert driver.read(30) is None  # the Source-protocol read reports a timeout as None
+    assert driver.read_frame(timeout_ms=1000).pressure_adc.shape == (12,)  # and resumes
+
+
+def test_unplug_raises_lost_and_reconnect_recovers(
+    make_backend: MakeBackend, drivers: list[TakkTileDriver]
+) -> None:
+    backend = make_backend()
+    driver = open_driver(backend, drivers)
+    driver.tare(n_frames=5)
+    tare_kpa = driver.calibrator.tare.zero_kpa.copy()
+    errors: list[BaseException] = []
+
+    def reader() -> None:
+        try:
+            while True:
+                driver.read_frame(timeout_ms=5000)
+        except RecorderError as exc:
+            errors.append(exc)
+
+    thread = threading.Thread(target=reader, daemon=True)
+    thread.start()
+    time.sleep(0.05)
+    backend.unplug()
+    thread.join(timeout=1.0)
+    assert not thread.is_alive(), "an unplug must end a blocked read at once"
+    assert isinstance(errors[0], DeviceLostError) and isinstance(errors[0], ConnectionError)
+    assert "No such device (it may have been disconnected) (errno 19)" in str(errors[0])
+    with pytest.raises(DeviceNotFoundError, match=r"No TakkTile board \(USB 59e3:74c7\) found"):
+        driver.reconnect()
+    backend.replug()
+    driver.reconnect()
+    assert driver.reconnects == 1 and backend.board().streaming
+    assert driver.read_frame().pressure_adc.shape == (12,)
+    assert np.array_equal(driver.calibrator.tare.zero_kpa, tare_kpa)  # same sensors: tare kept
+
+
+def test_no_board_and_no_permission(make_backend: MakeBackend, drivers: list[TakkTileDriver]) -> None:
+    backend = make_backend()
+    backend.unplug()
+    with pytest.raises(DeviceNotFoundError) as missing:
+        open_driver(backend, drivers)
+    message = str(missing.value)
+    assert 'ATTR{idVendor}=="59e3", ATTR{idProduct}=="74c7", MODE="0666"' in message
+    assert "lsusb" in message
+    denied = make_backend(BoardConfig(serial="A1", permission_denied=True))
+    with pytest.raises(DevicePermissionError, match=r"opening it was denied\. .*udev rule"):
+        open_driver(denied, drivers)
+    with pytest.raises(DeviceNotFoundError, match="TakkTile"):
+        find_boards(None)  # the system's libusb: no backend here, or no board plugged in
+
+
+def test_board_without_sensors_is_refused(make_backend: MakeBackend, drivers: list[TakkTileDriver]) -> None:
+    backend = make_backend(BoardConfig(serial="A1", alive_map=(0,) * 8, fed_rows=()))
+    with pytest.raises(DeviceProtocolError, match=r"sees no sensors .* check the fingertip's cable"):
+        open_driver(backend, drivers)
+    assert not backend.board().streaming
+
+
+def test_detaches_an_active_kernel_driver(make_backend: MakeBackend, drivers: list[TakkTileDriver]) -> None:
+    backend = make_backend(BoardConfig(serial="A1", kernel_driver_active=True))
+    open_driver(backend, drivers)
+    assert not backend.board().kernel_driver_active
+
+
+def test_wrong_frame_length(make_backend: MakeBackend, drivers: list[TakkTileDriver]) -> None:
+    odd = make_backend(BoardConfig(serial="A1", frame_extra_bytes=2))
+    driver = open_driver(odd, drivers)
+    with pytest.raises(FrameLengthError, match="sent a 50-byte frame but its 12 alive sensors need 48 bytes"):
+        driver.read_frame()
+    # Zero chunks beside exactly the alive sensors' data: old firmware's dead cells, dropped.
+    legacy = make_backend(
+        BoardConfig(serial="L1", frame_extra_bytes=4, noise_counts=0.0), ConstantSource(TAXELS)
+    )
+    driver = open_driver(legacy, drivers)
+    kpa, _ = driver.compensate(driver.read_frame())
+    assert np.abs(kpa[:6] - TAXELS).max() < 0.1
+
+
+def test_failed_sensor_reads_are_nan(make_backend: MakeBackend, drivers: list[TakkTileDriver]) -> None:
+    backend = make_backend(BoardConfig(serial="A1", failed_sensors=((1, 3),)))
+    driver = open_driver(backend, drivers)
+    frame = driver.read_frame()
+    assert frame.valid.tolist() == [True] * 9 + [False] + [True] * 2
+    kpa, deg_c = driver.compensate(frame)
+    assert np.isnan(kpa[9]) and np.isnan(deg_c[9]) and not np.isnan(kpa[:9]).any()
+    tare = driver.tare(n_frames=3)
+    assert np.isnan(tare.zero_kpa[9]) and not np.isnan(tare.zero_kpa[:9]).any()
+    calibrated = driver.calibrate(driver.read_frame())
+    assert np.isnan(calibrated.pressure_zeroed_kpa[9])
+    assert np.abs(calibrated.pressure_zeroed_kpa[:9]).max() < 0.7
+
+
+def test_tare_and_calibration_record(make_backend: MakeBackend, drivers: list[TakkTileDriver]) -> None:
+    backend = make_backend(BoardConfig(serial="A1"), ConstantSource(TAXELS))
+    driver = open_driver(backend, drivers)
+    assert not driver.calibrator.tared
+    tare = driver.tare(n_frames=20)
+    assert driver.calibrator.tared and tare.frames == 20
+    assert np.abs(tare.zero_kpa[:6] - TAXELS).max() < 0.2
+    calibrated = driver.calibrate(driver.read_frame())
+    assert np.abs(calibrated.pressure_zeroed_kpa).max() < 0.7
+    assert np.abs(calibrated.pressure_zeroed_counts).max() <= 4
+    record = driver.calibration()
+    assert [(b.row, b.column) for b in record.barometers] == list(driver.info.alive)
+    assert record.barometers[3].zero_adc == int(tare.zero_adc[3])
+    restored = TakkTileCalibrator.from_metadata(Calibration.from_record(record.to_record()))
+    frame = driver.read_frame()
+    assert np.allclose(
+        restored.calibrate(frame).pressure_zeroed_kpa, driver.calibrate(frame).pressure_zeroed_kpa
+    )
+
+
+def test_unwrap_follows_pressure_through_the_10_bit_wrap(
+    make_backend: MakeBackend, drivers: list[TakkTileDriver]
+) -> None:
+    def ramp(k: int) -> tuple[float, ...]:
+        return (min(100.0 + 1.0 * k, 175.0),) + (101.3,) * 5  # into the wrap and beyond
+
+    def run(**config: object) -> tuple[np.ndarray, np.ndarray]:
+        source = ScriptedSource(ramp)
+        backend = make_backend(BoardConfig(serial=f"W{len(drivers)}", noise_counts=0.0), source)
+        driver = open_driver(backend, drivers, rate_hz=400, drain_on_start=False, **config)
+        frames = [driver.read_frame() for _ in range(90)]
+        truth = np.array([ramp(k)[0] for k in range(90)])
+        return np.array([driver.compensate(f)[0][0] for f in frames]), truth
+
+    wrapped, truth = run()
+    assert np.abs(wrapped - truth).max() > 50  # without unwrapping the pressure jumps
+    unwrapped, truth = run(unwrap=True)
+    assert np.abs(unwrapped - truth).max() < 0.1
+
+
+def test_legacy_fold_applies_to_zeroed_counts_only() -> None:
+    decoder = FrameDecoder(2)
+    coefficients = mpl115a2.Coefficients.of(a0=[2000.0, 2000.0], b1=[-2.4] * 2, b2=[-0.9] * 2, c12=[8e-4] * 2)
+    calibrator = TakkTileCalibrator([(0, 0), (0, 1)], coefficients, legacy_fold=True)
+    frame = decoder.from_counts(0, [300, 700], [498, 498])
+    assert calibrator.counts(frame).tolist() == [300.0, 324.0]
+    kpa, _ = calibrator.compensate(frame)
+    assert kpa[1] == pytest.approx(mpl115a2.pressure_kpa(700, 498, coefficients.take([1]))[0])
+
+
+def test_coefficient_buffer_bug_is_flagged(
+    make_backend: MakeBackend, drivers: list[TakkTileDriver], caplog: pytest.LogCaptureFixture
+) -> None:
+    backend = make_backend(BoardConfig(serial="A1", coefficient_buffer_bug=True))
+    with caplog.at_level(logging.WARNING, logger="recorder.takktile"):
+        driver = open_driver(backend, drivers)
+    assert driver.info.suspect_coefficients == ((0, 5), (1, 0))
+    assert "5-column coefficient buffer" in caplog.text
+
+
+def test_config_validation(make_backend: MakeBackend, drivers: list[TakkTileDriver]) -> None:
+    with pytest.raises(RecorderConfigError, match="legacy_fold and unwrap exclude each other"):
+        TakkTileConfig(legacy_fold=True, unwrap=True)
+    with pytest.raises(RecorderConfigError, match="rate_hz"):
+        TakkTileConfig(rate_hz=0)
+    with pytest.raises(
+        RecorderConfigError, match=r"rate_hz 1000 is out of reach with 12 alive sensors: .* to 691 Hz"
+    ):
+        open_driver(make_backend(), drivers, rate_hz=1000)
