@@ -1,1 +1,115 @@
-"""Slip labels, windows, balancing, splits and dataset exports."""
+"""Slip labels, windows, balancing, splits and dataset exports.
+
+Labelling is pure functions over polars frames (`label_samples`, `annotate`, `label_trial`);
+`export_dataset` streams trials through two passes into Parquet, .npy and .mat outputs with a
+dataset card. See DESIGN.md §5 and takktile.md §8-9 for the conventions reproduced.
+"""
+
+from labeller.annotate import (
+    TrialConditions,
+    annotate,
+    attach_maneuver,
+    direction_class,
+    direction_kind_codes,
+    speed_bin,
+)
+from labeller.augment import (
+    AUGMENTATIONS,
+    CHANNEL_MAPS,
+    IMAGE_LAYOUT,
+    VELOCITY_SIGNS,
+    direction_class_map,
+    flip_x,
+    flip_y,
+    rotate_180,
+    to_image,
+)
+from labeller.balance import allocate, balance, select, trial_rng, undersample
+from labeller.config import (
+    SPLITS,
+    Balance,
+    ExportConfig,
+    Format,
+    Holdout,
+    LabelConfig,
+    WindowConfig,
+)
+from labeller.errors import (
+    DatasetExistsError,
+    FrameError,
+    LabelConfigError,
+    LabellerError,
+    UnusableTrialError,
+)
+from labeller.index import ProgressHook, TrialIndex
+from labeller.kinematics import SensorKinematics, rotvec_to_matrix, sensor_kinematics
+from labeller.label import SLIP_TYPES, STATUSES, label_samples, slip_type_codes
+from labeller.pipeline import ExportResult, export_dataset
+from labeller.samples import SAMPLE_COLUMNS, LabelledTrial, label_trial
+from labeller.sources import LoadedTrial, discover, load_trial, sha256_file
+from labeller.split import SplitItem, assign_splits
+from labeller.summary import LabelSummary, slip_segments, stroke_table, summarize
+from labeller.windows import gather, segment_ids, segment_starts, window_ends
+
+__all__ = [
+    "AUGMENTATIONS",
+    "CHANNEL_MAPS",
+    "IMAGE_LAYOUT",
+    "SAMPLE_COLUMNS",
+    "SLIP_TYPES",
+    "SPLITS",
+    "STATUSES",
+    "VELOCITY_SIGNS",
+    "Balance",
+    "DatasetExistsError",
+    "ExportConfig",
+    "ExportResult",
+    "Format",
+    "FrameError",
+    "Holdout",
+    "LabelConfig",
+    "LabelConfigError",
+    "LabelSummary",
+    "LabelledTrial",
+    "LabellerError",
+    "LoadedTrial",
+    "ProgressHook",
+    "SensorKinematics",
+    "SplitItem",
+    "TrialConditions",
+    "TrialIndex",
+    "UnusableTrialError",
+    "WindowConfig",
+    "allocate",
+    "annotate",
+    "assign_splits",
+    "attach_maneuver",
+    "balance",
+    "direction_class",
+    "direction_class_map",
+    "direction_kind_codes",
+    "discover",
+    "export_dataset",
+    "flip_x",
+    "flip_y",
+    "gather",
+    "label_samples",
+    "label_trial",
+    "load_trial",
+    "rotate_180",
+    "rotvec_to_matrix",
+    "segment_ids",
+    "segment_starts",
+    "select",
+    "sensor_kinematics",
+    "sha256_file",
+    "slip_segments",
+    "slip_type_codes",
+    "speed_bin",
+    "stroke_table",
+    "summarize",
+    "to_image",
+    "trial_rng",
+    "undersample",
+    "window_ends",
+]

@@ -1,0 +1,218 @@
+"""The dataset card: card.json (machine-readable) and README.md (the same facts for people).
+
+Nothing in it depends on when or where the export ran: no timestamps, file names not paths.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from importlib.metadata import PackageNotFoundError, version
+from typing import Any
+
+from labeller.annotate import CURVATURES
+from labeller.config import SPLITS, ExportConfig
+from labeller.label import SLIP_TYPES
+
+CARD_FORMAT = "slipkit-dataset"
+CARD_VERSION = 1
+CLASSES = ("no_slip", "slip")
+
+
+def slipkit_version() -> str:
+    """The installed slipkit distribution's version."""
+    try:
+        return version("slipkit")
+    except PackageNotFoundError:
+        return "0.0.0+unknown"
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrialEntry:
+    """One source trial as the card lists it."""
+
+    trial_id: str
+    file: str
+    sha256: str
+    split: str
+    conditions: dict[str, Any]
+    samples: int
+    labelled: int
+    slip_samples: int
+    windows_valid: tuple[int, int]  # (no slip, slip)
+    windows_kept: tuple[int, int]
+
+
+@dataclass(frozen=True, kw_only=True)
+class CardInputs:
+    """Everything the card reports."""
+
+    config: ExportConfig
+    trials: Sequence[TrialEntry]
+    skipped: Sequence[tuple[str, str]]  # (file, reason)
+    table: Mapping[tuple[str, str, str, str], int]  # (split, slip_type, speed_bin, curvature) -> kept
+    files: Mapping[str, str]  # format -> layout description
+
+
+def _split_stats(trials: Sequence[TrialEntry]) -> dict[str, Any]:
+    stats: dict[str, Any] = {}
+    total_windows = sum(sum(t.windows_kept) for t in trials)
+    for split in SPLITS:
+        members = [t for t in trials if t.split == split]
+        kept = [sum(t.windows_kept[c] for t in members) for c in range(2)]
+        valid = [sum(t.windows_valid[c] for t in members) for c in range(2)]
+        stats[split] = {
+            "trials": len(members),
+            "samples": sum(t.samples for t in members),
+            "windows": dict(zip(CLASSES, kept, strict=True)),
+            "windows_before_balance": dict(zip(CLASSES, valid, strict=True)),
+            "fraction_of_windows": round(sum(kept) / total_windows, 6) if total_windows else 0.0,
+            "fraction_of_trials": round(len(members) / len(trials), 6) if trials else 0.0,
+        }
+    return stats
+
+
+def _table(table: Mapping[tuple[str, str, str, str], int], split: str | None) -> list[dict[str, Any]]:
+    """Rows (slip_type, speed) x columns curvature of kept windows, like the thesis's Table 4.1."""
+    cells: dict[tuple[str, str], dict[str, int]] = {}
+    for (s, kind, speed, curvature), count in table.items():
+        if split is None or s == split:
+            row = cells.setdefault((kind, speed), dict.fromkeys(CURVATURES, 0))
+            row[curvature] += count
+    order = {k: i for i, k in enumerate(SLIP_TYPES)}
+    rows = []
+    keys = sorted(cells, key=lambda key: (order[key[0]], _speed_key(key[1])))
+    for kind, speed in keys:
+        counts = cells[(kind, speed)]
+        rows.append({"slip_type": kind, "speed": speed, **counts, "total": sum(counts.values())})
+    return rows
+
+
+def _speed_key(speed: str) -> tuple[int, float, str]:
+    for suffix, rank in (("cmps", 0), ("radps", 1)):
+        if speed.endswith(suffix):
+            try:
+                return rank, float(speed.removesuffix(suffix)), speed
+            except ValueError:
+                break
+    return 2, 0.0, speed
+
+
+def build_card(inputs: CardInputs) -> dict[str, Any]:
+    """The card.json content."""
+    trials = sorted(inputs.trials, key=lambda t: t.trial_id)
+    return {
+        "format": CARD_FORMAT,
+        "format_version": CARD_VERSION,
+        "slipkit_version": slipkit_version(),
+        "config": inputs.config.to_dict(),
+        "classes": list(CLASSES),
+        "splits": _split_stats(trials),
+        "table_4_1": {"all": _table(inputs.table, None)}
+        | {split: _table(inputs.table, split) for split in SPLITS},
+        "trials": [
+            {
+                "trial_id": t.trial_id,
+                "file": t.file,
+                "sha256": t.sha256,
+                "split": t.split,
+                "samples": t.samples,
+                "labelled": t.labelled,
+                "slip_samples": t.slip_samples,
+                "windows_before_balance": dict(zip(CLASSES, t.windows_valid, strict=True)),
+                "windows": dict(zip(CLASSES, t.windows_kept, strict=True)),
+                "conditions": t.conditions,
+            }
+            for t in trials
+        ],
+        "skipped": [{"file": f, "reason": r} for f, r in sorted(inputs.skipped)],
+        "files": dict(sorted(inputs.files.items())),
+    }
+
+
+def card_json(card: Mapping[str, Any]) -> str:
+    """Stable JSON text of the card."""
+    return json.dumps(card, indent=2, sort_keys=True, ensure_ascii=True) + "\n"
+
+
+def _md_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return lines
+
+
+def render_readme(card: Mapping[str, Any]) -> str:
+    """README.md of the dataset, from its card."""
+    cfg = card["config"]
+    label, window = cfg["label"], cfg["window"]
+    out = [
+        "# slipkit slip dataset",
+        "",
+        f"Exported by slipkit {card['slipkit_version']} (card format {card['format_version']}). "
+        "Every figure here is also in `card.json`.",
+        "",
+        "## Labels",
+        "",
+        f"- slip if the fingertip's tangential speed > {label['slip_speed_mps']} m/s or "
+        f"|omega about the normal| > {label['slip_omega_radps']} rad/s (sensor frame);",
+        f"- a sample is labelled only if the robot state is valid, the tangential speed is below "
+        f"{label['invalid_speed_mps']} m/s and the normal force is at least "
+        f"{label['contact_force_n']} N;",
+        f"- windows of {window['length']} samples labelled by their last sample, never crossing a "
+        f"trial boundary or a gap (> {window['gap_factor']} x the frame period, or a frame-counter jump).",
+        "",
+        f"Balance: `{cfg['balance']}`; split {cfg['split']} grouped by trial, stratified by "
+        f"curvature x maneuver; holdout: {', '.join(cfg['holdout']) or 'none'}; seed {cfg['seed']}.",
+        "",
+        "## Windows per split and class",
+        "",
+    ]
+    rows = []
+    for split, s in card["splits"].items():
+        w, b = s["windows"], s["windows_before_balance"]
+        rows.append(
+            [
+                split,
+                s["trials"],
+                w["no_slip"],
+                w["slip"],
+                b["no_slip"],
+                b["slip"],
+                s["fraction_of_windows"],
+                s["fraction_of_trials"],
+            ]
+        )
+    out += _md_table(
+        [
+            "split",
+            "trials",
+            "no slip",
+            "slip",
+            "no slip (before balance)",
+            "slip (before balance)",
+            "fraction of windows",
+            "fraction of trials",
+        ],
+        rows,
+    )
+    out += ["", "## Windows by slip type, speed and curvature (cf. thesis Table 4.1)", ""]
+    table = card["table_4_1"]["all"]
+    out += _md_table(
+        ["slip type", "speed", *CURVATURES, "total"],
+        [[r["slip_type"], r["speed"], *(r[c] for c in CURVATURES), r["total"]] for r in table],
+    )
+    out += ["", "## Files", ""]
+    out += [f"- **{name}**: {text}" for name, text in card["files"].items()]
+    out += ["", "## Source trials", ""]
+    out += _md_table(
+        ["trial", "split", "file", "sha256", "windows"],
+        [
+            [t["trial_id"], t["split"], t["file"], f"`{t['sha256']}`", sum(t["windows"].values())]
+            for t in card["trials"]
+        ],
+    )
+    if card["skipped"]:
+        out += ["", "## Skipped trials", ""]
+        out += [f"- {s['file']}: {s['reason']}" for s in card["skipped"]]
+    return "\n".join(out) + "\n"

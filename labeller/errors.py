@@ -1,0 +1,23 @@
+"""The labeller package's errors: one base, each subclassing the built-in it resembles."""
+
+from __future__ import annotations
+
+
+class LabellerError(Exception):
+    """Base of every error raised by the labeller and the dataset exporter."""
+
+
+class LabelConfigError(LabellerError, ValueError):
+    """A labelling, windowing, splitting or export setting is out of range."""
+
+
+class FrameError(LabellerError, ValueError):
+    """A samples frame lacks a column the labeller needs, or holds unusable values."""
+
+
+class UnusableTrialError(LabellerError, ValueError):
+    """A trial cannot go into a dataset: partial, corrupt, without /sync/sample or metadata."""
+
+
+class DatasetExistsError(LabellerError, FileExistsError):
+    """Refusing to write a dataset into a directory that already holds files."""

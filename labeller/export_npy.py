@@ -1,0 +1,141 @@
+"""NumPy window tensors per split: uncompressed .npy files, memory-mappable.
+
+Layout under the dataset root (N kept windows of the split, W samples each)::
+
+    npy/trials.json                       trial ids; trial_index.npy indexes this list
+    npy/<split>/pressure_counts.npy       float32 (N, W, 6) pressure_zeroed_counts, channels 0..5
+    npy/<split>/pressure_kpa.npy          float32 (N, W, 6) pressure_zeroed_kpa (with npy_kpa)
+    npy/<split>/labels.npy                int8 (N,) 1 slip, 0 no slip (the last sample's label)
+    npy/<split>/slip.npy                  float32 (N, 3) [vx m/s, vy m/s, omega rad/s], sensor frame
+    npy/<split>/slip_type.npy             int8 (N,) 0 none, 1 translation, 2 rotation, 3 both
+    npy/<split>/trial_index.npy           int32 (N,)
+    npy/<split>/end_row.npy               int32 (N,) the window's last row in the trial's samples
+
+Load with `numpy.load(path, mmap_mode="r")`. The big tensors are streamed to disk per trial, so
+memory use does not grow with the dataset.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+from pathlib import Path
+from types import TracebackType
+from typing import BinaryIO, Self
+
+import numpy as np
+import numpy.typing as npt
+
+
+class NpyStreamWriter:
+    """Writes a C-order .npy file of known shape in consecutive row batches."""
+
+    def __init__(self, path: Path, shape: tuple[int, ...], dtype: npt.DTypeLike) -> None:
+        self.path = path
+        self.shape = shape
+        self.dtype = np.dtype(dtype)
+        self.rows_written = 0
+        self._file: BinaryIO | None = None
+
+    def open(self) -> Self:
+        """Create the file and write the header."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = self.path.open("wb")
+        header = {
+            "descr": np.lib.format.dtype_to_descr(self.dtype),
+            "fortran_order": False,
+            "shape": self.shape,
+        }
+        np.lib.format.write_array_header_1_0(self._file, header)
+        return self
+
+    def write(self, rows: npt.NDArray[np.generic]) -> None:
+        """Append rows (shape (k, *shape[1:]))."""
+        if self._file is None:
+            raise ValueError(f"{self.path} is not open")
+        if rows.shape[1:] != self.shape[1:] or self.rows_written + rows.shape[0] > self.shape[0]:
+            raise ValueError(f"{self.path}: batch {rows.shape} does not fit shape {self.shape}")
+        self._file.write(np.ascontiguousarray(rows, dtype=self.dtype).data.cast("B"))
+        self.rows_written += rows.shape[0]
+
+    def close(self) -> None:
+        """Close; the row count must match the declared shape."""
+        if self._file is None:
+            return
+        self._file.close()
+        self._file = None
+        if self.rows_written != self.shape[0]:
+            raise ValueError(f"{self.path}: wrote {self.rows_written} of {self.shape[0]} rows")
+
+    def __enter__(self) -> Self:
+        return self.open()
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        if exc_type is None:
+            self.close()
+        elif self._file is not None:
+            self._file.close()
+            self._file = None
+
+
+class BackgroundWriter:
+    """Appends batches to NpyStreamWriters on one thread, so gathering overlaps disk writes.
+
+    Batches (float32) are filled into a few reused buffers (`take_buffer`): the writer thread hands each
+    buffer back once written, so memory stays bounded and no page is faulted in twice. An error on
+    the writer thread is raised again by the next `put` or by `close`.
+    """
+
+    def __init__(self, shape: tuple[int, ...], buffers: int = 3) -> None:
+        self._queue: queue.Queue[tuple[NpyStreamWriter, npt.NDArray[np.generic], int] | None] = queue.Queue()
+        self._free: queue.Queue[int] = queue.Queue()
+        self._buffers = [np.empty(shape, dtype=np.float32) for _ in range(buffers)]
+        for k in range(buffers):
+            self._free.put(k)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="npy-writer", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while (job := self._queue.get()) is not None:
+            writer, rows, buffer = job
+            if self._error is None:
+                try:
+                    writer.write(rows)
+                except BaseException as exc:  # handed to the producer thread
+                    self._error = exc
+            self._free.put(buffer)
+
+    def take_buffer(self) -> tuple[int, npt.NDArray[np.float32]]:
+        """A free buffer (its id and array), waiting for the writer thread if none is free."""
+        self._raise()
+        k = self._free.get()
+        return k, self._buffers[k]
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            raise self._error
+
+    def put(self, writer: NpyStreamWriter, rows: npt.NDArray[np.generic], buffer: int) -> None:
+        """Queue `rows` (a view of buffer `buffer`) for `writer`; the buffer returns when written."""
+        self._raise()
+        self._queue.put((writer, rows, buffer))
+
+    def close(self) -> None:
+        """Wait for every queued batch; re-raise a writer error."""
+        self._queue.put(None)
+        self._thread.join()
+        self._raise()
+
+
+def split_dir(root: Path, split: str) -> Path:
+    """The directory of one split's arrays."""
+    return root / "npy" / split
+
+
+def save_array(path: Path, array: npt.NDArray[np.generic]) -> None:
+    """np.save without pickling (deterministic bytes)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.save(path, array, allow_pickle=False)

@@ -1,0 +1,125 @@
+"""Pass one of the export: each trial labelled, windowed and staged; only its counts are kept.
+
+Trials are indexed `ExportConfig.threads` at a time (polars, numpy and zstd release the GIL), in
+input order, so at most that many trials are in memory at once.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import deque
+from collections.abc import Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+from labeller import export_parquet
+from labeller.annotate import TrialConditions
+from labeller.config import ExportConfig
+from labeller.errors import FrameError, UnusableTrialError
+from labeller.samples import label_trial
+from labeller.sources import load_trial, sha256_file
+
+log = logging.getLogger(__name__)
+
+
+class ProgressHook(Protocol):
+    """Receives progress: a phase with its number of trials, then one call per trial."""
+
+    def start(self, phase: str, total: int) -> None: ...
+
+    def advance(self, item: str) -> None: ...
+
+
+@dataclass
+class TrialIndex:
+    """Pass-one result of one trial: its facts and window counts, a few hundred bytes.
+
+    Nothing per window is kept, so memory does not grow with the data: pass two finds the windows
+    again in the staged samples and picks `kept` of them per class.
+    """
+
+    file: str
+    sha256: str
+    trial_id: str
+    conditions: TrialConditions
+    samples: int
+    labelled: int
+    slip_samples: int
+    windows: tuple[int, int]  # valid windows: (no slip, slip)
+    staged: Path
+    split: str = ""
+    kept: tuple[int, int] = (0, 0)  # windows selected by the balancing: (no slip, slip)
+
+
+def index_trial(path: Path, staged: Path, config: ExportConfig) -> TrialIndex:
+    """Load, label and window one trial; write its samples table to `staged`."""
+    loaded = load_trial(path)
+    try:
+        labelled = label_trial(
+            loaded.samples,
+            trial=loaded.trial,
+            rig=loaded.rig,
+            maneuver=loaded.maneuver,
+            label=config.label,
+            window=config.window,
+        )
+    except FrameError as exc:
+        raise UnusableTrialError(f"{path.name}: {exc}") from exc
+    export_parquet.write_table(labelled.frame, staged)
+    frame = labelled.frame
+    slip = int(labelled.window_labels.sum())
+    return TrialIndex(
+        file=path.name,
+        sha256=sha256_file(path),
+        trial_id=loaded.trial.trial_id,
+        conditions=labelled.conditions,
+        samples=frame.height,
+        labelled=int(frame.get_column("labelled").sum()),
+        slip_samples=int(frame.get_column("slip").sum()),
+        windows=(len(labelled.window_ends) - slip, slip),
+        staged=staged,
+    )
+
+
+def index_trials(
+    paths: Sequence[Path], staging: Path, config: ExportConfig, progress: ProgressHook | None
+) -> tuple[list[TrialIndex], list[tuple[str, str]]]:
+    """Index every trial (sorted by trial id); unusable ones are returned as (file, reason)."""
+    indexed: list[TrialIndex] = []
+    skipped: list[tuple[str, str]] = []
+    seen: dict[str, str] = {}
+    if progress:
+        progress.start("labelling", len(paths))
+    todo = iter(enumerate(paths))
+    pending: deque[tuple[Path, Future[TrialIndex]]] = deque()
+    with ThreadPoolExecutor(max_workers=config.threads, thread_name_prefix="label") as pool:
+
+        def submit_next() -> None:
+            nxt = next(todo, None)
+            if nxt is not None:
+                k, path = nxt
+                pending.append((path, pool.submit(index_trial, path, staging / f"{k:06d}.parquet", config)))
+
+        for _ in range(config.threads):
+            submit_next()
+        while pending:
+            path, future = pending.popleft()
+            submit_next()
+            try:
+                item = future.result()
+                if item.trial_id in seen:
+                    item.staged.unlink()
+                    raise UnusableTrialError(
+                        f"{path.name} has trial id {item.trial_id!r}, already used by "
+                        f"{seen[item.trial_id]}; trial ids must be unique in a dataset."
+                    )
+                seen[item.trial_id] = item.file
+                indexed.append(item)
+            except UnusableTrialError as exc:
+                log.info("skipping %s: %s", path, exc)
+                skipped.append((path.name, str(exc)))
+            if progress:
+                progress.advance(path.name)
+    return sorted(indexed, key=lambda i: i.trial_id), skipped

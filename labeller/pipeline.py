@@ -1,0 +1,166 @@
+"""The dataset export: label every trial, split by trial, balance, write the formats, the card.
+
+Two passes keep memory flat in the number of trials and hours: pass one labels and windows each
+trial, stages its samples table on disk and keeps only per-trial counts; the split (by trial) and
+the balancing (how many windows each trial keeps per class) work on those counts; pass two reads
+back the staged columns one trial at a time, picks its windows and writes each format. The
+dataset is built beside the output directory and renamed into place at the end, so a failed
+export never leaves a half-written dataset.
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from labeller import export_parquet
+from labeller.balance import allocate
+from labeller.card import CardInputs, build_card, card_json, render_readme
+from labeller.config import SPLITS, ExportConfig, Format
+from labeller.errors import DatasetExistsError, LabelConfigError, LabellerError, UnusableTrialError
+from labeller.index import ProgressHook, TrialIndex, index_trials
+from labeller.sources import discover
+from labeller.split import SplitItem, assign_splits
+from labeller.writers import FILE_NOTES, DatasetWriters, trial_entries
+
+log = logging.getLogger(__name__)
+
+STAGING = ".staging"
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    """What an export wrote."""
+
+    root: Path
+    card: dict[str, Any]
+    skipped: tuple[tuple[str, str], ...]
+    seconds: dict[str, float]  # wall time per phase (not written into the dataset)
+
+
+def _check_output(output: Path) -> None:
+    if output.exists() and (not output.is_dir() or any(output.iterdir())):
+        raise DatasetExistsError(
+            f"{output} already exists and is not an empty directory; choose a new dataset "
+            "directory or remove the old one."
+        )
+
+
+def _assign(indexed: list[TrialIndex], config: ExportConfig) -> None:
+    held = [
+        all(i.conditions.matches(h) for h in config.holdout) if config.holdout else False for i in indexed
+    ]
+    if config.holdout and not any(held):
+        wanted = " ".join(h.to_text() for h in config.holdout)
+        raise LabelConfigError(f"the holdout {wanted} matches none of the {len(indexed)} trials.")
+    if config.holdout and all(held):
+        raise LabelConfigError("the holdout matches every trial, leaving nothing to train on.")
+    items = [
+        SplitItem(trial_id=i.trial_id, group=i.conditions.group, weight=sum(i.windows), held_out=h)
+        for i, h in zip(indexed, held, strict=True)
+    ]
+    assignment = assign_splits(items, config.split, config.seed)
+    for item in indexed:
+        item.split = assignment[item.trial_id]
+
+
+def _balance(indexed: list[TrialIndex], config: ExportConfig) -> None:
+    groups = {name: k for k, name in enumerate(sorted({i.conditions.group for i in indexed}))}
+    for s, split in enumerate(SPLITS):
+        members = [i for i in indexed if i.split == split]
+        if not members:
+            continue
+        counts = np.array([i.windows for i in members], dtype=np.int64)
+        group = np.array([groups[i.conditions.group] for i in members])
+        rng = np.random.default_rng(np.random.SeedSequence([config.seed, 1 + s]))
+        kept = allocate(counts, group, config.balance, rng)
+        for item, row in zip(members, kept, strict=True):
+            item.kept = (int(row[0]), int(row[1]))
+
+
+def _pass_two(
+    indexed: list[TrialIndex], build: Path, config: ExportConfig, progress: ProgressHook | None
+) -> dict[tuple[str, str, str, str], int]:
+    writers = DatasetWriters(build, indexed, config)
+    if progress:
+        progress.start("writing", len(indexed))
+    try:
+        for k, item in enumerate(indexed):
+            writers.add(k, item)
+            if Format.PARQUET in writers.formats:
+                target = export_parquet.samples_path(build, item.split, item.trial_id)
+                target.parent.mkdir(parents=True, exist_ok=True)
+                item.staged.rename(target)
+            else:
+                item.staged.unlink()
+            if progress:
+                progress.advance(item.trial_id)
+    except BaseException:
+        writers.abort()
+        raise
+    writers.finish(indexed)
+    return writers.table
+
+
+def export_dataset(
+    inputs: Sequence[Path],
+    output: Path,
+    config: ExportConfig | None = None,
+    progress: ProgressHook | None = None,
+) -> ExportResult:
+    """Export the trials found in `inputs` (files or directories) as a dataset in `output`."""
+    config = config or ExportConfig()
+    paths = discover(inputs)
+    if not paths:
+        raise LabellerError(
+            f"no trial files (*.mcap) found in {', '.join(str(p) for p in inputs) or 'no input'}."
+        )
+    _check_output(output)
+    build = output.parent / f".{output.name}.exporting"
+    if build.exists():
+        shutil.rmtree(build)  # left by an export that was killed
+    build.mkdir(parents=True)
+    try:
+        started = time.perf_counter()
+        indexed, skipped = index_trials(paths, build / STAGING, config, progress)
+        seconds = {"label": time.perf_counter() - started}
+        if skipped and config.strict:
+            listing = " ".join(reason for _, reason in skipped)
+            raise UnusableTrialError(
+                f"{len(skipped)} of {len(paths)} trials are unusable and strict mode is on: {listing}"
+            )
+        if not indexed:
+            listing = " ".join(reason for _, reason in skipped)
+            raise UnusableTrialError(f"none of the {len(paths)} trials is usable: {listing}")
+        _assign(indexed, config)
+        _balance(indexed, config)
+        started = time.perf_counter()
+        table = _pass_two(indexed, build, config, progress)
+        card = build_card(
+            CardInputs(
+                config=config,
+                trials=trial_entries(indexed),
+                skipped=skipped,
+                table=table,
+                files={str(f): FILE_NOTES[f] for f in config.formats},
+            )
+        )
+        (build / "card.json").write_text(card_json(card), encoding="utf-8")
+        (build / "README.md").write_text(render_readme(card), encoding="utf-8")
+        shutil.rmtree(build / STAGING, ignore_errors=True)
+        if output.exists():
+            output.rmdir()
+        build.rename(output)
+        seconds["write"] = time.perf_counter() - started
+        log.info("exported %d trials in %.2f s + %.2f s", len(indexed), seconds["label"], seconds["write"])
+    except BaseException:
+        shutil.rmtree(build, ignore_errors=True)
+        raise
+    return ExportResult(root=output, card=card, skipped=tuple(skipped), seconds=seconds)

@@ -1,0 +1,102 @@
+"""A trial's samples table: labels, annotations, gap segments and valid window ends (pure)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import polars as pl
+
+from labeller.annotate import TrialConditions, annotate, attach_maneuver
+from labeller.config import LabelConfig, WindowConfig
+from labeller.frames import vector_columns
+from labeller.label import label_samples
+from labeller.windows import segment_ids, segment_starts, window_ends
+from schemas.metadata import RigInfo, TrialInfo
+
+_VECTORS = (
+    "pressure_zeroed_counts",
+    "pressure_zeroed_kpa",
+    "pressure_kpa",
+    "temperature_c",
+    "tcp_pose",
+    "tcp_speed",
+    "tcp_force",
+)
+#: The columns of an exported samples table, in order (optional source columns become null).
+SAMPLE_COLUMNS: tuple[str, ...] = (
+    "trial",
+    "row",
+    "segment",
+    "stamp_ns",
+    "seq",
+    "takktile_seq",
+    "robot_valid",
+    *(c for v in _VECTORS for c in vector_columns(v)),
+    "sensor_vx_mps",
+    "sensor_vy_mps",
+    "sensor_vz_mps",
+    "sensor_wz_radps",
+    "tangential_speed_mps",
+    "normal_force_n",
+    "status",
+    "labelled",
+    "slip",
+    "slip_type",
+    "direction_class",
+    "direction_kind",
+    "maneuver_phase",
+    "stroke_index",
+    "curvature",
+    "maneuver",
+    "material",
+    "speed_bin",
+    "speed_mps",
+    "direction_deg",
+    "target_force_n",
+)
+_OPTIONAL = {"seq": pl.UInt64, "takktile_seq": pl.UInt64} | {
+    c: pl.Float64 for v in _VECTORS[:4] for c in vector_columns(v)
+}
+
+
+@dataclass(frozen=True)
+class LabelledTrial:
+    """One trial, labelled and annotated, with the rows where valid windows end."""
+
+    conditions: TrialConditions
+    frame: pl.DataFrame  # SAMPLE_COLUMNS
+    window_ends: npt.NDArray[np.int64]  # ascending rows
+
+    @property
+    def window_labels(self) -> npt.NDArray[np.int8]:
+        """1 for slip, 0 for no slip, per window end."""
+        slip = self.frame.get_column("slip").gather(self.window_ends).cast(pl.Int8)
+        out: npt.NDArray[np.int8] = slip.to_numpy().astype(np.int8)
+        return out
+
+
+def label_trial(
+    samples: pl.DataFrame,
+    *,
+    trial: TrialInfo,
+    rig: RigInfo,
+    maneuver: pl.DataFrame | None = None,
+    label: LabelConfig | None = None,
+    window: WindowConfig | None = None,
+) -> LabelledTrial:
+    """Label, annotate and window one trial's /sync/sample frame."""
+    label = label or LabelConfig()
+    window = window or WindowConfig()
+    missing = [pl.lit(None, dtype=t).alias(c) for c, t in _OPTIONAL.items() if c not in samples.columns]
+    frame = label_samples(samples.with_columns(missing), sensor_to_tcp=rig.sensor_to_tcp, config=label)
+    conditions = TrialConditions.from_trial(trial)
+    frame = attach_maneuver(annotate(frame, conditions, label), maneuver)
+    stamps = frame.get_column("stamp_ns").to_numpy().astype(np.int64)
+    seq_col = frame.get_column("takktile_seq")
+    seq = None if seq_col.null_count() else seq_col.to_numpy().astype(np.int64)
+    starts = segment_starts(stamps, seq, 1e9 / rig.frame_rate_hz, window.gap_factor)
+    frame = frame.with_columns(pl.Series("segment", segment_ids(starts)))
+    ends = window_ends(frame.get_column("labelled").to_numpy(), starts, window.length)
+    return LabelledTrial(conditions=conditions, frame=frame.select(SAMPLE_COLUMNS), window_ends=ends)

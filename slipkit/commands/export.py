@@ -1,0 +1,186 @@
+"""`slipkit export`: label, window, balance and split trials into a dataset (Parquet, .npy, .mat)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import TracebackType
+from typing import Annotated, Self
+
+import typer
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TaskID,
+    TextColumn,
+    TimeElapsedColumn,
+)
+from rich.table import Table
+
+from labeller.config import Balance, ExportConfig, Format, Holdout, LabelConfig, WindowConfig
+from labeller.pipeline import ExportResult, export_dataset
+from slipkit.errors import CliError
+
+_FORMAT_ALIASES = {"npz": Format.NPY}
+
+
+def parse_split(text: str) -> tuple[float, float, float]:
+    """`0.8,0.1,0.1` -> (0.8, 0.1, 0.1)."""
+    try:
+        parts = tuple(float(p) for p in text.split(","))
+    except ValueError:
+        parts = ()
+    if len(parts) != 3:
+        raise CliError(f"--split takes three fractions train,val,test such as 0.8,0.1,0.1, got {text!r}")
+    return parts[0], parts[1], parts[2]
+
+
+def parse_formats(text: str) -> tuple[Format, ...]:
+    """`parquet,npy,mat` -> formats (npz is accepted for npy)."""
+    out: list[Format] = []
+    for name in (p.strip().lower() for p in text.split(",") if p.strip()):
+        if name in _FORMAT_ALIASES:
+            out.append(_FORMAT_ALIASES[name])
+            continue
+        try:
+            out.append(Format(name))
+        except ValueError:
+            raise CliError(f"--format: unknown format {name!r}; use parquet, npy (or npz), mat") from None
+    return tuple(dict.fromkeys(out))
+
+
+class RichProgress:
+    """A rich progress bar per export phase, on stderr."""
+
+    def __init__(self, console: Console) -> None:
+        self._progress = Progress(
+            TextColumn("{task.description:<10}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("{task.fields[item]}"),
+            TimeElapsedColumn(),
+            console=console,
+            transient=False,
+        )
+        self._task: TaskID | None = None
+
+    def __enter__(self) -> Self:
+        self._progress.start()
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self._progress.stop()
+
+    def start(self, phase: str, total: int) -> None:
+        self._task = self._progress.add_task(phase, total=total, item="")
+
+    def advance(self, item: str) -> None:
+        if self._task is not None:
+            self._progress.update(self._task, advance=1, item=item)
+
+
+def render(result: ExportResult, console: Console) -> None:
+    """The per-split counts of an export."""
+    table = Table(title=f"dataset {result.root}", show_edge=False, header_style="bold")
+    for column in ("split", "trials", "no slip", "slip", "fraction of windows", "fraction of trials"):
+        table.add_column(column, justify="left" if column == "split" else "right")
+    for split, stats in result.card["splits"].items():
+        table.add_row(
+            split,
+            str(stats["trials"]),
+            str(stats["windows"]["no_slip"]),
+            str(stats["windows"]["slip"]),
+            f"{stats['fraction_of_windows']:.3f}",
+            f"{stats['fraction_of_trials']:.3f}",
+        )
+    console.print(table)
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("export")
+    def export(
+        inputs: Annotated[
+            list[Path], typer.Argument(help="Trial files (.mcap) or directories searched recursively.")
+        ],
+        output: Annotated[
+            Path, typer.Option("--output", "-o", help="Dataset directory to create (must be new or empty).")
+        ],
+        *,
+        window: Annotated[int, typer.Option(help="Window length in samples (100 = 1 s at 100 Hz).")] = 100,
+        balance: Annotated[
+            Balance,
+            typer.Option(
+                help="Class balance in each split: seeded random under-sampling, "
+                "none, or under-sampling within each curvature x maneuver group."
+            ),
+        ] = Balance.UNDERSAMPLE,
+        split: Annotated[
+            str, typer.Option(help="Fractions train,val,test of the windows, grouped by trial.")
+        ] = "0.8,0.1,0.1",
+        holdout: Annotated[
+            list[str] | None,
+            typer.Option(
+                help="KEY=VALUE[,VALUE]: matching trials only in test (keys: surface, "
+                "curvature, maneuver, material, speed, force, direction, trial). Repeat "
+                "for several keys (all must match)."
+            ),
+        ] = None,
+        seed: Annotated[int, typer.Option(help="Seed of the split and the balancing.")] = 0,
+        formats: Annotated[
+            str,
+            typer.Option(
+                "--format",
+                help="Comma-separated outputs: parquet, npy (alias npz: "
+                "uncompressed .npy per split), mat (thesis data.mat tree).",
+            ),
+        ] = "parquet,npy",
+        strict: Annotated[
+            bool,
+            typer.Option(
+                help="Fail (exit 1) if any trial is partial, corrupt or incomplete, "
+                "instead of listing and skipping it."
+            ),
+        ] = False,
+        slip_speed: Annotated[float, typer.Option(help="Slip above this tangential speed [m/s].")] = 0.003,
+        slip_omega: Annotated[
+            float, typer.Option(help="Slip above this |angular speed| about the normal [rad/s].")
+        ] = 0.2,
+        invalid_speed: Annotated[
+            float, typer.Option(help="Samples at or above this tangential speed are invalid [m/s].")
+        ] = 0.3,
+        contact_force: Annotated[
+            float, typer.Option(help="Samples below this normal force are out of contact [N].")
+        ] = 0.5,
+        npy_kpa: Annotated[
+            bool, typer.Option("--npy-kpa", help="Also write pressure_kpa.npy (zeroed kPa windows).")
+        ] = False,
+    ) -> None:
+        """Export trials as a balanced, leak-free dataset with a dataset card (README.md, card.json).
+
+        Same trials, options and seed give byte-identical files.
+        """
+        config = ExportConfig(
+            label=LabelConfig(
+                slip_speed_mps=slip_speed,
+                slip_omega_radps=slip_omega,
+                invalid_speed_mps=invalid_speed,
+                contact_force_n=contact_force,
+            ),
+            window=WindowConfig(length=window),
+            balance=balance,
+            split=parse_split(split),
+            holdout=tuple(Holdout.parse(h) for h in holdout or ()),
+            seed=seed,
+            formats=parse_formats(formats),
+            strict=strict,
+            npy_kpa=npy_kpa,
+        )
+        status = Console(stderr=True, highlight=False)
+        with RichProgress(status) as progress:
+            result = export_dataset(inputs, output, config, progress)
+        for name, reason in result.skipped:
+            status.print(f"skipped {name}: {reason}", markup=False, soft_wrap=True)
+        render(result, Console(highlight=False))

@@ -1,0 +1,133 @@
+"""`slipkit label`: each trial's slip labels summarised (counts, per stroke or per slip segment)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from labeller.config import LabelConfig, WindowConfig
+from labeller.errors import UnusableTrialError
+from labeller.samples import LabelledTrial, label_trial
+from labeller.sources import load_trial
+from labeller.summary import has_strokes, slip_segments, stroke_table, summarize
+from slipkit.errors import CliError
+
+
+def _counts_table(labelled: LabelledTrial) -> Table:
+    s = summarize(labelled.frame, len(labelled.window_ends))
+    table = Table(show_edge=False, show_header=False)
+    table.add_column("what")
+    table.add_column("value", justify="right")
+    table.add_row("samples", str(s.samples))
+    table.add_row("labelled", str(s.labelled))
+    for status, count in s.excluded.items():
+        table.add_row(f"excluded: {status.replace('_', ' ')}", str(count))
+    table.add_row("slip", f"{s.slip} ({s.slip_fraction:.1%} of labelled)")
+    for kind, count in s.slip_types.items():
+        table.add_row(f"  type {kind}", str(count))
+    table.add_row("valid windows", str(s.windows))
+    return table
+
+
+def _detail_table(labelled: LabelledTrial, limit: int) -> tuple[str, Table]:
+    frame = labelled.frame
+    if has_strokes(frame):
+        rows = stroke_table(frame)
+        title = f"per stroke ({rows.height})"
+        columns = [
+            "stroke_index",
+            "samples",
+            "labelled",
+            "slip",
+            "slip_fraction",
+            "peak_speed_mps",
+            "peak_omega_radps",
+        ]
+    else:
+        rows = slip_segments(frame)
+        title = f"slip segments ({rows.height}{f', first {limit}' if rows.height > limit else ''})"
+        columns = [
+            "start_row",
+            "end_row",
+            "start_s",
+            "duration_s",
+            "slip_type",
+            "peak_speed_mps",
+            "peak_omega_radps",
+        ]
+    table = Table(show_edge=False, header_style="bold")
+    for column in columns:
+        table.add_column(column.replace("_", " "), justify="right")
+    for row in rows.head(limit).iter_rows(named=True):
+        table.add_row(*(_fmt(row[c]) for c in columns))
+    return title, table
+
+
+def _fmt(value: object) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return "-" if value is None else str(value)
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("label")
+    def label(
+        trials: Annotated[list[Path], typer.Argument(help="Trial files (.mcap).")],
+        *,
+        slip_speed: Annotated[float, typer.Option(help="Slip above this tangential speed [m/s].")] = 0.003,
+        slip_omega: Annotated[
+            float, typer.Option(help="Slip above this |angular speed| about the normal [rad/s].")
+        ] = 0.2,
+        invalid_speed: Annotated[
+            float, typer.Option(help="Samples at or above this tangential speed are invalid [m/s].")
+        ] = 0.3,
+        contact_force: Annotated[
+            float, typer.Option(help="Samples below this normal force are out of contact [N].")
+        ] = 0.5,
+        window: Annotated[int, typer.Option(help="Window length in samples, for the window count.")] = 100,
+        limit: Annotated[int, typer.Option(help="Show at most this many strokes or slip segments.")] = 20,
+    ) -> None:
+        """Print each trial's label summary: counts, slip fraction, per stroke (when the trial has
+        /maneuver/state) or else per contiguous slip segment."""
+        config = LabelConfig(
+            slip_speed_mps=slip_speed,
+            slip_omega_radps=slip_omega,
+            invalid_speed_mps=invalid_speed,
+            contact_force_n=contact_force,
+        )
+        console = Console(highlight=False, width=None if Console().is_terminal else 160)
+        status = Console(stderr=True, highlight=False)
+        failed: list[str] = []
+        for path in trials:
+            try:
+                loaded = load_trial(path)
+            except UnusableTrialError as exc:
+                status.print(f"skipped: {exc}", markup=False)
+                failed.append(path.name)
+                continue
+            labelled = label_trial(
+                loaded.samples,
+                trial=loaded.trial,
+                rig=loaded.rig,
+                maneuver=loaded.maneuver,
+                label=config,
+                window=WindowConfig(length=window),
+            )
+            c = labelled.conditions
+            console.print(
+                f"[bold]{path}[/bold]  trial {c.trial_id}: {c.maneuver} on {c.curvature}, {c.speed_bin}",
+                soft_wrap=True,
+            )
+            console.print(_counts_table(labelled))
+            title, table = _detail_table(labelled, limit)
+            console.print(title)
+            console.print(table)
+        if failed:
+            raise CliError(
+                f"{len(failed)} of {len(trials)} trials could not be labelled: {', '.join(failed)}",
+                exit_code=1,
+            )
