@@ -1,0 +1,105 @@
+"""Fault hooks: a loopback line protocol on (host, 30211) to break the rig on purpose in tests.
+
+Send one command per line; each gets one reply line, ``ok ...`` or ``error <message>``:
+
+=========================  ================================================================
+``drop``                   close every RTDE (30004) connection now
+``stall SECONDS``          send no RTDE data packages for SECONDS (the simulation runs on)
+``protective-stop``        raise a protective stop (``safety_status_bits`` bit 2): motion
+                           brakes, the program pauses, ur-rtde commands return False
+``clear``                  clear the protective stop (as ``unlock protective stop``)
+``reset``                  arm back home at rest, safety cleared, F/T zero reference dropped
+``status``                 one JSON object: runtime state, programs received, cycle, ...
+``ping``                   ``ok pong``
+=========================  ================================================================
+
+`FaultClient` is the Python side (the launcher exposes one as ``SimRig.faults``).
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+from collections.abc import Callable
+from typing import Any
+
+from sim.controller.reactor import Connection, Reactor
+from sim.errors import SimConnectionError
+
+FAULT_PORT = 30211
+
+Handler = Callable[[list[str]], str]
+
+
+class FaultConnection(Connection):
+    """One fault-channel client; `handlers` maps a command word to its handler."""
+
+    def __init__(self, sock: socket.socket, reactor: Reactor, handlers: dict[str, Handler]) -> None:
+        super().__init__(sock, reactor)
+        self.handlers = handlers
+        self._buffer = b""
+
+    def on_data(self, data: bytes) -> None:
+        self._buffer += data
+        while b"\n" in self._buffer:
+            raw, self._buffer = self._buffer.split(b"\n", 1)
+            words = raw.decode("utf-8", "replace").split()
+            if words:
+                self.send((self._answer(words) + "\n").encode())
+
+    def _answer(self, words: list[str]) -> str:
+        handler = self.handlers.get(words[0].lower())
+        if handler is None:
+            return f"error unknown fault command {words[0]!r}; known: {' '.join(self.handlers)}"
+        try:
+            return "ok " + handler(words[1:])
+        except (ValueError, IndexError) as exc:
+            return f"error {exc}"
+
+
+class FaultClient:
+    """Blocking client of the fault channel; one short connection per call."""
+
+    def __init__(self, host: str, port: int = FAULT_PORT, *, timeout_s: float = 5.0) -> None:
+        self.host = host
+        self.port = port
+        self.timeout_s = timeout_s
+
+    def command(self, line: str) -> str:
+        """Send one command line; returns the text after ``ok`` or raises SimConnectionError."""
+        try:
+            with socket.create_connection((self.host, self.port), self.timeout_s) as sock:
+                sock.sendall(line.encode() + b"\n")
+                reply = b""
+                while not reply.endswith(b"\n"):
+                    chunk = sock.recv(65536)
+                    if not chunk:
+                        break
+                    reply += chunk
+        except OSError as exc:
+            raise SimConnectionError(
+                f"Cannot reach the rig's fault channel at {self.host}:{self.port}: {exc}."
+            ) from exc
+        text = reply.decode().strip()
+        if not text.startswith("ok"):
+            raise SimConnectionError(f"The rig refused fault command {line!r}: {text}.")
+        return text[2:].strip()
+
+    def drop_rtde(self) -> None:
+        self.command("drop")
+
+    def stall(self, seconds: float) -> None:
+        self.command(f"stall {seconds}")
+
+    def protective_stop(self) -> None:
+        self.command("protective-stop")
+
+    def clear_protective_stop(self) -> None:
+        self.command("clear")
+
+    def reset(self) -> None:
+        self.command("reset")
+
+    def status(self) -> dict[str, Any]:
+        result: dict[str, Any] = json.loads(self.command("status"))
+        return result

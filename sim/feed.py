@@ -1,0 +1,231 @@
+"""The world-state feed: the rig streams one fixed-size packet per simulation step on TCP 30210.
+
+Consumers (the emulated TakkTile board, tests comparing ground truth with recorded data) use
+`FeedClient`::
+
+    with FeedClient("127.0.0.2") as feed:
+        sample = feed.latest()            # WorldSample | None
+        recent = feed.history(since_ns)   # samples with stamp_ns > since_ns, oldest first
+
+Packet layout (`FEED_PACKET`, little-endian, `FEED_PACKET.size` bytes): magic ``b"SKWF"``,
+uint16 format version (`FEED_VERSION`), uint16 packet size, uint64 sequence number, int64
+``stamp_ns`` (the rig's ``time.monotonic_ns()`` of the state: same machine, so comparable with
+the consumer's clock), float64 controller time (s), 6 float64 taxel absolute pressures (kPa,
+channels 0..5), float64 fingertip temperature (°C), 6 float64 TCP pose (base frame, m and
+rotation vector), 6 float64 TCP twist (m/s, rad/s), 6 float64 contact wrench (environment on
+tool, base frame, N and N·m about the TCP), float64 normal force (N), 3 float64 contact point
+(base frame, m; zeros without contact), uint8 flags (bit 0 in contact, bit 1 translational
+slip, bit 2 rotational slip), 7 pad bytes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import socket
+import struct
+import threading
+from collections import deque
+from dataclasses import dataclass
+from types import TracebackType
+from typing import Final
+
+from sim.controller.reactor import Connection, Listener, Reactor
+from sim.errors import SimConnectionError
+from sim.world_state import WorldState
+
+_log = logging.getLogger(__name__)
+
+FEED_PORT: Final = 30210
+FEED_MAGIC: Final = b"SKWF"
+FEED_VERSION: Final = 1
+#: The one definition of the packet format (see the module docstring).
+FEED_PACKET: Final = struct.Struct("<4sHHQqd6dd6d6d6dd3dB7x")
+
+_FLAG_CONTACT, _FLAG_SLIP_T, _FLAG_SLIP_R = 1, 2, 4
+
+
+@dataclass(frozen=True, kw_only=True)
+class WorldSample:
+    """One feed packet, decoded. Frames and units as in `sim.world_state.WorldState`."""
+
+    seq: int
+    stamp_ns: int
+    controller_time_s: float
+    pressure_kpa: tuple[float, ...]
+    temperature_c: float
+    tcp_pose: tuple[float, ...]
+    tcp_twist: tuple[float, ...]
+    contact_wrench: tuple[float, ...]
+    normal_force_n: float
+    contact_point: tuple[float, ...]
+    in_contact: bool
+    slipping_translational: bool
+    slipping_rotational: bool
+
+    @property
+    def slipping(self) -> bool:
+        return self.slipping_translational or self.slipping_rotational
+
+
+def encode(seq: int, stamp_ns: int, controller_time_s: float, state: WorldState) -> bytes:
+    """One feed packet for a world state."""
+    flags = (
+        (_FLAG_CONTACT if state.in_contact else 0)
+        | (_FLAG_SLIP_T if state.slipping_translational else 0)
+        | (_FLAG_SLIP_R if state.slipping_rotational else 0)
+    )
+    return FEED_PACKET.pack(
+        FEED_MAGIC, FEED_VERSION, FEED_PACKET.size, seq, stamp_ns, controller_time_s,
+        *state.pressure_kpa, state.temperature_c, *state.tcp_pose, *state.tcp_twist,
+        *state.contact_wrench, state.normal_force_n, *state.contact_point, flags,
+    )  # fmt: skip
+
+
+def decode(packet: bytes) -> WorldSample:
+    """Decode one packet; ValueError if it is not a feed packet of this version."""
+    v = FEED_PACKET.unpack(packet)
+    if v[0] != FEED_MAGIC or v[1] != FEED_VERSION or v[2] != FEED_PACKET.size:
+        raise ValueError(f"Not a slipkit world-feed packet (version {FEED_VERSION}).")
+    flags = v[-1]
+    return WorldSample(
+        seq=v[3],
+        stamp_ns=v[4],
+        controller_time_s=v[5],
+        pressure_kpa=tuple(v[6:12]),
+        temperature_c=v[12],
+        tcp_pose=tuple(v[13:19]),
+        tcp_twist=tuple(v[19:25]),
+        contact_wrench=tuple(v[25:31]),
+        normal_force_n=v[31],
+        contact_point=tuple(v[32:35]),
+        in_contact=bool(flags & _FLAG_CONTACT),
+        slipping_translational=bool(flags & _FLAG_SLIP_T),
+        slipping_rotational=bool(flags & _FLAG_SLIP_R),
+    )
+
+
+class _FeedConnection(Connection):
+    def on_data(self, data: bytes) -> None:
+        """Consumers send nothing; anything received is ignored."""
+
+
+class FeedServer:
+    """The rig side: publishes a packet per step to every connected consumer."""
+
+    def __init__(self, reactor: Reactor, host: str, port: int = FEED_PORT) -> None:
+        self._listener: Listener = reactor.listen(host, port, _FeedConnection, "feed")
+        self._seq = 0
+
+    @property
+    def client_count(self) -> int:
+        return len(self._listener.live())
+
+    def publish(self, stamp_ns: int, state: WorldState, controller_time_s: float) -> None:
+        clients = self._listener.live()
+        self._seq += 1
+        if not clients:
+            return
+        packet = encode(self._seq, stamp_ns, controller_time_s, state)
+        for conn in clients:
+            conn.send(packet, droppable=True)
+
+
+class FeedClient:
+    """The consumer side: a background thread keeps the latest sample and a bounded history."""
+
+    def __init__(
+        self,
+        host: str,
+        port: int = FEED_PORT,
+        *,
+        history_len: int = 30000,
+        connect_timeout_s: float = 5.0,
+    ) -> None:
+        if history_len < 1:
+            raise ValueError("FeedClient history_len must be at least 1.")
+        self.host = host
+        self.port = port
+        self.connect_timeout_s = connect_timeout_s
+        self._history: deque[WorldSample] = deque(maxlen=history_len)
+        self._lock = threading.Lock()
+        self._sock: socket.socket | None = None
+        self._thread: threading.Thread | None = None
+        self._connected = False
+        self.samples_received = 0
+
+    def connect(self) -> None:
+        """Connect and start the reader thread; SimConnectionError if the rig is unreachable."""
+        if self._thread is not None:
+            return
+        try:
+            sock = socket.create_connection((self.host, self.port), self.connect_timeout_s)
+        except OSError as exc:
+            raise SimConnectionError(
+                f"Cannot connect to the world feed at {self.host}:{self.port}: {exc}. "
+                "Is the simulated rig running (slipkit sim)?"
+            ) from exc
+        sock.settimeout(None)
+        self._sock = sock
+        self._connected = True
+        self._thread = threading.Thread(target=self._read_loop, name="feed-reader", daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        sock, self._sock = self._sock, None
+        if sock is not None:
+            with contextlib.suppress(OSError):
+                sock.shutdown(socket.SHUT_RDWR)
+            sock.close()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        self._connected = False
+
+    def __enter__(self) -> FeedClient:
+        self.connect()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    @property
+    def connected(self) -> bool:
+        """True while the reader thread is receiving from the rig."""
+        return self._connected
+
+    def latest(self) -> WorldSample | None:
+        """The newest sample, or None before the first one arrives."""
+        with self._lock:
+            return self._history[-1] if self._history else None
+
+    def history(self, since_ns: int = -(2**63)) -> list[WorldSample]:
+        """Buffered samples with ``stamp_ns > since_ns``, oldest first (bounded buffer)."""
+        with self._lock:
+            return [s for s in self._history if s.stamp_ns > since_ns]
+
+    def _read_loop(self) -> None:
+        sock = self._sock
+        size = FEED_PACKET.size
+        buffer = bytearray()
+        try:
+            while sock is not None:
+                chunk = sock.recv(65536)
+                if not chunk:
+                    break
+                buffer += chunk
+                while len(buffer) >= size:
+                    sample = decode(bytes(buffer[:size]))
+                    del buffer[:size]
+                    with self._lock:
+                        self._history.append(sample)
+                    self.samples_received += 1
+        except (OSError, ValueError) as exc:
+            _log.debug("world feed reader stopped: %s", exc)
+        finally:
+            self._connected = False

@@ -1,0 +1,323 @@
+"""The simulated rig process: ``python -m sim.rig --host 127.0.0.2 --controller cb3 ...``.
+
+One process, one thread: a socket reactor serves the emulated controller's ports (RTDE 30004,
+dashboard 29999, script 30001-30003), the world-state feed (30210) and the fault channel
+(30211) between controller deadlines; at each deadline (absolute: ``t0 + k * period``) the
+controller and the world advance one cycle and every client gets its data. It must run in its own
+process: ur-rtde's constructors block holding the GIL (ur-rtde.md pitfall 1).
+
+It prints one line ``READY <host> <ports...>`` on stdout once every port is bound. It stops on
+SIGTERM/SIGINT, after ``--lifetime-s``, and when its parent dies (PR_SET_PDEATHSIG plus a poll of
+the parent pid).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import gc
+import ipaddress
+import json
+import logging
+import os
+import signal
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from types import FrameType
+
+from sim.controller.controller import Controller, ControllerConfig, Generation
+from sim.controller.dashboard import DashboardConnection, DashboardContext
+from sim.controller.faults import FAULT_PORT, FaultConnection, Handler
+from sim.controller.reactor import Reactor
+from sim.controller.rtde_server import InputOwners, RtdeConnection, RtdeContext
+from sim.controller.script_port import ScriptConnection
+from sim.errors import SimConfigError
+from sim.feed import FEED_PORT, FeedServer
+from sim.world import SURFACES, World, WorldConfig
+
+_log = logging.getLogger("sim.rig")
+
+RTDE_PORT = 30004
+DASHBOARD_PORT = 29999
+SCRIPT_PORTS = (30001, 30002, 30003)
+ALL_PORTS = (RTDE_PORT, DASHBOARD_PORT, *SCRIPT_PORTS, FEED_PORT, FAULT_PORT)
+_MAX_CATCH_UP_CYCLES = 50
+_MAX_BURST_CYCLES = 3
+_LATENESS_WINDOW = 2500
+_HOUSEKEEPING_NS = 250_000_000
+_PR_SET_PDEATHSIG = 1
+_PR_SET_TIMERSLACK = 29
+_TIMER_SLACK_NS = 1000
+
+
+def require_loopback(host: str) -> str:
+    """The host as an IPv4 loopback address, or SimConfigError."""
+    address = "127.0.0.1" if host == "localhost" else host
+    try:
+        ok = ipaddress.ip_address(address).is_loopback and ":" not in address
+    except ValueError:
+        ok = False
+    if not ok:
+        raise SimConfigError(
+            f"The simulated rig serves loopback addresses only (127.0.0.1, 127.0.0.2, ...), not {host!r}."
+        )
+    return address
+
+
+@dataclass(frozen=True, kw_only=True)
+class RigConfig:
+    """Everything the rig process needs."""
+
+    host: str = "127.0.0.1"
+    generation: Generation = "cb3"
+    version: str = ""
+    surface: str = "planar"
+    seed: int = 0
+    lifetime_s: float = 3600.0
+    capture_script: Path | None = None
+    parent_pid: int = 0  # 0: the parent at start-up
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "host", require_loopback(self.host))
+        if self.surface not in SURFACES:
+            raise SimConfigError(f"Surface {self.surface!r} is not one of {', '.join(SURFACES)}.")
+        if self.lifetime_s <= 0:
+            raise SimConfigError("The rig's lifetime must be a positive number of seconds.")
+
+
+class Rig:
+    """The rig's servers and simulation loop."""
+
+    def __init__(self, config: RigConfig) -> None:
+        self.config = config
+        self.world = World(WorldConfig(surface=config.surface, seed=config.seed))
+        ctrl_config = ControllerConfig(generation=config.generation, version=config.version, seed=config.seed)
+        self.controller = Controller(ctrl_config, self.world)
+        self.stop_requested = False
+        self.stall_until_ns = 0
+        self.overruns = 0
+        self.late_cycles = 0
+        # How late each cycle started after its deadline (ns), for the benchmark.
+        self.lateness_ns: deque[int] = deque(maxlen=_LATENESS_WINDOW)
+        self.reactor = Reactor()
+        self._bind()
+
+    def _bind(self) -> None:
+        c, host = self.controller, self.config.host
+        rtde_ctx = RtdeContext(c.state, c.version, c.rate_hz, InputOwners())
+        dash_ctx = DashboardContext(c.state, c.version, c.script.stop_program, c.clear_protective_stop)
+        self.rtde = self.reactor.listen(host, RTDE_PORT, lambda s, r: RtdeConnection(s, r, rtde_ctx), "rtde")
+        self.dashboard = self.reactor.listen(
+            host, DASHBOARD_PORT, lambda s, r: DashboardConnection(s, r, dash_ctx), "dashboard"
+        )
+        for port in SCRIPT_PORTS:
+            self.reactor.listen(
+                host, port, lambda s, r: ScriptConnection(s, r, self._on_program), f"script{port}"
+            )
+        self.feed = FeedServer(self.reactor, host, FEED_PORT)
+        handlers = self._fault_handlers()
+        self.reactor.listen(host, FAULT_PORT, lambda s, r: FaultConnection(s, r, handlers), "faults")
+
+    def _on_program(self, program: str) -> None:
+        self.controller.script.load(program)
+        if self.config.capture_script is not None:
+            self.config.capture_script.write_text(program)
+
+    # -- faults ---------------------------------------------------------------------------
+
+    def _fault_handlers(self) -> dict[str, Handler]:
+        def drop(_args: list[str]) -> str:
+            conns = self.rtde.live()
+            for conn in list(conns):
+                conn.close()
+            return f"dropped {len(conns)}"
+
+        def stall(args: list[str]) -> str:
+            seconds = float(args[0])
+            self.stall_until_ns = time.monotonic_ns() + int(seconds * 1e9)
+            return f"stalled {seconds}"
+
+        def pstop(_args: list[str]) -> str:
+            self.controller.protective_stop("raised through the fault channel")
+            return "protective stop"
+
+        def clear(_args: list[str]) -> str:
+            self.controller.clear_protective_stop()
+            return "cleared"
+
+        def reset(_args: list[str]) -> str:
+            self.controller.reset()
+            return "reset"
+
+        return {
+            "drop": drop,
+            "stall": stall,
+            "protective-stop": pstop,
+            "clear": clear,
+            "reset": reset,
+            "status": lambda _a: json.dumps(self.status()),
+            "ping": lambda _a: "pong",
+        }
+
+    def status(self) -> dict[str, object]:
+        c = self.controller
+        return {
+            "host": self.config.host,
+            "version": str(c.version),
+            "rate_hz": c.rate_hz,
+            "cycle": c.cycle,
+            "runtime_state": int(c.state.runtime_state),
+            "protective_stop": c.state.protective_stop,
+            "programs_received": c.script.programs_received,
+            "program_bytes": len(c.script.program),
+            "register_offset": c.script.offset,
+            "motion_mode": c.motion.mode,
+            "rtde_connections": len(self.rtde.live()),
+            "dashboard_connections": len(self.dashboard.live()),
+            "feed_clients": self.feed.client_count,
+            "overruns": self.overruns,
+            "late_cycles": self.late_cycles,
+            "lateness_us": _percentiles_us(self.lateness_ns),
+        }
+
+    # -- loop -----------------------------------------------------------------------------
+
+    def run(self) -> None:
+        period_ns = round(1e9 / self.controller.rate_hz)
+        t0 = time.monotonic_ns()
+        end_ns = t0 + int(self.config.lifetime_s * 1e9)
+        parent = self.config.parent_pid or os.getppid()
+        next_housekeeping = t0
+        cycle = 0
+        while not self.stop_requested:
+            deadline = t0 + cycle * period_ns
+            self.reactor.serve_until(deadline)
+            now = time.monotonic_ns()
+            behind = (now - deadline) // period_ns
+            if behind > 0:
+                self.late_cycles += 1
+            if behind > _MAX_BURST_CYCLES:
+                # Far behind: step the missed cycles without streaming, as a controller short
+                # of CPU skips output packages; a little late, the next cycles just follow.
+                self.overruns += 1
+                for _ in range(min(int(behind), _MAX_CATCH_UP_CYCLES)):
+                    self.controller.step(cycle)
+                    cycle += 1
+                deadline = t0 + cycle * period_ns
+            self.lateness_ns.append(time.monotonic_ns() - deadline)
+            self._cycle(cycle, deadline)
+            cycle += 1
+            if now >= next_housekeeping:
+                next_housekeeping = now + _HOUSEKEEPING_NS
+                if now >= end_ns:
+                    _log.info("lifetime of %.0f s reached, stopping", self.config.lifetime_s)
+                    break
+                if os.getppid() != parent:
+                    _log.info("parent process gone, stopping")
+                    break
+
+    def _cycle(self, cycle: int, stamp_ns: int) -> None:
+        self.controller.step(cycle)
+        if stamp_ns >= self.stall_until_ns:
+            state = self.controller.state
+            for conn in self.rtde.live():
+                conn.stream(state)  # type: ignore[attr-defined]
+        self.feed.publish(stamp_ns, self.world.state, self.controller.state.timestamp_s)
+
+    def close(self) -> None:
+        self.reactor.close()
+
+
+def _percentiles_us(values_ns: deque[int]) -> dict[str, float]:
+    """p50/p99/max (µs) of the recent cycle start lateness."""
+    ordered = sorted(values_ns)
+    if not ordered:
+        return {}
+
+    def pick(q: float) -> float:
+        return ordered[min(len(ordered) - 1, int(q * len(ordered)))] / 1000.0
+
+    return {"p50": pick(0.5), "p99": pick(0.99), "max": ordered[-1] / 1000.0}
+
+
+def _prctl_setup() -> None:
+    """Die with the parent (SIGTERM on its death) and wake closer to deadlines (timer slack)."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+        libc.prctl(_PR_SET_TIMERSLACK, _TIMER_SLACK_NS, 0, 0, 0)
+    except (OSError, AttributeError):
+        _log.debug("prctl unavailable; relying on the parent-pid poll")
+
+
+def _parse(argv: list[str] | None) -> RigConfig:
+    parser = argparse.ArgumentParser(prog="python -m sim.rig", description=__doc__.split("\n")[0])
+    parser.add_argument("--host", default="127.0.0.1", help="loopback address to bind")
+    parser.add_argument("--controller", choices=("cb3", "e-series"), default="cb3")
+    parser.add_argument("--version", default="", help="controller version, e.g. 3.15.7.106331")
+    parser.add_argument("--surface", choices=SURFACES, default="planar")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--lifetime-s", type=float, default=3600.0)
+    parser.add_argument("--capture-script", type=Path, default=None,
+                        help="write each uploaded program to this file")  # fmt: skip
+    parser.add_argument("--parent-pid", type=int, default=0,
+                        help="exit when this process is no longer the parent")  # fmt: skip
+    parser.add_argument("--log-level", default="WARNING")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")  # fmt: skip
+    return RigConfig(
+        host=args.host,
+        generation=args.controller,
+        version=args.version,
+        surface=args.surface,
+        seed=args.seed,
+        lifetime_s=args.lifetime_s,
+        capture_script=args.capture_script,
+        parent_pid=args.parent_pid,
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    _prctl_setup()
+    try:
+        config = _parse(argv)
+    except (SimConfigError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        rig = Rig(config)
+    except OSError as exc:
+        print(
+            f"error: cannot bind the rig's ports {ALL_PORTS} on {config.host}: {exc}. "
+            "Another rig (or a robot emulator) may be using this address; pick another "
+            "127.0.0.x.",
+            file=sys.stderr,
+        )
+        return 3
+
+    def _on_signal(_signum: int, _frame: FrameType | None) -> None:
+        rig.stop_requested = True
+
+    signal.signal(signal.SIGTERM, _on_signal)
+    signal.signal(signal.SIGINT, _on_signal)
+    # The loop allocates little that lives long: freeze start-up objects, collect rarely
+    # (a full collection mid-cycle costs milliseconds of jitter).
+    gc.collect()
+    gc.freeze()
+    gc.set_threshold(50_000, 20, 1000)
+    print(f"READY {config.host} {' '.join(str(p) for p in ALL_PORTS)}", flush=True)
+    try:
+        rig.run()
+    finally:
+        rig.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

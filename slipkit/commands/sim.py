@@ -1,0 +1,82 @@
+"""`slipkit sim`: run the simulated rig (emulated UR10 + world feed) until Ctrl-C."""
+
+from __future__ import annotations
+
+import time
+from enum import StrEnum
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from sim.errors import SimError
+from sim.launcher import SimRig, SimRigConfig
+from sim.rig import require_loopback
+
+_console = Console(stderr=True, highlight=False)
+
+
+class ControllerChoice(StrEnum):
+    CB3 = "cb3"
+    E_SERIES = "e-series"
+
+
+class SurfaceChoice(StrEnum):
+    PLANAR = "planar"
+    SPHERE = "sphere"
+    CYLINDER_X = "cylinder-x"
+    CYLINDER_Y = "cylinder-y"
+
+
+def register(app: typer.Typer) -> None:
+    """Add the `sim` command to the CLI."""
+
+    @app.command("sim")
+    def sim(
+        controller: Annotated[
+            ControllerChoice,
+            typer.Option(help="Emulated controller: cb3 (3.15.7, 125 Hz) or e-series (5.11.1, 500 Hz)."),
+        ] = ControllerChoice.CB3,
+        surface: Annotated[
+            SurfaceChoice,
+            typer.Option(
+                help="Surface under the fingertip: planar, sphere (r 38.1 mm) or cylinder "
+                "(r 50.8 mm) with its axis along the sensor's x or y."
+            ),
+        ] = SurfaceChoice.PLANAR,
+        host: Annotated[
+            str,
+            typer.Option(
+                help="Loopback address to serve on (127.0.0.1, 127.0.0.2, ...); "
+                "ur-rtde's ports are fixed, so side-by-side rigs need distinct addresses."
+            ),
+        ] = "127.0.0.1",
+        seed: Annotated[int, typer.Option(help="Seed of the world model (texture, noise, drift).")] = 0,
+        lifetime_s: Annotated[
+            float, typer.Option("--lifetime-s", help="Stop by itself after this many seconds.")
+        ] = 86400.0,
+    ) -> None:
+        """Run the simulated rig until Ctrl-C: RTDE 30004, dashboard 29999, script 30001-30003,
+        world feed 30210, fault hooks 30211, all on HOST."""
+        address = require_loopback(host)
+        config = SimRigConfig(host=address, controller=controller.value, surface=surface.value,
+                              seed=seed, lifetime_s=lifetime_s)  # fmt: skip
+        with SimRig(config) as rig:
+            _console.print(f"simulated rig running: {controller.value} on {rig.host}, "
+                           f"surface {surface.value}, seed {seed}")  # fmt: skip
+            _console.print(f"  robot:    {rig.robot_url}   (ur-rtde: RTDEReceiveInterface({rig.host!r}))")
+            _console.print(f"  takktile: {rig.takktile_url}")
+            _console.print(
+                f"  faults:   {rig.host}:30211 (drop, stall S, protective-stop, clear, reset, status)"
+            )
+            _console.print("press Ctrl-C to stop")
+            try:
+                while rig.alive:
+                    time.sleep(0.2)
+            except KeyboardInterrupt:
+                _console.print("stopping")
+                return
+        raise SimError(
+            f"The simulated rig on {address} exited unexpectedly (lifetime {lifetime_s:.0f} s); "
+            "run with -v for its log."
+        )
