@@ -1,0 +1,291 @@
+"""Benchmark of the recorder on the simulated rig: rate, interval error, skew, CPU, replay speed.
+
+    .venv/bin/python -m bench.record               # 60 s
+    .venv/bin/python -m bench.record --seconds 10
+
+Records one trial (interpolated sync, the arm sliding back and forth) and reports:
+
+* effective /sync/sample rate vs 100 Hz (target: within 0.01 %), p99 interval error (≤ 1 ms);
+* p99 robot skew, interpolated vs the baseline "last available" (the thesis's behaviour, the same
+  recording replayed with `--sync last`; target ≤ 1 ms interpolated), and their ratio;
+* recorder CPU per second recorded, from per-thread CPU time, excluding the threads that
+  emulate hardware (the TakkTile board and its world feed; the controller is its own process);
+  ur-rtde's own receive thread counts as the recorder's (target ≤ 10 % of one core);
+* replay throughput (sync samples per second through `RecordingSession.replay`).
+
+Medians over 1-second windows are printed alongside the whole-run percentiles. Figures depend on
+the machine's load: other processes on a 2-core box add scheduling jitter to every thread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import polars as pl
+
+from bench._report import report
+from recorder.clock import VirtualClock
+from recorder.rigfile import RigConfig
+from recorder.session import RecorderConfig, RecordingResult, RecordingSession
+from recorder.sources import Compensated, FrameLike, ListReplaySource, RobotSample, TakkTileInfo
+from recorder.sync import SyncConfig
+from recorder.takktile_frames import FrameDecoder, TakkTileCalibrator
+from schemas import topics
+from schemas.metadata import Calibration, TrialInfo
+from schemas.trial import TrialReader
+from sim.controller.controller import Generation
+from sim.launcher import SimRig, SimRigConfig
+from slipkit.devices import open_robot, open_takktile
+
+EMULATION_THREADS = ("takktile-sim", "feed-reader")
+TICKS_PER_S = os.sysconf("SC_CLK_TCK")
+
+
+def thread_cpu_s() -> dict[str, float]:
+    """CPU seconds per thread of this process, keyed "tid:name"."""
+    out: dict[str, float] = {}
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            stat = Path(f"/proc/self/task/{tid}/stat").read_text()
+        except OSError:
+            continue
+        fields = stat.rsplit(")", 1)[1].split()
+        name = stat[stat.index("(") + 1 : stat.rindex(")")]
+        out[f"{tid}:{name}"] = (int(fields[11]) + int(fields[12])) / TICKS_PER_S
+    return out
+
+
+def python_thread_names() -> dict[str, str]:
+    return {str(t.native_id): t.name for t in threading.enumerate() if t.native_id is not None}
+
+
+def drive_arm(host: str, stop: threading.Event, ctrl: Any) -> None:
+    """Slide ±x at 5 cm/s with pauses, like an asterisk stroke, until stopped."""
+    direction = 1.0
+    while not stop.is_set():
+        ctrl.speedL([0.05 * direction, 0, 0, 0, 0, 0.2 * direction], 0.5)
+        stop.wait(0.8)
+        ctrl.speedL([0, 0, 0, 0, 0, 0], 0.5)
+        stop.wait(0.3)
+        direction = -direction
+    ctrl.speedStop()
+
+
+def record(
+    seconds: float, out: Path, controller: Generation, *, move: bool = True, switch_interval_s: float = 0.0005
+) -> tuple[RecordingResult, float, float, dict[str, float]]:
+    import rtde_control
+
+    with SimRig(SimRigConfig(controller=controller, lifetime_s=seconds + 120)) as rig:
+        # Built before recording: ur-rtde's constructor holds the GIL for ~60 ms.
+        ctrl = rtde_control.RTDEControlInterface(rig.host) if move else None
+        config = RecorderConfig(
+            out_dir=out, trial=TrialInfo(trial_id="bench"), rig=RigConfig(robot_url=rig.robot_url)
+        )
+        session = RecordingSession(
+            config, takktile=lambda: open_takktile(rig.takktile_url), robot=lambda: open_robot(rig.robot_url)
+        )
+        existing = set(thread_cpu_s())  # this script's and the control interface's threads
+        session.start()
+        stop = threading.Event()
+        arm = threading.Thread(target=drive_arm, args=(rig.host, stop, ctrl), name="arm", daemon=True)
+        if ctrl is not None:
+            arm.start()
+        names = python_thread_names()
+        cpu0, wall0, proc0 = thread_cpu_s(), time.monotonic(), time.process_time()
+        time.sleep(seconds)
+        cpu1, wall1, proc1 = thread_cpu_s(), time.monotonic(), time.process_time()
+        stop.set()
+        if ctrl is not None:
+            arm.join(5)
+        result = session.stop()
+        if ctrl is not None:
+            ctrl.stopScript()
+            ctrl.disconnect()
+    span = wall1 - wall0
+    per_thread: dict[str, float] = {}
+    for key, value in cpu1.items():
+        tid, _, comm = key.partition(":")
+        name = names.get(tid, comm)
+        if key in existing or name == "arm" or name.startswith(EMULATION_THREADS):
+            continue  # the script, the arm's control interface, the emulated hardware
+        label = name if tid in names else "ur-rtde receive (native)"
+        per_thread[label] = per_thread.get(label, 0.0) + (value - cpu0.get(key, 0.0)) / span
+    return result, sum(per_thread.values()), (proc1 - proc0) / span, per_thread
+
+
+class ReplayedTakkTile(ListReplaySource[Any]):
+    def __init__(self, frames: list[Any], calibration: Calibration, alive_map: tuple[int, ...]) -> None:
+        super().__init__("takktile", frames)
+        self._calibration = calibration
+        self._calibrator = TakkTileCalibrator.from_metadata(calibration)
+        self._alive_map = alive_map
+
+    def info(self) -> TakkTileInfo:
+        return TakkTileInfo(url="replay", alive_map=self._alive_map, frame_rate_hz=100.0)
+
+    def calibration(self) -> Calibration:
+        return self._calibration
+
+    def compensate(self, frame: FrameLike) -> Compensated:
+        p = self._calibrator.calibrate(frame)  # type: ignore[arg-type]
+        return Compensated(
+            pressure_kpa=p.pressure_kpa,
+            pressure_zeroed_kpa=p.pressure_zeroed_kpa,
+            temperature_c=p.temperature_c,
+            pressure_zeroed_counts=p.pressure_zeroed_counts,
+        )
+
+
+def replay(path: Path, out: Path, mode: str) -> tuple[RecordingResult, float]:
+    """Replay a recording with another sync mode; (result, sync samples per second)."""
+    with TrialReader(path) as reader:
+        raw, robot = reader.frame(topics.TAKKTILE_RAW), reader.frame(topics.ROBOT_STATE)
+        calibration, rig = reader.calibration, reader.rig
+    assert calibration is not None and rig is not None
+    n = len(calibration.barometers)
+    decoder = FrameDecoder(n)
+    p = raw.select([f"pressure_adc_{i}" for i in range(n)]).to_numpy()
+    t = raw.select([f"temperature_adc_{i}" for i in range(n)]).to_numpy()
+    frames = [decoder.from_counts(int(r), p[k], t[k]) for k, r in enumerate(raw["receive_ns"].to_list())]
+    cols = {
+        name: robot.select([f"{name}_{i}" for i in range(6)]).to_numpy()
+        for name in ("tcp_pose", "tcp_speed", "tcp_force")
+    }
+    samples = [
+        RobotSample(
+            controller_time_s=c,
+            receive_ns=r,
+            sample_ns=s,
+            tcp_pose=_six(cols["tcp_pose"][k]),
+            tcp_speed=_six(cols["tcp_speed"][k]),
+            tcp_force=_six(cols["tcp_force"][k]),
+        )
+        for k, (c, r, s) in enumerate(
+            zip(
+                robot["controller_time_s"].to_list(),
+                robot["receive_ns"].to_list(),
+                robot["sample_ns"].to_list(),
+                strict=True,
+            )
+        )
+    ]
+    config = RecorderConfig(
+        out_dir=out,
+        trial=TrialInfo(trial_id=f"replay-{mode}"),
+        sync=SyncConfig(mode=mode),  # type: ignore[arg-type]
+    )
+    session = RecordingSession(
+        config,
+        takktile=ReplayedTakkTile(frames, calibration, rig.alive_map),
+        robot=ListReplaySource("robot", samples),
+        clock=VirtualClock(),
+    )
+    started = time.perf_counter()
+    result = session.replay()
+    return result, len(frames) / (time.perf_counter() - started)
+
+
+def _six(row: Any) -> tuple[float, float, float, float, float, float]:
+    v = [float(x) for x in row]
+    return (v[0], v[1], v[2], v[3], v[4], v[5])
+
+
+def window_medians(stamps: np.ndarray, values: np.ndarray, q: float) -> float:
+    """Median over 1-s windows of the q-th percentile within each window."""
+    if len(stamps) == 0:
+        return 0.0
+    bins = (stamps - stamps[0]) // 1_000_000_000
+    per = [np.percentile(values[bins == b], q) for b in np.unique(bins) if (bins == b).sum() > 10]
+    return float(np.median(per)) if per else 0.0
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--seconds", type=float, default=60.0, help="recording length (default 60)")
+    parser.add_argument("--controller", choices=("cb3", "e-series"), default="cb3")
+    parser.add_argument("--still", action="store_true", help="leave the arm at rest (no control interface)")
+    parser.add_argument(
+        "--switch-interval-ms", type=float, default=0.5, help="GIL switch interval (default 0.5)"
+    )
+    args = parser.parse_args()
+    load = os.getloadavg()[0]
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        result, recorder_cpu, process_cpu, per_thread = record(
+            args.seconds,
+            out,
+            args.controller,
+            move=not args.still,
+            switch_interval_s=args.switch_interval_ms / 1e3,
+        )
+        last, _ = replay(result.path, out, "last")
+        again, replay_rate = replay(result.path, out, "interpolate")
+        sync, sync_last, sync_again = (reader_frame(r.path) for r in (result, last, again))
+    timing = result.timing
+    stamps = sync["stamp_ns"].to_numpy()
+    errors = np.abs(np.diff(stamps) - 10_000_000)
+    skew_i = np.abs(sync["robot_skew_ns"].to_numpy())
+    skew_l = np.abs(sync_last["robot_skew_ns"].to_numpy())
+    rate_err = (timing.effective_rate_hz / 100.0 - 1.0) * 100
+    p99_i, p99_l = float(np.percentile(skew_i, 99)), float(np.percentile(skew_l, 99))
+    figures: dict[str, float | int | str] = {
+        "load_average": round(load, 2),
+        "effective_rate_hz": round(timing.effective_rate_hz, 4),
+        "rate_error_pct": round(rate_err, 4),
+        "interval_error_p50_ms": round(float(np.percentile(errors, 50)) / 1e6, 3),
+        "interval_error_p99_ms": round(float(np.percentile(errors, 99)) / 1e6, 3),
+        "interval_error_p99_ms_1s_window_median": round(window_medians(stamps[1:], errors, 99) / 1e6, 3),
+        "skew_p99_interpolated_ms": round(p99_i / 1e6, 3),
+        "skew_p99_last_available_ms": round(p99_l / 1e6, 3),
+        "skew_mean_interpolated_ms": round(float(skew_i.mean()) / 1e6, 4),
+        "skew_mean_last_available_ms": round(float(skew_l.mean()) / 1e6, 3),
+        "held_samples_pct": round(float((skew_i > 0).mean()) * 100, 2),
+        "recorder_cpu_pct_of_core": round(recorder_cpu * 100, 1),
+        "process_cpu_pct_incl_emulation": round(process_cpu * 100, 1),
+        "robot_rate_hz": round(timing.stream_rate_hz.get("robot", 0.0), 2),
+        "robot_dropped": timing.dropped.get("robot", 0),
+        "replay_samples_per_s": round(replay_rate),
+        "replay_identical": str(_same(sync, sync_again)),
+    }
+    for stage, ns in sorted(timing.stage_p99_ns.items()):
+        figures[f"stage_p99_us_{stage}"] = round(ns / 1e3)
+    for thread, share in per_thread.items():
+        figures[f"cpu_pct_{thread}"] = round(share * 100, 1)
+    report(
+        f"record ({args.seconds:g} s, {args.controller} rig, arm {'still' if args.still else 'moving'})",
+        figures,
+        ratio=(
+            "mean |skew| last-available / interpolated",
+            float(skew_l.mean()) / max(float(skew_i.mean()), 1.0),
+        ),
+        targets={
+            "rate_error_pct": "within ±0.01 %",
+            "interval_error_p99_ms": "≤ 1 ms",
+            "skew_p99_interpolated_ms": "≤ 1 ms",
+            "recorder_cpu_pct_of_core": "≤ 10 %",
+        },
+    )
+
+
+def _same(a: pl.DataFrame, b: pl.DataFrame) -> bool:
+    columns = [c for c in a.columns if c not in ("log_time_ns", "header_stamp_ns")]
+    return a.select(columns).equals(b.select(columns))
+
+
+def reader_frame(path: Path) -> pl.DataFrame:
+    with TrialReader(path) as reader:
+        return reader.frame(topics.SYNC_SAMPLE)
+
+
+if __name__ == "__main__":
+    main()

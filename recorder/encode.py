@@ -1,0 +1,203 @@
+"""Fast CDR encoders for the recorder's high-rate messages (byte-identical to rosbags' serializer).
+
+Four messages go out per TakkTile frame and one per robot sample, hundreds a second live and tens
+of thousands a second in a replay; one precompiled `struct.Struct` per layout packs a message in
+a couple of µs, where building a message object and serialising it generically costs ~10-13 µs.
+Layouts follow CDR (little-endian, each primitive aligned to its size counted from the end of
+the 4-byte encapsulation header). `tests/recorder/test_encode.py` checks every encoder against
+`schemas.types.serialize`. Low-rate messages (diagnostics, maneuver state) use the generic path.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Sequence
+from functools import cache
+
+from recorder.sources import Counts, FloatArray
+
+CDR_LE = b"\x00\x01\x00\x00"
+ROBOT_STATE = "slipkit_msgs/msg/RobotState"
+SYNC_SAMPLE = "slipkit_msgs/msg/SyncSample"
+TAKKTILE_RAW = "slipkit_msgs/msg/TakkTileRaw"
+TAKKTILE_PRESSURE = "slipkit_msgs/msg/TakkTilePressure"
+
+_SIZES = {"b": 1, "B": 1, "?": 1, "h": 2, "H": 2, "i": 4, "I": 4, "q": 8, "Q": 8, "d": 8}
+
+
+class _Layout:
+    """Builds a struct format with CDR alignment."""
+
+    def __init__(self) -> None:
+        self.parts = ["<"]
+        self.offset = 0
+
+    def add(self, code: str, count: int = 1) -> _Layout:
+        size = _SIZES[code]
+        pad = -self.offset % size
+        if pad:
+            self.parts.append(f"{pad}x")
+            self.offset += pad
+        self.parts.append(f"{count}{code}")
+        self.offset += size * count
+        return self
+
+    def string(self, nbytes_with_nul: int) -> _Layout:
+        self.add("I")
+        self.parts.append(f"{nbytes_with_nul}s")
+        self.offset += nbytes_with_nul
+        return self
+
+    def sequence(self, code: str, count: int) -> _Layout:
+        self.add("I")
+        if count:
+            self.add(code, count)
+        return self
+
+    def header(self, frame_id: bytes) -> _Layout:
+        return self.add("i").add("I").string(len(frame_id) + 1)
+
+    def build(self) -> struct.Struct:
+        return struct.Struct("".join(self.parts))
+
+
+def _stamp(wall_ns: int) -> tuple[int, int]:
+    return wall_ns // 1_000_000_000, wall_ns % 1_000_000_000
+
+
+@cache
+def _robot_state(frame_id: bytes) -> struct.Struct:
+    return _Layout().header(frame_id).add("Q").add("d").add("q", 2).add("d", 18).build()
+
+
+def robot_state(
+    *,
+    wall_ns: int,
+    seq: int,
+    controller_time_s: float,
+    receive_ns: int,
+    sample_ns: int,
+    tcp_pose: Sequence[float],
+    tcp_speed: Sequence[float],
+    tcp_force: Sequence[float],
+    frame_id: str = "",
+) -> bytes:
+    """CDR of slipkit_msgs/msg/RobotState."""
+    fid = frame_id.encode()
+    sec, nsec = _stamp(wall_ns)
+    return CDR_LE + _robot_state(fid).pack(
+        sec,
+        nsec,
+        len(fid) + 1,
+        fid,
+        seq,
+        controller_time_s,
+        receive_ns,
+        sample_ns,
+        *tcp_pose,
+        *tcp_speed,
+        *tcp_force,
+    )
+
+
+@cache
+def _sync_sample(frame_id: bytes) -> struct.Struct:
+    return (
+        _Layout().header(frame_id).add("Q", 3).add("q").add("B").add("?").add("q", 2).add("d", 42)
+    ).build()
+
+
+def sync_sample(
+    *,
+    wall_ns: int,
+    seq: int,
+    takktile_seq: int,
+    robot_seq: int,
+    stamp_ns: int,
+    sync_mode: int,
+    robot_valid: bool,
+    robot_age_ns: int,
+    robot_skew_ns: int,
+    arrays: Sequence[Sequence[float]],
+    frame_id: str = "",
+) -> bytes:
+    """CDR of slipkit_msgs/msg/SyncSample; `arrays`: the seven 6-vectors in message order."""
+    fid = frame_id.encode()
+    sec, nsec = _stamp(wall_ns)
+    flat = [v for a in arrays for v in a]
+    return CDR_LE + _sync_sample(fid).pack(
+        sec,
+        nsec,
+        len(fid) + 1,
+        fid,
+        seq,
+        takktile_seq,
+        robot_seq,
+        stamp_ns,
+        sync_mode,
+        robot_valid,
+        robot_age_ns,
+        robot_skew_ns,
+        *flat,
+    )
+
+
+@cache
+def _takktile_raw(frame_id: bytes, n: int) -> struct.Struct:
+    return _Layout().header(frame_id).add("Q").add("q").sequence("H", n).sequence("H", n).build()
+
+
+def takktile_raw(
+    *,
+    wall_ns: int,
+    seq: int,
+    receive_ns: int,
+    pressure_adc: Counts,
+    temperature_adc: Counts,
+    frame_id: str = "",
+) -> bytes:
+    """CDR of slipkit_msgs/msg/TakkTileRaw (both arrays must have the same length)."""
+    fid = frame_id.encode()
+    sec, nsec = _stamp(wall_ns)
+    p = [int(v) for v in pressure_adc]
+    t = [int(v) for v in temperature_adc]
+    if len(p) != len(t):
+        raise ValueError(f"pressure and temperature counts differ in length: {len(p)} vs {len(t)}")
+    n = len(p)
+    return CDR_LE + _takktile_raw(fid, n).pack(sec, nsec, len(fid) + 1, fid, seq, receive_ns, n, *p, n, *t)
+
+
+@cache
+def _takktile_pressure(frame_id: bytes, n: int) -> struct.Struct:
+    layout = _Layout().header(frame_id).add("Q")
+    return layout.sequence("d", n).sequence("d", n).sequence("d", n).build()
+
+
+def takktile_pressure(
+    *,
+    wall_ns: int,
+    seq: int,
+    pressure_kpa: FloatArray,
+    pressure_zeroed_kpa: FloatArray,
+    temperature_c: FloatArray,
+    frame_id: str = "",
+) -> bytes:
+    """CDR of slipkit_msgs/msg/TakkTilePressure."""
+    fid = frame_id.encode()
+    sec, nsec = _stamp(wall_ns)
+    n = len(pressure_kpa)
+    if len(pressure_zeroed_kpa) != n or len(temperature_c) != n:
+        raise ValueError("pressure, zeroed pressure and temperature must have one length")
+    return CDR_LE + _takktile_pressure(fid, n).pack(
+        sec,
+        nsec,
+        len(fid) + 1,
+        fid,
+        seq,
+        n,
+        *pressure_kpa.tolist(),
+        n,
+        *pressure_zeroed_kpa.tolist(),
+        n,
+        *temperature_c.tolist(),
+    )

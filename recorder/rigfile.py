@@ -1,0 +1,204 @@
+"""The rig file (`rig.toml`): which devices, how they are mounted, the rate and the limits.
+
+Example (every key optional; command-line flags override the file)::
+
+    [robot]
+    url = "ur://192.168.1.10"
+    rtde_frequency_hz = -1                  # -1: the controller's own rate (125 Hz CB3)
+    tcp_offset = [0, 0, 0.05, 0, 0, 0]      # TCP in the flange frame: x y z [m], rx ry rz [rad]
+
+    [takktile]
+    url = "takktile://usb"                  # or "takktile://usb?serial=..."
+    unit = 0                                # the row feeding /sync/sample; omit: first fully alive
+    sensor_to_tcp = [0, 0, 0, 0, 0, 0]      # sensor frame in the TCP frame (pose, m and rad)
+
+    [recording]
+    rate_hz = 100.0
+    sync = "interpolate"                    # or "last"
+
+    [force]
+    source = "tcp"                          # the controller's TCP wrench
+
+    [limits]
+    max_force_n = 10.0
+    max_speed_mps = 0.1
+    max_angular_speed_radps = 1.0
+    workspace_min_m = [-1.5, -1.5, -0.5]    # base frame box the TCP must stay in
+    workspace_max_m = [1.5, 1.5, 1.5]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from recorder.errors import RecorderConfigError
+from recorder.force import FORCE_SOURCES
+from recorder.sync import SYNC_MODES, SyncMode
+
+Pose6 = tuple[float, float, float, float, float, float]
+Vec3 = tuple[float, float, float]
+ZERO_POSE: Pose6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+URL_SCHEMES = {"robot": ("ur://",), "takktile": ("takktile://",)}
+
+
+def _vector(name: str, value: Sequence[float], n: int) -> None:
+    if len(value) != n or not all(math.isfinite(v) for v in value):
+        raise RecorderConfigError(f"{name} must be {n} finite numbers, got {list(value)!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class RigLimits:
+    """Safety limits the maneuvers respect (the recorder only stores them)."""
+
+    max_force_n: float = 10.0
+    max_speed_mps: float = 0.1
+    max_angular_speed_radps: float = 1.0
+    workspace_min_m: Vec3 = (-1.5, -1.5, -0.5)
+    workspace_max_m: Vec3 = (1.5, 1.5, 1.5)
+
+    def __post_init__(self) -> None:
+        for name in ("max_force_n", "max_speed_mps", "max_angular_speed_radps"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise RecorderConfigError(f"limits.{name} must be > 0, got {value}")
+        _vector("limits.workspace_min_m", self.workspace_min_m, 3)
+        _vector("limits.workspace_max_m", self.workspace_max_m, 3)
+        if any(lo >= hi for lo, hi in zip(self.workspace_min_m, self.workspace_max_m, strict=True)):
+            raise RecorderConfigError("limits.workspace_min_m must be below workspace_max_m on every axis")
+
+
+@dataclass(frozen=True, kw_only=True)
+class RigConfig:
+    """A validated rig description."""
+
+    robot_url: str = ""
+    rtde_frequency_hz: float = -1.0
+    tcp_offset: Pose6 = ZERO_POSE
+    takktile_url: str = "takktile://usb"
+    unit: int | None = None
+    sensor_to_tcp: Pose6 = ZERO_POSE
+    rate_hz: float = 100.0
+    sync: SyncMode = "interpolate"
+    force_source: str = "tcp"
+    limits: RigLimits = field(default_factory=RigLimits)
+    source: str = ""  # the file it came from, for messages
+
+    def __post_init__(self) -> None:
+        if self.robot_url and not self.robot_url.startswith(URL_SCHEMES["robot"]):
+            raise RecorderConfigError(f"robot URL must look like ur://HOST, got {self.robot_url!r}")
+        if not self.takktile_url.startswith(URL_SCHEMES["takktile"]):
+            raise RecorderConfigError(
+                f"TakkTile URL must look like takktile://usb or takktile://sim, got {self.takktile_url!r}"
+            )
+        if self.unit is not None and not 0 <= self.unit <= 7:
+            raise RecorderConfigError(f"unit must be a board row 0..7, got {self.unit}")
+        if not (math.isfinite(self.rate_hz) and 1.0 <= self.rate_hz <= 1000.0):
+            raise RecorderConfigError(f"rate_hz must be within 1..1000 Hz, got {self.rate_hz}")
+        if self.rtde_frequency_hz != -1.0 and not 0 < self.rtde_frequency_hz <= 500:
+            raise RecorderConfigError(
+                f"rtde_frequency_hz must be -1 (controller default) or within (0, 500], "
+                f"got {self.rtde_frequency_hz}"
+            )
+        _vector("tcp_offset", self.tcp_offset, 6)
+        _vector("sensor_to_tcp", self.sensor_to_tcp, 6)
+        if self.sync not in SYNC_MODES:
+            raise RecorderConfigError(f"sync must be one of {', '.join(SYNC_MODES)}, got {self.sync!r}")
+        if self.force_source not in FORCE_SOURCES:
+            raise RecorderConfigError(
+                f"force source must be one of {', '.join(FORCE_SOURCES)}, got {self.force_source!r}"
+            )
+
+    def with_overrides(self, **overrides: Any) -> RigConfig:
+        """A copy with the given fields replaced; None values (flags not given) are ignored."""
+        given = {k: v for k, v in overrides.items() if v is not None}
+        unknown = set(given) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise RecorderConfigError(f"unknown rig setting(s): {', '.join(sorted(unknown))}")
+        return dataclasses.replace(self, **given)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (stored in the trial's software configuration)."""
+        return dataclasses.asdict(self)
+
+
+# table -> {key in the file: field name}
+_KEYS: dict[str, dict[str, str]] = {
+    "robot": {"url": "robot_url", "rtde_frequency_hz": "rtde_frequency_hz", "tcp_offset": "tcp_offset"},
+    "takktile": {"url": "takktile_url", "unit": "unit", "sensor_to_tcp": "sensor_to_tcp"},
+    "recording": {"rate_hz": "rate_hz", "sync": "sync"},
+    "force": {"source": "force_source"},
+}
+_LIMIT_KEYS = {f.name for f in dataclasses.fields(RigLimits)}
+_TUPLE_FIELDS = {"tcp_offset", "sensor_to_tcp", "workspace_min_m", "workspace_max_m"}
+
+
+def parse_rig(data: Mapping[str, Any], *, source: str = "rig file") -> RigConfig:
+    """A RigConfig from parsed TOML; unknown tables or keys are errors (typos never pass)."""
+    kwargs: dict[str, Any] = {"source": source}
+    for table, content in data.items():
+        if not isinstance(content, Mapping):
+            raise RecorderConfigError(f"{source}: [{table}] must be a table")
+        if table == "limits":
+            kwargs["limits"] = _limits(content, source)
+            continue
+        keys = _KEYS.get(table)
+        if keys is None:
+            known = ", ".join(sorted([*_KEYS, "limits"]))
+            raise RecorderConfigError(f"{source}: unknown table [{table}] (known: {known})")
+        for key, value in content.items():
+            if key not in keys:
+                raise RecorderConfigError(
+                    f"{source}: unknown key {table}.{key} (known: {', '.join(sorted(keys))})"
+                )
+            kwargs[keys[key]] = _value(keys[key], value)
+    try:
+        return RigConfig(**kwargs)
+    except (TypeError, ValueError) as exc:
+        raise RecorderConfigError(f"{source}: {exc}") from exc
+
+
+def _limits(content: Mapping[str, Any], source: str) -> RigLimits:
+    unknown = set(content) - _LIMIT_KEYS
+    if unknown:
+        raise RecorderConfigError(
+            f"{source}: unknown key(s) limits.{', limits.'.join(sorted(unknown))} "
+            f"(known: {', '.join(sorted(_LIMIT_KEYS))})"
+        )
+    try:
+        return RigLimits(**{k: _value(k, v) for k, v in content.items()})
+    except (TypeError, ValueError) as exc:
+        raise RecorderConfigError(f"{source}: {exc}") from exc
+
+
+def _value(name: str, value: Any) -> Any:
+    if name in _TUPLE_FIELDS:
+        if not isinstance(value, list) or not all(isinstance(v, int | float) for v in value):
+            raise RecorderConfigError(f"{name} must be a list of numbers, got {value!r}")
+        return tuple(float(v) for v in value)
+    if name in ("rate_hz", "rtde_frequency_hz") or name.startswith("max_"):
+        if not isinstance(value, int | float) or isinstance(value, bool):
+            raise RecorderConfigError(f"{name} must be a number, got {value!r}")
+        return float(value)
+    if name == "unit" and (not isinstance(value, int) or isinstance(value, bool)):
+        raise RecorderConfigError(f"unit must be an integer row 0..7, got {value!r}")
+    return value
+
+
+def load_rig(path: Path | str) -> RigConfig:
+    """Read and validate a rig file."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise RecorderConfigError(f"cannot read rig file {p}: {exc.strerror or exc}") from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise RecorderConfigError(f"{p} is not valid TOML: {exc}") from exc
+    return parse_rig(data, source=str(p))

@@ -1,0 +1,649 @@
+"""RecordingSession: one trial, from connecting the devices to the finished file.
+
+The library API behind `slipkit record` and `slipkit run`::
+
+    session = RecordingSession(config, takktile=takktile_device, robot=robot_receiver)
+    session.start()                       # connect, tare, wait for data, open the trial, loop
+    ...
+    state = session.latest_robot()        # RobotSample | None (force regulation)
+    session.write_maneuver_state(phase=PHASE_SLIDE, commanded_twist=twist, ...)
+    session.write("/my/topic", msg)       # any other stream, thread-safe
+    live = session.subscribe()            # bounded queue of SyncResult for a live view
+    print(session.status())               # snapshot for a live display
+    result = session.stop()               # finish: the renamed .mcap and its TimingReport
+
+Devices are passed as objects or zero-argument factories (`recorder.sources` protocols). Threads:
+one reader per device, one loop thread that also finishes the file; `stop()` only asks and
+waits, so a Ctrl-C handler can call `stop()` and, on a second Ctrl-C, `abort()` (the file stays
+`.partial`, recoverable). Lost devices never end a trial (the gap is recorded); a reader that
+fails unexpectedly or a writer that cannot write does: the file is finished (or left partial)
+and `stop()` raises. `replay()` runs the same pipeline over `ReplaySource`s on a virtual clock,
+as fast as possible (see `recorder.sources`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import sys
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Self
+
+import numpy as np
+
+from recorder.channels import default_unit, unit_channels
+from recorder.clock import Clock, MonotonicClock, VirtualClock
+from recorder.errors import DeviceTimeoutError, RecorderConfigError, RecorderError
+from recorder.force import ForceSource, force_source
+from recorder.handlers import HandlerConfig, IntervalGapDetector, StreamHandler, StreamStats
+from recorder.rigfile import RigConfig
+from recorder.sources import FrameLike, ReplaySource, RobotSample, Source, TakkTileDevice, TakkTileInfo
+from recorder.sync import SyncConfig, SyncLoop, SyncResult
+from recorder.trialsink import TrialSink
+from recorder.ur import RobotGapDetector
+from schemas import topics
+from schemas.errors import TrialError
+from schemas.metadata import RigInfo, SoftwareInfo, TimingReport, TrialInfo
+from schemas.trial import TrialWriter, WriterConfig
+from schemas.types import message_class, schema_text
+
+log = logging.getLogger(__name__)
+
+Factory = Callable[[], Any]
+MANEUVER_STATE_TYPE = "slipkit_msgs/msg/ManeuverState"
+
+
+@dataclass(frozen=True, kw_only=True)
+class RecorderConfig:
+    """Everything a session needs besides the devices."""
+
+    out_dir: Path
+    trial: TrialInfo  # trial.trial_id names the file: OUT_DIR/<trial_id>.mcap
+    rig: RigConfig = field(default_factory=RigConfig)
+    sync: SyncConfig | None = None  # None: rate and mode from the rig
+    writer: WriterConfig = field(default_factory=WriterConfig)
+    handler: HandlerConfig = field(default_factory=HandlerConfig)
+    first_data_timeout_s: float = 3.0  # both devices must deliver within this after connecting
+    settle_s: float | None = None  # at stop, time for the last frames' robot brackets (max_wait)
+    configuration: Mapping[str, Any] = field(default_factory=dict)  # stored in `software`
+    git_revision: str = ""  # of the software recording (the CLI knows it)
+    # CPython hands the GIL over every 5 ms by default: too coarse for stamping 100-500 Hz
+    # streams from several threads. Applied while recording (process-wide), then restored.
+    switch_interval_s: float | None = 0.0005
+
+    def __post_init__(self) -> None:
+        if self.first_data_timeout_s <= 0:
+            raise RecorderConfigError(f"first_data_timeout_s must be > 0, got {self.first_data_timeout_s}")
+        if self.switch_interval_s is not None and not 0 < self.switch_interval_s <= 0.1:
+            raise RecorderConfigError(
+                f"switch_interval_s must be within (0, 0.1], got {self.switch_interval_s}"
+            )
+        if self.settle_s is not None and self.settle_s < 0:
+            raise RecorderConfigError(f"settle_s must be >= 0, got {self.settle_s}")
+
+    @property
+    def path(self) -> Path:
+        return Path(self.out_dir) / f"{self.trial.trial_id}.mcap"
+
+    @property
+    def sync_config(self) -> SyncConfig:
+        return self.sync or SyncConfig(rate_hz=self.rig.rate_hz, mode=self.rig.sync)
+
+
+@dataclass(frozen=True, kw_only=True)
+class RecordingResult:
+    """What `stop()` returns."""
+
+    path: Path  # the finished .mcap, or the .partial after an abort
+    complete: bool  # False: aborted (or the writer failed); recover the .partial
+    timing: TimingReport
+    messages: dict[str, int]
+
+
+@dataclass(frozen=True, kw_only=True)
+class SessionStatus:
+    """A snapshot for a live display (cheap; call it a few times a second)."""
+
+    state: str  # "starting", "recording", "stopping", "finished", "aborted", "failed"
+    elapsed_s: float
+    synced: int
+    pending: int
+    late_ticks: int
+    skipped_deadlines: int
+    streams: dict[str, StreamStats]
+    rates_hz: dict[str, float]  # over the last second or so: takktile, robot, sync
+    last: SyncResult | None  # the newest /sync/sample
+
+
+class _RateMeter:
+    """Rates of a few counters over a sliding window of snapshots."""
+
+    def __init__(self, window_ns: int = 1_000_000_000) -> None:
+        self._window = window_ns
+        self._history: list[tuple[int, dict[str, int]]] = []
+
+    def update(self, now_ns: int, counts: dict[str, int]) -> dict[str, float]:
+        self._history.append((now_ns, counts))
+        while len(self._history) > 2 and now_ns - self._history[1][0] >= self._window:
+            self._history.pop(0)
+        t0, c0 = self._history[0]
+        dt = (now_ns - t0) / 1e9
+        return {k: (v - c0.get(k, 0)) / dt if dt > 0 else 0.0 for k, v in counts.items()}
+
+
+class RecordingSession:
+    """Records one trial; see the module docstring."""
+
+    def __init__(
+        self,
+        config: RecorderConfig,
+        *,
+        takktile: TakkTileDevice | Factory,
+        robot: Source[RobotSample] | Factory,
+        clock: Clock | None = None,
+        force: ForceSource | None = None,
+        writer: TrialWriter | None = None,
+        rig_info: RigInfo | None = None,
+        software: SoftwareInfo | None = None,
+    ) -> None:
+        self.config = config
+        self._takktile_spec = takktile
+        self._robot_spec = robot
+        self.clock: Clock = clock or MonotonicClock()
+        self._force = force or force_source(config.rig.force_source)
+        self._writer = writer
+        self._rig_info = rig_info
+        self._software = software
+        self._sync_config = config.sync_config
+        self.takktile: TakkTileDevice | None = None
+        self.robot: Source[RobotSample] | None = None
+        self._tk: StreamHandler[FrameLike] | None = None
+        self._rb: StreamHandler[RobotSample] | None = None
+        self._loop: SyncLoop | None = None
+        self._sink: TrialSink | None = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._abort = threading.Event()
+        self._done = threading.Event()
+        self._state = "new"
+        self._error: BaseException | None = None
+        self._result: RecordingResult | None = None
+        self._started_ns = 0
+        self._last: SyncResult | None = None
+        self._maneuver_seq = 0
+        self._maneuver_lock = threading.Lock()
+        self._rates = _RateMeter()
+        self._subscribers: list[queue.Queue[SyncResult]] = []
+        self.subscriber_drops = 0
+        self._saved_switch_interval = sys.getswitchinterval()
+        self.unit: int | None = None
+
+    # -- properties ------------------------------------------------------------------------
+    @property
+    def path(self) -> Path:
+        """The trial's final path (`.partial` while recording)."""
+        return self._writer.path if self._writer is not None else self.config.path
+
+    @property
+    def writer(self) -> TrialWriter:
+        if self._writer is None:
+            raise RecorderError("the session has not started: call start() first")
+        return self._writer
+
+    @property
+    def running(self) -> bool:
+        return self._state in ("recording", "stopping")
+
+    @property
+    def failed(self) -> BaseException | None:
+        """The error that ended (or is ending) the trial, if any."""
+        return self._error or self._handler_failure()
+
+    # -- lifecycle -------------------------------------------------------------------------
+    def start(self) -> None:
+        """Connect both devices, wait for data, open the trial and start recording.
+
+        Raises the device's error (unreachable robot, no board, ...) or TrialError (the trial
+        exists); nothing is left open or on disk when it does.
+        """
+        if self._state != "new":
+            raise RecorderError("a RecordingSession records one trial; create a new one")
+        self._state = "starting"
+        self._set_switch_interval()
+        try:
+            _warm_up()  # heavy first-use work now, not while the readers stamp data
+            self._connect()
+            self._start_handlers()
+            self._wait_first_data()
+            self._open_trial()
+        except BaseException:
+            self._state = "failed"
+            self._teardown_devices()
+            self._restore_switch_interval()
+            raise
+        assert self._loop is not None
+        self._started_ns = self.clock.now_ns()
+        self._state = "recording"
+        self._thread = threading.Thread(target=self._main, name="sync-loop", daemon=True)
+        self._thread.start()
+
+    def _set_switch_interval(self) -> None:
+        interval = self.config.switch_interval_s
+        self._saved_switch_interval = sys.getswitchinterval()
+        if interval is not None:
+            sys.setswitchinterval(interval)
+
+    def _restore_switch_interval(self) -> None:
+        sys.setswitchinterval(self._saved_switch_interval)
+
+    def _connect(self) -> None:
+        takktile = self._takktile_spec() if callable(self._takktile_spec) else self._takktile_spec
+        robot = self._robot_spec() if callable(self._robot_spec) else self._robot_spec
+        self.takktile, self.robot = takktile, robot
+        # The robot first: the TakkTile tare ends by reading fresh frames, and its reader
+        # starts right after, so no frame waits in the board's pipe (it would be stamped late).
+        robot.connect()
+        takktile.connect()
+
+    def _start_handlers(self, *, threads: bool = True) -> None:
+        assert self.takktile is not None and self.robot is not None
+        info = self.takktile.info()
+        rate = info.frame_rate_hz or self._sync_config.rate_hz
+        self._tk = StreamHandler(
+            self.takktile,
+            config=self.config.handler,
+            clock=self.clock,
+            gap_detector=IntervalGapDetector(round(1e9 / rate)),
+        )
+        robot_rate = getattr(self.robot, "frequency_hz", 0.0) or None
+        self._rb = StreamHandler(
+            self.robot,
+            config=self.config.handler,
+            clock=self.clock,
+            gap_detector=RobotGapDetector(robot_rate),
+        )
+        if threads:
+            self._tk.start()
+            self._rb.start()
+
+    def _wait_first_data(self) -> None:
+        assert self._tk is not None and self._rb is not None
+        deadline = time.monotonic() + self.config.first_data_timeout_s
+        waiting: dict[str, StreamHandler[Any]] = {"TakkTile board": self._tk, "robot": self._rb}
+        while waiting and time.monotonic() < deadline:
+            for label, handler in list(waiting.items()):
+                if handler.stats().received > 0:
+                    del waiting[label]
+                elif handler.failure is not None:
+                    raise RecorderError(f"the {label} reader failed: {handler.failure}") from handler.failure
+            time.sleep(0.002)
+        if waiting:
+            names = " and ".join(waiting)
+            raise DeviceTimeoutError(
+                f"no data from the {names} within {self.config.first_data_timeout_s:g} s of connecting; "
+                "check that it is streaming (cables, controller state)"
+            )
+
+    def _open_trial(self) -> None:
+        assert self.takktile is not None and self._tk is not None and self._rb is not None
+        info = self.takktile.info()
+        unit = self.config.rig.unit
+        self.unit = default_unit(info.alive_map) if unit is None else unit
+        channels = unit_channels(info.alive_map, self.unit)
+        if self._writer is None:
+            self._writer = TrialWriter(
+                self.config.path,
+                trial=self.config.trial,
+                rig=self._rig_info or self._build_rig_info(info),
+                calibration=self.takktile.calibration(),
+                software=self._software or self._build_software(),
+                config=self.config.writer,
+            )
+        self._writer.open()
+        for topic in (
+            topics.TAKKTILE_RAW,
+            topics.TAKKTILE_PRESSURE,
+            topics.ROBOT_STATE,
+            topics.SYNC_SAMPLE,
+            topics.DIAGNOSTICS,
+        ):
+            self._writer.register_topic(topic, topics.TOPIC_TYPES[topic])  # no first-write stall
+        self._sink = TrialSink(self._writer, on_sync=self._remember)
+        self._loop = SyncLoop(
+            takktile=self._tk,
+            robot=self._rb,
+            compensate=self.takktile.compensate,
+            channels=channels,
+            sink=self._sink,
+            clock=self.clock,
+            config=self._sync_config,
+            force=self._force,
+        )
+
+    def _build_rig_info(self, info: TakkTileInfo) -> RigInfo:
+        rig = self.config.rig
+        robot = self.robot
+        return RigInfo(
+            takktile_url=info.url,
+            takktile_serial=info.serial,
+            takktile_firmware=info.firmware,
+            alive_map=info.alive_map,
+            unit=self.unit or 0,
+            robot_url=str(getattr(robot, "url", rig.robot_url)),
+            controller_version=str(getattr(robot, "controller_version", "")),
+            rtde_frequency_hz=float(getattr(robot, "frequency_hz", 0.0)),
+            tcp_offset=rig.tcp_offset,
+            sensor_to_tcp=rig.sensor_to_tcp,
+            force_source=self._force.name,
+            frame_rate_hz=self._sync_config.rate_hz,
+        )
+
+    def _build_software(self) -> SoftwareInfo:
+        sync = self._sync_config
+        configuration: dict[str, Any] = {
+            "rig": self.config.rig.to_dict(),
+            "sync": {
+                "mode": sync.mode,
+                "rate_hz": sync.rate_hz,
+                "max_wait_ns": sync.max_wait_ns,
+                "max_bracket_ns": sync.max_bracket_ns,
+                "max_robot_age_ns": sync.max_robot_age_ns,
+            },
+            **self.config.configuration,
+        }
+        try:
+            slipkit_version = version("slipkit")
+        except PackageNotFoundError:
+            slipkit_version = "0.0.0+unknown"
+        return SoftwareInfo(
+            slipkit_version=slipkit_version,
+            git_revision=self.config.git_revision,
+            python=sys.version.split()[0],
+            configuration=configuration,
+        )
+
+    def _remember(self, result: SyncResult) -> None:
+        self._last = result
+        for q in self._subscribers:
+            try:
+                q.put_nowait(result)
+            except queue.Full:  # a slow consumer loses samples; the loop never waits
+                self.subscriber_drops += 1
+
+    def subscribe(self, maxsize: int = 512) -> queue.Queue[SyncResult]:
+        """A bounded queue receiving every sync sample (for a live view on its own thread).
+
+        The loop never blocks on it: when it is full, samples are dropped (`subscriber_drops`).
+        Subscribe before `start()` (or accept missing the first samples).
+        """
+        q: queue.Queue[SyncResult] = queue.Queue(maxsize=maxsize)
+        self._subscribers.append(q)
+        return q
+
+    # -- the loop thread -------------------------------------------------------------------
+    def _should_stop(self) -> bool:
+        return self._stop.is_set() or self._handler_failure() is not None
+
+    def _handler_failure(self) -> BaseException | None:
+        for handler in (self._tk, self._rb):
+            if handler is not None and handler.failure is not None:
+                return handler.failure
+        return None
+
+    def _main(self) -> None:
+        loop = self._loop
+        assert loop is not None
+        try:
+            loop.run(self._should_stop)
+            self._state = "stopping"
+            if not self._abort.is_set():
+                self._settle(loop)
+        except BaseException as exc:
+            log.exception("the recording loop failed")
+            self._error = exc
+        finally:
+            self._finish(loop)
+
+    def _settle(self, loop: SyncLoop) -> None:
+        """Stop taking frames, then give the robot time to deliver the last brackets."""
+        assert self._tk is not None
+        self._tk.stop()
+        settle_s = self.config.settle_s
+        settle_ns = self._sync_config.max_wait_ns if settle_s is None else round(settle_s * 1e9)
+        deadline = self.clock.now_ns() + settle_ns
+        ticks = loop.counters.ticks
+        loop.run(
+            lambda: (
+                self._abort.is_set()
+                or (loop.counters.ticks > ticks and loop.pending == 0)
+                or self.clock.now_ns() >= deadline
+            )
+        )
+
+    def _finish(self, loop: SyncLoop) -> None:
+        self._stop_handlers()
+        writer = self.writer
+        try:
+            if self._error is None and not self._abort.is_set():
+                loop.finish()
+        except BaseException as exc:
+            self._error = exc
+        timing = self._timing_report(loop)
+        complete = False
+        try:
+            if self._abort.is_set() or isinstance(self._error, TrialError):
+                path = writer.abort()
+            else:
+                writer.set_timing(timing)
+                path = writer.finish()
+                complete = True
+        except BaseException as exc:
+            self._error = self._error or exc
+            path = writer.partial
+        self._teardown_devices()
+        self._restore_switch_interval()
+        counts = dict(self._sink.counts) if self._sink is not None else {}
+        self._result = RecordingResult(path=path, complete=complete, timing=timing, messages=counts)
+        self._state = "aborted" if self._abort.is_set() else ("failed" if self.failed else "finished")
+        self._done.set()
+
+    def _timing_report(self, loop: SyncLoop) -> TimingReport:
+        streams = [h.stats() for h in (self._tk, self._rb) if h is not None]
+        return loop.timing.report(streams)
+
+    def _stop_handlers(self) -> None:
+        for handler in (self._tk, self._rb):
+            if handler is not None:
+                handler.stop()
+
+    def _teardown_devices(self) -> None:
+        self._stop_handlers()
+        for device in (self.takktile, self.robot):
+            if device is None:
+                continue
+            try:
+                device.close()
+            except Exception as exc:  # closing a lost device may fail; nothing to do about it
+                log.debug("closing %s failed: %s", device.name, exc)
+
+    # -- stopping --------------------------------------------------------------------------
+    def request_stop(self) -> None:
+        """Ask the loop to finish the trial (returns at once; `wait()` or `stop()` for the end)."""
+        self._stop.set()
+
+    def wait(self, timeout_s: float | None = None) -> bool:
+        """Wait until the trial is finished (or aborted); True when it is."""
+        return self._done.wait(timeout_s)
+
+    def stop(self, timeout_s: float = 30.0) -> RecordingResult:
+        """Finish the trial and return where it is; raises if the trial ended in an error."""
+        if self._state == "new":
+            raise RecorderError("the session was never started")
+        self.request_stop()
+        if self._thread is not None and not self._done.wait(timeout_s):
+            raise RecorderError(f"the recording loop did not finish within {timeout_s:g} s")
+        return self._outcome()
+
+    def abort(self, timeout_s: float = 10.0) -> RecordingResult:
+        """Stop without finishing: the `.partial` stays for `slipkit recover` (unless finishing
+        had already begun, in which case the trial is complete)."""
+        self._abort.set()
+        self._stop.set()
+        if self._thread is not None:
+            self._done.wait(timeout_s)
+        if self._result is None:
+            raise RecorderError("the recording loop did not stop in time; the .partial file is recoverable")
+        return self._result
+
+    def _outcome(self) -> RecordingResult:
+        assert self._result is not None
+        error = self.failed
+        if error is not None:
+            where = f"the data so far is in {self._result.path}"
+            if isinstance(error, RecorderError | TrialError):
+                raise type(error)(f"{error} ({where})") from error
+            raise RecorderError(f"recording stopped by an unexpected error: {error!r} ({where})") from error
+        return self._result
+
+    def __enter__(self) -> Self:
+        self.start()
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        if self._state in ("recording", "stopping"):
+            if exc is not None:
+                self.request_stop()
+                self.wait(30.0)
+            else:
+                self.stop()
+
+    # -- while recording -------------------------------------------------------------------
+    def latest_robot(self, max_age_ns: int | None = None) -> RobotSample | None:
+        """The newest robot sample (with the session's force source applied), if young enough."""
+        if self._rb is None:
+            return None
+        item = self._rb.latest(max_age_ns)
+        if item is None:
+            return None
+        wrench = self._force.wrench(item.value)
+        if wrench is item.value.tcp_force:
+            return item.value
+        return replace(item.value, tcp_force=wrench)
+
+    def write(self, topic: str, message: object, stamp_ns: int | None = None) -> None:
+        """Write any message on any topic (thread-safe); stamped now unless `stamp_ns` is given."""
+        if not self.running:
+            raise RecorderError(f"cannot write {topic}: the session is not recording")
+        self.writer.write(topic, message, self.clock.now_ns() if stamp_ns is None else stamp_ns)
+
+    def write_maneuver_state(
+        self,
+        *,
+        phase: int,
+        stroke_index: int = -1,
+        stroke_direction_rad: float = math.nan,
+        commanded_twist: Sequence[float] = (0.0,) * 6,
+        target_force_n: float = math.nan,
+        measured_force_n: float = math.nan,
+        stamp_ns: int | None = None,
+    ) -> None:
+        """One `/maneuver/state` message (phase: ManeuverState.PHASE_* constants)."""
+        if len(commanded_twist) != 6:
+            raise RecorderConfigError(f"commanded_twist must have 6 values, got {len(commanded_twist)}")
+        stamp = self.clock.now_ns() if stamp_ns is None else stamp_ns
+        with self._maneuver_lock:
+            seq = self._maneuver_seq
+            self._maneuver_seq += 1
+        msg = message_class(MANEUVER_STATE_TYPE)(
+            header=self.writer.header(stamp),
+            seq=seq,
+            stamp_ns=stamp,
+            phase=phase,
+            stroke_index=stroke_index,
+            stroke_direction_rad=stroke_direction_rad,
+            commanded_twist=np.asarray(commanded_twist, dtype=np.float64),
+            target_force_n=target_force_n,
+            measured_force_n=measured_force_n,
+        )
+        self.write(topics.MANEUVER_STATE, msg, stamp)
+
+    def status(self) -> SessionStatus:
+        """A snapshot of counters and the newest sample."""
+        loop = self._loop
+        streams = {h.name: h.stats() for h in (self._tk, self._rb) if h is not None}
+        now = self.clock.now_ns()
+        counts = {name: s.received for name, s in streams.items()}
+        counts["sync"] = loop.counters.synced if loop is not None else 0
+        return SessionStatus(
+            state=self._state,
+            elapsed_s=(now - self._started_ns) / 1e9 if self._started_ns else 0.0,
+            synced=counts["sync"],
+            pending=loop.pending if loop is not None else 0,
+            late_ticks=loop.counters.late_ticks if loop is not None else 0,
+            skipped_deadlines=loop.counters.skipped_deadlines if loop is not None else 0,
+            streams=streams,
+            rates_hz=self._rates.update(now, counts),
+            last=self._last,
+        )
+
+    # -- replay ----------------------------------------------------------------------------
+    def replay(self, progress: Callable[[int], None] | None = None) -> RecordingResult:
+        """Run the pipeline over replay sources on a `VirtualClock`, as fast as possible.
+
+        Both devices must be `ReplaySource`s (the TakkTile one also a `TakkTileDevice`); the
+        session's clock must be a `VirtualClock`. Returns when both sources are exhausted and
+        every frame is synced; `progress(synced)` is called after every tick.
+        """
+        if self._state != "new":
+            raise RecorderError("a RecordingSession records one trial; create a new one")
+        clock = self.clock
+        if not isinstance(clock, VirtualClock):
+            raise RecorderConfigError("replay() needs the session built with clock=VirtualClock(...)")
+        self._state = "starting"
+        self._connect()
+        self._start_handlers(threads=False)
+        tk, rb = self._tk, self._rb
+        assert tk is not None and rb is not None
+        clock.add_listener(tk.pump)
+        clock.add_listener(rb.pump)
+        sources = (tk.source, rb.source)
+        if not all(isinstance(src, ReplaySource) for src in sources):
+            raise RecorderConfigError("replay() needs ReplaySource devices (see recorder.sources)")
+        starts = [
+            t for src in sources if isinstance(src, ReplaySource) if (t := src.peek_receive_ns()) is not None
+        ]
+        t0 = min(starts) if starts else clock.now_ns()
+        clock.advance_to(t0)
+        self._open_trial()
+        loop = self._loop
+        assert loop is not None
+        self._started_ns = t0
+        self._state = "recording"
+        loop.start(t0)
+
+        def done() -> bool:
+            if progress is not None:
+                progress(loop.counters.synced)
+            return tk.exhausted and rb.exhausted and loop.counters.ticks > 0
+
+        try:
+            loop.run(done)
+        except BaseException as exc:
+            self._error = exc
+        self._finish(loop)
+        return self._outcome()
+
+
+def _warm_up() -> None:
+    """Build the typestore and the schema texts of the recorded topics (~0.1 s of CPU)."""
+    for typename in topics.TOPIC_TYPES.values():
+        schema_text(typename)

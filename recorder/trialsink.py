@@ -1,0 +1,126 @@
+"""TrialSink: writes what the SyncLoop emits into the trial file (a `recorder.sync.SyncSink`).
+
+* `/robot/state`: every robot sample; header stamp = its sample time (controller time mapped
+  onto the host clock), log time = its receive time;
+* `/takktile/raw`: every frame with raw counts (a replayed legacy frame may have none);
+* `/takktile/pressure`: every frame (NaN kPa and °C where they are unknown);
+* `/sync/sample`: one per frame, stamped with the frame's receive time;
+* `/diagnostics`: DiagnosticArray of the loop's entries.
+
+The high-rate messages go through `recorder.encode` (byte-identical, several times faster).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable, Sequence
+
+from recorder import encode
+from recorder.handlers import Stamped
+from recorder.sources import Compensated, FrameLike, RobotSample
+from recorder.sync import DiagnosticEntry, SyncResult
+from schemas import topics
+from schemas.trial import TrialWriter
+from schemas.types import message_class
+
+SYNC_MODE_CODES = {"interpolate": 0, "last": 1}
+
+
+class TrialSink:
+    """Encodes the loop's output and writes it with a `TrialWriter`."""
+
+    def __init__(self, writer: TrialWriter, *, on_sync: Callable[[SyncResult], None] | None = None) -> None:
+        self.writer = writer
+        self._on_sync = on_sync
+        self._lock = threading.Lock()
+        self.counts = {topics.ROBOT_STATE: 0, topics.TAKKTILE_RAW: 0, topics.TAKKTILE_PRESSURE: 0,
+                       topics.SYNC_SAMPLE: 0, topics.DIAGNOSTICS: 0}  # fmt: skip
+
+    def on_robot(self, sample: Stamped[RobotSample]) -> None:
+        v = sample.value
+        data = encode.robot_state(
+            wall_ns=self.writer.wall_ns(v.sample_ns),
+            seq=sample.seq,
+            controller_time_s=v.controller_time_s,
+            receive_ns=v.receive_ns,
+            sample_ns=v.sample_ns,
+            tcp_pose=v.tcp_pose,
+            tcp_speed=v.tcp_speed,
+            tcp_force=v.tcp_force,
+        )
+        self._write(topics.ROBOT_STATE, encode.ROBOT_STATE, data, v.receive_ns)
+
+    def on_frame(self, frame: Stamped[FrameLike], compensated: Compensated) -> None:
+        f = frame.value
+        wall = self.writer.wall_ns(frame.receive_ns)
+        if len(f.pressure_adc) > 0:  # a replayed legacy frame may carry zeroed counts only
+            raw = encode.takktile_raw(
+                wall_ns=wall,
+                seq=frame.seq,
+                receive_ns=frame.receive_ns,
+                pressure_adc=f.pressure_adc,
+                temperature_adc=f.temperature_adc,
+            )
+            self._write(topics.TAKKTILE_RAW, encode.TAKKTILE_RAW, raw, frame.receive_ns)
+        pressure = encode.takktile_pressure(
+            wall_ns=wall,
+            seq=frame.seq,
+            pressure_kpa=compensated.pressure_kpa,
+            pressure_zeroed_kpa=compensated.pressure_zeroed_kpa,
+            temperature_c=compensated.temperature_c,
+        )
+        self._write(topics.TAKKTILE_PRESSURE, encode.TAKKTILE_PRESSURE, pressure, frame.receive_ns)
+
+    def on_sync(self, result: SyncResult) -> None:
+        r = result.robot
+        data = encode.sync_sample(
+            wall_ns=self.writer.wall_ns(result.stamp_ns),
+            seq=result.seq,
+            takktile_seq=result.takktile_seq,
+            robot_seq=r.seq,
+            stamp_ns=result.stamp_ns,
+            sync_mode=SYNC_MODE_CODES[result.mode],
+            robot_valid=r.valid,
+            robot_age_ns=r.age_ns,
+            robot_skew_ns=r.skew_ns,
+            arrays=(
+                result.pressure_kpa,
+                result.pressure_zeroed_kpa,
+                result.pressure_zeroed_counts,
+                result.temperature_c,
+                r.tcp_pose,
+                r.tcp_speed,
+                r.tcp_force,
+            ),
+        )
+        self._write(topics.SYNC_SAMPLE, encode.SYNC_SAMPLE, data, result.stamp_ns)
+        if self._on_sync is not None:
+            self._on_sync(result)
+
+    def on_diagnostics(self, stamp_ns: int, entries: Sequence[DiagnosticEntry]) -> None:
+        self.writer.write(topics.DIAGNOSTICS, diagnostic_array(self.writer, stamp_ns, entries), stamp_ns)
+        with self._lock:
+            self.counts[topics.DIAGNOSTICS] += 1
+
+    def _write(self, topic: str, typename: str, data: bytes, stamp_ns: int) -> None:
+        self.writer.write_cdr(topic, typename, data, stamp_ns)
+        with self._lock:
+            self.counts[topic] += 1
+
+
+def diagnostic_array(writer: TrialWriter, stamp_ns: int, entries: Sequence[DiagnosticEntry]) -> object:
+    """A diagnostic_msgs/msg/DiagnosticArray of the entries."""
+    status_cls = message_class("diagnostic_msgs/msg/DiagnosticStatus")
+    kv_cls = message_class("diagnostic_msgs/msg/KeyValue")
+    array_cls = message_class("diagnostic_msgs/msg/DiagnosticArray")
+    status = [
+        status_cls(
+            level=e.level,
+            name=e.name,
+            message=e.message,
+            hardware_id="",
+            values=[kv_cls(key=k, value=v) for k, v in e.values],
+        )
+        for e in entries
+    ]
+    return array_cls(header=writer.header(stamp_ns), status=status)

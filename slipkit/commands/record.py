@@ -1,0 +1,237 @@
+"""`slipkit record`: one trial from the TakkTile fingertip and the arm, synchronised at 100 Hz."""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+from types import FrameType
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.live import Live
+
+from recorder.rigfile import RigConfig, load_rig
+from recorder.session import RecorderConfig, RecordingResult, RecordingSession
+from recorder.timing import format_report
+from schemas.metadata import TrialInfo
+from schemas.trial import partial_path
+from slipkit.devices import open_robot, open_takktile
+from slipkit.errors import CliError
+from slipkit.recordview import render_status
+from slipkit.version import git_revision
+
+SURFACES = ("planar", "sphere", "cylinder-x", "cylinder-y")
+SPHERE_RADIUS_M = 1.5 * 0.0254
+CYLINDER_RADIUS_M = 2.0 * 0.0254
+EXIT_ABORTED = 130
+PANEL_PERIOD_S = 0.25
+
+
+def surface_fields(surface: str) -> dict[str, Any]:
+    """TrialInfo's surface fields for a rig surface name."""
+    if surface == "sphere":
+        return {"surface": "sphere", "surface_radius_m": SPHERE_RADIUS_M}
+    if surface.startswith("cylinder-"):
+        return {"surface": "cylinder", "surface_axis": surface[-1], "surface_radius_m": CYLINDER_RADIUS_M}
+    return {"surface": "planar"}
+
+
+def free_trial_name(out_dir: Path, now: datetime | None = None) -> str:
+    """`trial-YYYYmmdd-HHMMSS`, with a suffix if that name is taken (never overwrite)."""
+    base = f"trial-{(now or datetime.now()):%Y%m%d-%H%M%S}"
+    name, n = base, 1
+    while (out_dir / f"{name}.mcap").exists() or partial_path(out_dir / f"{name}.mcap").exists():
+        n += 1
+        name = f"{base}-{n}"
+    return name
+
+
+class _Interrupts:
+    """SIGINT/SIGTERM while recording: the first finishes the trial, the second aborts."""
+
+    def __init__(self, session: RecordingSession) -> None:
+        self.session = session
+        self.count = 0
+        self._saved: dict[int, Any] = {}
+
+    def __enter__(self) -> _Interrupts:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._saved[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._saved.items():
+            signal.signal(sig, handler)
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        self.count += 1
+        self.session.request_stop()
+
+
+def _pause_s(started: float, duration_s: float | None) -> float:
+    """How long to wait before the next look: 4 Hz for the panel (rendering costs ~5 ms of the
+    GIL each time), less to stop on time."""
+    if duration_s is None:
+        return PANEL_PERIOD_S
+    return max(0.001, min(PANEL_PERIOD_S, started + duration_s - time.monotonic()))
+
+
+def _supervise(session: RecordingSession, *, duration_s: float | None, trial: str) -> RecordingResult | None:
+    """Show the live panel until the trial ends; None if it was aborted (second Ctrl-C)."""
+    console = Console(stderr=True)
+    started = time.monotonic()
+    hint = "Ctrl-C finishes · twice aborts"
+    live = Live(console=console, transient=True, auto_refresh=False) if console.is_terminal else None
+    with _Interrupts(session) as interrupts, live or contextlib.nullcontext():
+        while not session.wait(_pause_s(started, duration_s)):
+            if duration_s is not None and time.monotonic() - started >= duration_s:
+                session.request_stop()
+            if session.failed is not None:
+                session.request_stop()
+            if interrupts.count >= 2:
+                result = session.abort()
+                if not result.complete:
+                    return None
+                break
+            if live is not None:
+                shown = "finishing… (Ctrl-C again aborts)" if interrupts.count else hint
+                live.update(render_status(session.status(), trial=trial, hint=shown), refresh=True)
+    return session.stop()
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("record")
+    def record_command(  # noqa: PLR0917  # one parameter per command-line option
+        out_dir: Annotated[
+            Path, typer.Argument(help="Directory for the trial file (default: the current one).")
+        ] = Path("."),
+        sim: Annotated[
+            bool,
+            typer.Option(
+                "--sim", help="Start the simulated rig on a free loopback address and record from it."
+            ),
+        ] = False,
+        rig_file: Annotated[
+            Path | None, typer.Option("--rig", help="Rig file (rig.toml): devices, mounting, rate, limits.")
+        ] = None,
+        takktile: Annotated[
+            str | None,
+            typer.Option(
+                "--takktile",
+                help="TakkTile URL: takktile://usb[?serial=S] (default) or takktile://sim?feed=HOST:PORT.",
+            ),
+        ] = None,
+        unit: Annotated[
+            int | None,
+            typer.Option(
+                "--unit", help="Board row 0..7 recorded in /sync/sample (default: the first fully alive row)."
+            ),
+        ] = None,
+        rate_hz: Annotated[
+            float | None,
+            typer.Option("--rate-hz", help="TakkTile frame rate and sync rate in Hz (default 100)."),
+        ] = None,
+        robot: Annotated[str | None, typer.Option("--robot", help="Robot URL: ur://HOST (RTDE).")] = None,
+        duration: Annotated[
+            float | None,
+            typer.Option("--duration", help="Stop after this many seconds (default: until Ctrl-C)."),
+        ] = None,
+        trial: Annotated[
+            str | None,
+            typer.Option("--trial", help="Trial name, the file's stem (default: trial-<timestamp>)."),
+        ] = None,
+        surface: Annotated[
+            str, typer.Option("--surface", help=f"Surface under the fingertip: {', '.join(SURFACES)}.")
+        ] = "planar",
+        material: Annotated[
+            str | None, typer.Option("--material", help="Surface material (default: plastic).")
+        ] = None,
+        operator: Annotated[str, typer.Option("--operator", help="Who recorded the trial.")] = "",
+        notes: Annotated[str, typer.Option("--notes", help="Free-text notes stored with the trial.")] = "",
+        sync: Annotated[
+            str | None,
+            typer.Option(
+                "--sync", help="Robot state per frame: interpolate (default) or last (last sample received)."
+            ),
+        ] = None,
+    ) -> None:
+        """Record one trial: every TakkTile frame, every RTDE sample and a 100 Hz /sync/sample stream.
+
+        Writes OUT_DIR/NAME.mcap (never overwrites; NAME.mcap.partial while recording). Ctrl-C
+        finishes the trial cleanly; a second Ctrl-C aborts and leaves the .partial for
+        `slipkit recover`. Prints the timing report at the end.
+        """
+        if surface not in SURFACES:
+            raise CliError(f"--surface must be one of {', '.join(SURFACES)}, got {surface!r}")
+        if duration is not None and duration <= 0:
+            raise CliError(f"--duration must be > 0 seconds, got {duration}")
+        if sim and (takktile or robot):
+            raise CliError("--sim starts its own rig and devices; drop --takktile and --robot")
+        if not out_dir.is_dir():
+            raise CliError(f"output directory {out_dir} does not exist")
+        rig = load_rig(rig_file) if rig_file is not None else RigConfig()
+        rig = rig.with_overrides(
+            takktile_url=takktile, robot_url=robot, unit=unit, rate_hz=rate_hz, sync=sync
+        )
+        name = trial or free_trial_name(out_dir)
+        fields: dict[str, Any] = surface_fields(surface)
+        if material:
+            fields["material"] = material
+        info = TrialInfo(
+            trial_id=name,
+            operator=operator,
+            notes=notes,
+            started_at=datetime.now(UTC).isoformat(timespec="seconds"),
+            source="simulated" if sim else "recorded",
+            **fields,
+        )
+        with contextlib.ExitStack() as stack:
+            if sim:
+                rig = rig.with_overrides(**_start_sim(stack, surface, duration))
+            if not rig.robot_url:
+                raise CliError(
+                    "no robot: pass --robot ur://HOST, set [robot] url in the --rig file, or use --sim"
+                )
+            result = _record(rig, out_dir, info, duration, sim)
+        if result is None:
+            partial = partial_path(out_dir / f"{name}.mcap")
+            typer.echo(
+                f"aborted: the data so far is in {partial}; recover it with `slipkit recover {partial}`"
+            )
+            raise typer.Exit(EXIT_ABORTED)
+        typer.echo(f"recorded {result.path}")
+        for line in format_report(result.timing, rig.rate_hz):
+            typer.echo(f"  {line}")
+
+
+def _start_sim(stack: contextlib.ExitStack, surface: str, duration: float | None) -> dict[str, str]:
+    from sim.launcher import SimRig, SimRigConfig  # only --sim touches the simulation
+
+    lifetime = 3600.0 if duration is None else duration + 120.0
+    sim_rig = stack.enter_context(
+        SimRig(SimRigConfig(controller="cb3", surface=surface, lifetime_s=lifetime))
+    )
+    return {"robot_url": sim_rig.robot_url, "takktile_url": sim_rig.takktile_url}
+
+
+def _record(
+    rig: RigConfig, out_dir: Path, info: TrialInfo, duration: float | None, sim: bool
+) -> RecordingResult | None:
+    config = RecorderConfig(
+        out_dir=out_dir,
+        trial=info,
+        rig=rig,
+        git_revision=git_revision(),
+        configuration={"command": "record", "sim": sim, "duration_s": duration},
+    )
+    session = RecordingSession(
+        config,
+        takktile=lambda: open_takktile(rig.takktile_url, rate_hz=rig.rate_hz),
+        robot=lambda: open_robot(rig.robot_url, frequency_hz=rig.rtde_frequency_hz),
+    )
+    session.start()
+    return _supervise(session, duration_s=duration, trial=info.trial_id)

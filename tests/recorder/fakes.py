@@ -1,0 +1,121 @@
+"""Fake devices implementing `recorder.sources` protocols, for the pure recorder tests.
+
+They stand in for *our* Protocols (not for ur-rtde or pyusb): the real clients are tested against
+the simulated rig.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from recorder.handlers import Stamped
+from recorder.sources import Compensated, FrameLike, RobotSample
+
+
+@dataclass(frozen=True)
+class Tick:
+    """A minimal timestamped sample."""
+
+    receive_ns: int
+    value: int = 0
+
+
+@dataclass(frozen=True)
+class Frame:
+    """A RawFrame-like TakkTile frame."""
+
+    receive_ns: int
+    pressure_adc: np.ndarray = field(default_factory=lambda: np.zeros(6, dtype=np.uint16))
+    temperature_adc: np.ndarray = field(default_factory=lambda: np.full(6, 500, dtype=np.uint16))
+
+
+class QueueSource:
+    """A live source fed by the test; `lose()`/`restore()` simulate unplug and replug."""
+
+    def __init__(self, name: str = "fake") -> None:
+        self._name = name
+        self._queue: queue.Queue[object] = queue.Queue()
+        self._lost = threading.Event()
+        self.reconnect_attempts = 0
+        self.closed = False
+
+    @property
+    def name(self) -> str:
+        return self._name
+
+    def put(self, sample: object) -> None:
+        self._queue.put(sample)
+
+    def lose(self) -> None:
+        self._lost.set()
+
+    def restore(self) -> None:
+        self._lost.clear()
+
+    def connect(self) -> None:
+        return None
+
+    def read(self, timeout_ms: int) -> object | None:
+        if self._lost.is_set():
+            raise ConnectionError(f"{self._name} unplugged")
+        try:
+            return self._queue.get(timeout=timeout_ms / 1000)
+        except queue.Empty:
+            return None
+
+    def reconnect(self) -> None:
+        self.reconnect_attempts += 1
+        if self._lost.is_set():
+            raise ConnectionError(f"{self._name} still unplugged")
+
+    def close(self) -> None:
+        self.closed = True
+
+
+def robot_sample(t_ns: int, *, x: float = 0.0, vx: float = 0.0, latency_ns: int = 0) -> RobotSample:
+    """A robot sample taken at `t_ns` (controller time = host time), received `latency_ns` later."""
+    return RobotSample(
+        controller_time_s=t_ns / 1e9,
+        receive_ns=t_ns + latency_ns,
+        sample_ns=t_ns,
+        tcp_pose=(x, 0.0, 0.1, 0.0, 0.0, 0.0),
+        tcp_speed=(vx, 0.0, 0.0, 0.0, 0.0, 0.0),
+        tcp_force=(0.0, 0.0, 5.0, 0.0, 0.0, 0.0),
+    )
+
+
+def compensate(frame: FrameLike) -> Compensated:
+    """Pressure = Padc as kPa, for checking the channel mapping."""
+    adc = np.asarray(frame.pressure_adc, dtype=np.float64)
+    return Compensated(
+        pressure_kpa=adc,
+        pressure_zeroed_kpa=adc - 1.0,
+        temperature_c=np.full(adc.shape, 25.0),
+        pressure_zeroed_counts=adc - 2.0,
+    )
+
+
+class ListSink:
+    """Collects what a SyncLoop emits."""
+
+    def __init__(self) -> None:
+        self.robot: list[Stamped[RobotSample]] = []
+        self.frames: list[Stamped[FrameLike]] = []
+        self.sync: list[object] = []
+        self.diagnostics: list[tuple[int, list[object]]] = []
+
+    def on_robot(self, sample: Stamped[RobotSample]) -> None:
+        self.robot.append(sample)
+
+    def on_frame(self, frame: Stamped[FrameLike], compensated: Compensated) -> None:
+        self.frames.append(frame)
+
+    def on_sync(self, result: object) -> None:
+        self.sync.append(result)
+
+    def on_diagnostics(self, stamp_ns: int, entries: object) -> None:
+        self.diagnostics.append((stamp_ns, list(entries)))  # type: ignore[call-overload]

@@ -1,0 +1,335 @@
+"""RecordingSession on the simulated rig: complete trials, ground truth, faults, replay."""
+
+from __future__ import annotations
+
+import io
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import polars as pl
+import pytest
+import rtde_control
+from rich.console import Console
+from scipy.spatial.transform import Rotation, Slerp
+
+from recorder.clock import VirtualClock
+from recorder.errors import DeviceNotFoundError
+from recorder.rigfile import RigConfig
+from recorder.session import RecorderConfig, RecordingResult, RecordingSession
+from recorder.sources import Compensated, FrameLike, ListReplaySource, RobotSample, TakkTileInfo
+from recorder.takktile_frames import FrameDecoder, TakkTileCalibrator
+from schemas import topics
+from schemas.metadata import Calibration, TrialInfo
+from schemas.trial import TrialReader
+from schemas.types import message_class
+from sim.feed import FeedClient, WorldSample
+from sim.launcher import SimRig
+from slipkit.devices import SimTakkTileSource, open_robot, open_takktile
+from slipkit.recordview import render_status
+from tests.conftest import SimRigPool
+
+MS = 1_000_000
+
+
+def make_session(rig: SimRig, out_dir: Path, name: str, **rig_overrides: Any) -> RecordingSession:
+    config = RecorderConfig(
+        out_dir=out_dir,
+        trial=TrialInfo(trial_id=name),
+        rig=RigConfig(robot_url=rig.robot_url, **rig_overrides),
+    )
+    return RecordingSession(
+        config, takktile=lambda: open_takktile(rig.takktile_url), robot=lambda: open_robot(rig.robot_url)
+    )
+
+
+@dataclass
+class Recording:
+    result: RecordingResult
+    truth: list[WorldSample]
+    maneuver_states: int
+    live_samples: int
+    panel: str
+
+
+@pytest.fixture(scope="module")
+def moving(sim_rig_pool: SimRigPool, tmp_path_factory: pytest.TempPathFactory) -> Recording:
+    """~2.5 s of a slide along x, then a combined slide and rotation about z, with ground truth."""
+    rig = sim_rig_pool.get(controller="cb3", surface="planar")
+    rig.faults.reset()
+    out = tmp_path_factory.mktemp("moving")
+    with FeedClient(*rig.feed_address) as feed:
+        # Before the session: ur-rtde's constructor holds the GIL for ~60 ms (readers would stall).
+        ctrl = rtde_control.RTDEControlInterface(rig.host)
+        session = make_session(rig, out, "moving")
+        live = session.subscribe(maxsize=100_000)
+        states = 0
+        panel = io.StringIO()
+        try:
+            session.start()
+            time.sleep(0.3)
+            for twist, seconds in (([0.05, 0, 0, 0, 0, 0], 1.0), ([-0.03, 0.02, 0, 0, 0, 0.4], 0.8)):
+                ctrl.speedL(twist, 0.5)
+                end = time.monotonic() + seconds
+                while time.monotonic() < end:
+                    latest = session.latest_robot(max_age_ns=50 * MS)
+                    assert latest is not None  # fresh robot state for a force loop
+                    session.write_maneuver_state(
+                        phase=4, commanded_twist=twist, measured_force_n=latest.tcp_force[2]
+                    )
+                    states += 1
+                    time.sleep(0.02)
+            ctrl.speedStop()
+            Console(file=panel, width=100).print(render_status(session.status(), trial="moving"))
+            time.sleep(0.3)
+            session.write("/notes", message_class("std_msgs/msg/String")(data="a free-form stream"))
+        finally:
+            ctrl.stopScript()
+            ctrl.disconnect()
+            result = session.stop() if session.running else None
+        truth = feed.history()
+    assert result is not None
+    return Recording(result, truth, states, live.qsize(), panel.getvalue())
+
+
+def read(path: Path, topic: str) -> pl.DataFrame:
+    with TrialReader(path) as reader:
+        return reader.frame(topic)
+
+
+def test_every_frame_once_at_100_hz_and_robot_at_controller_rate(moving: Recording) -> None:
+    path = moving.result.path
+    assert path.suffix == ".mcap" and path.exists() and moving.result.complete
+    raw, sync, robot = (
+        read(path, topics.TAKKTILE_RAW),
+        read(path, topics.SYNC_SAMPLE),
+        read(path, topics.ROBOT_STATE),
+    )
+    assert sync["takktile_seq"].to_list() == raw["seq"].to_list() == list(range(len(raw)))
+    assert sync["seq"].to_list() == list(range(len(sync)))
+    assert len(read(path, topics.TAKKTILE_PRESSURE)) == len(raw)
+    stamps = sync["stamp_ns"].to_numpy()
+    rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1e9)
+    assert rate == pytest.approx(100.0, rel=0.01)
+    ctrl_t = robot["controller_time_s"].to_numpy()
+    assert robot["seq"].to_list() == list(range(len(robot)))
+    assert (len(ctrl_t) - 1) / (ctrl_t[-1] - ctrl_t[0]) == pytest.approx(125.0, rel=0.01)
+    steps = np.rint(np.diff(ctrl_t) / 0.008).astype(int)
+    assert (steps >= 1).all() and (steps == 1).mean() > 0.99  # Python polling may rarely miss one
+    timing = moving.result.timing
+    assert timing.dropped["robot"] == (steps - 1).sum()  # ... and then it is counted
+    assert sync["robot_valid"].all()
+    assert (sync["robot_skew_ns"].to_numpy() == 0).mean() >= 0.99  # bracketed: interpolated, not held
+
+
+def test_metadata_and_diagnostics(moving: Recording) -> None:
+    with TrialReader(moving.result.path) as reader:
+        rig, calibration, timing, software = reader.rig, reader.calibration, reader.timing, reader.software
+        diagnostics = [m for _, m in reader.messages(topics.DIAGNOSTICS)]
+        counts = reader.message_counts()
+    assert rig is not None and rig.unit == 0 and rig.rtde_frequency_hz == 125.0
+    assert rig.takktile_serial == "SIM0001" and rig.alive_map[:2] == (0x3F, 0x3F)
+    assert calibration is not None and len(calibration.barometers) == 12
+    assert any(b.zero_adc != 0 for b in calibration.barometers)  # tared at connect
+    assert timing is not None and timing.samples == counts[topics.SYNC_SAMPLE]
+    assert timing.effective_rate_hz == pytest.approx(100.0, rel=0.01)
+    assert timing.dropped["takktile"] == 0 and timing.reconnects == {"takktile": 0, "robot": 0}
+    assert software is not None and software.configuration["sync"]["mode"] == "interpolate"
+    names = {s.name for d in diagnostics for s in d.status}
+    assert {"slipkit/recorder/takktile", "slipkit/recorder/robot", "slipkit/recorder/sync"} <= names
+    assert counts[topics.MANEUVER_STATE] == moving.maneuver_states
+    assert counts["/notes"] == 1
+    assert moving.live_samples == counts[topics.SYNC_SAMPLE]  # the live-view queue saw them all
+
+
+def test_live_panel_shows_streams_and_pressures(moving: Recording) -> None:
+    for text in ("recording", "takktile", "robot", "sync", "normal force", "p0", "p5", "kPa"):
+        assert text in moving.panel
+
+
+def _truth_at(truth: list[WorldSample], t_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray, Rotation]:
+    stamps = np.array([s.stamp_ns for s in truth], dtype=np.float64)
+    pose = np.array([s.tcp_pose for s in truth])
+    twist = np.array([s.tcp_twist for s in truth])
+    pos = np.stack([np.interp(t_ns, stamps, pose[:, i]) for i in range(3)], axis=1)
+    vel = np.stack([np.interp(t_ns, stamps, twist[:, i]) for i in range(6)], axis=1)
+    rot = Slerp(stamps, Rotation.from_rotvec(pose[:, 3:]))(t_ns)
+    return pos, vel, rot
+
+
+def test_interpolated_state_matches_ground_truth(moving: Recording) -> None:
+    sync = read(moving.result.path, topics.SYNC_SAMPLE)
+    t = sync["stamp_ns"].to_numpy().astype(np.float64)
+    inside = (t > moving.truth[0].stamp_ns) & (t < moving.truth[-1].stamp_ns)
+    t = t[inside]
+    pos, vel, rot = _truth_at(moving.truth, t)
+    got_pos = np.stack([sync[f"tcp_pose_{i}"].to_numpy()[inside] for i in range(3)], axis=1)
+    got_vel = np.stack([sync[f"tcp_speed_{i}"].to_numpy()[inside] for i in range(6)], axis=1)
+    got_rot = Rotation.from_rotvec(np.stack([sync[f"tcp_pose_{i}"].to_numpy()[inside] for i in (3, 4, 5)], 1))
+    assert np.abs(got_vel[:, 0]).max() > 0.045  # it did slide at 5 cm/s
+    assert np.abs(got_vel[:, 5]).max() > 0.35  # and turn at 0.4 rad/s, near rx = π
+    # Errors of a ~1 ms timing mistake: 5 cm/s → 50 µm; 0.5 m/s² ramps → 0.5 mm/s; 0.4 rad/s → 0.4 mrad
+    assert np.abs(got_pos - pos).max() < 1e-4
+    assert np.abs(got_vel[:, :3] - vel[:, :3]).max() < 3e-3  # a missed package at a ramp's corner
+    assert np.median(np.abs(got_vel[:, :3] - vel[:, :3])) < 2e-4
+    assert (got_rot.inv() * rot).magnitude().max() < 1e-3
+
+
+def test_takktile_unplug_and_replug_records_the_gap(sim_rig: SimRig, tmp_path: Path) -> None:
+    device = open_takktile(sim_rig.takktile_url)
+    assert isinstance(device, SimTakkTileSource)
+    session = RecordingSession(
+        RecorderConfig(
+            out_dir=tmp_path, trial=TrialInfo(trial_id="unplug"), rig=RigConfig(robot_url=sim_rig.robot_url)
+        ),
+        takktile=device,
+        robot=open_robot(sim_rig.robot_url),
+    )
+    session.start()
+    time.sleep(0.5)
+    device.backend.unplug()
+    time.sleep(0.4)
+    assert not session.status().streams["takktile"].connected
+    device.backend.replug()
+    deadline = time.monotonic() + 5
+    while not session.status().streams["takktile"].connected and time.monotonic() < deadline:
+        time.sleep(0.02)
+    time.sleep(0.5)
+    result = session.stop()
+    assert result.complete
+    assert result.timing.reconnects["takktile"] == 1 and result.timing.gaps["takktile"] >= 1
+    raw, sync = read(result.path, topics.TAKKTILE_RAW), read(result.path, topics.SYNC_SAMPLE)
+    assert sync["takktile_seq"].to_list() == raw["seq"].to_list()
+    assert np.diff(raw["receive_ns"].to_numpy()).max() > 300 * MS  # the gap is in the data ...
+    with TrialReader(result.path) as reader:
+        events = [
+            (s.name, dict((kv.key, kv.value) for kv in s.values))
+            for _, d in reader.messages(topics.DIAGNOSTICS)
+            for s in d.status
+        ]
+    kinds = [v.get("event") for name, v in events if name == "slipkit/recorder/takktile"]
+    assert "lost" in kinds and "reconnected" in kinds  # ... and in /diagnostics
+
+
+def test_rtde_drop_mid_trial_records_the_gap(sim_rig: SimRig, tmp_path: Path) -> None:
+    session = make_session(sim_rig, tmp_path, "drop")
+    session.start()
+    time.sleep(0.5)
+    sim_rig.faults.drop_rtde()
+    time.sleep(0.8)
+    result = session.stop()
+    assert result.complete
+    assert result.timing.reconnects["robot"] == 1 and result.timing.gaps["robot"] >= 1
+    robot, sync = read(result.path, topics.ROBOT_STATE), read(result.path, topics.SYNC_SAMPLE)
+    assert len(sync) == len(read(result.path, topics.TAKKTILE_RAW))
+    steps = np.diff(robot["controller_time_s"].to_numpy())
+    assert steps.max() > 0.016  # packages missing while reconnecting ...
+    assert (steps > 0).all()  # ... and none duplicated
+    assert (sync["robot_skew_ns"] > 0).any()  # frames in the gap hold the last state, with its age
+
+
+def test_start_fails_cleanly_without_a_board(sim_rig: SimRig, tmp_path: Path) -> None:
+    session = RecordingSession(
+        RecorderConfig(
+            out_dir=tmp_path, trial=TrialInfo(trial_id="noboard"), rig=RigConfig(robot_url=sim_rig.robot_url)
+        ),
+        takktile=lambda: open_takktile("takktile://usb"),
+        robot=lambda: open_robot(sim_rig.robot_url),
+    )
+    with pytest.raises(DeviceNotFoundError, match="TakkTile"):
+        session.start()
+    assert list(tmp_path.iterdir()) == []
+
+
+# -- replay -----------------------------------------------------------------------------------
+class ReplayedTakkTile(ListReplaySource[Any]):
+    """A recorded trial's frames as a TakkTileDevice (what the bag importer builds)."""
+
+    def __init__(self, frames: list[Any], calibration: Calibration, alive_map: tuple[int, ...]) -> None:
+        super().__init__("takktile", frames)
+        self._calibration = calibration
+        self._calibrator = TakkTileCalibrator.from_metadata(calibration)
+        self._alive_map = alive_map
+
+    def info(self) -> TakkTileInfo:
+        return TakkTileInfo(url="replay", alive_map=self._alive_map, frame_rate_hz=100.0)
+
+    def calibration(self) -> Calibration:
+        return self._calibration
+
+    def compensate(self, frame: FrameLike) -> Compensated:
+        p = self._calibrator.calibrate(frame)  # type: ignore[arg-type]
+        return Compensated(
+            pressure_kpa=p.pressure_kpa,
+            pressure_zeroed_kpa=p.pressure_zeroed_kpa,
+            temperature_c=p.temperature_c,
+            pressure_zeroed_counts=p.pressure_zeroed_counts,
+        )
+
+
+def six(row: dict[str, Any], name: str) -> tuple[float, float, float, float, float, float]:
+    v = [float(row[f"{name}_{i}"]) for i in range(6)]
+    return (v[0], v[1], v[2], v[3], v[4], v[5])
+
+
+def test_replay_reproduces_the_recorded_sync_stream(moving: Recording, tmp_path: Path) -> None:
+    path = moving.result.path
+    raw, robot, sync = (
+        read(path, topics.TAKKTILE_RAW),
+        read(path, topics.ROBOT_STATE),
+        read(path, topics.SYNC_SAMPLE),
+    )
+    with TrialReader(path) as reader:
+        calibration, rig = reader.calibration, reader.rig
+    assert calibration is not None and rig is not None
+    decoder = FrameDecoder(len(calibration.barometers))
+    n = len(calibration.barometers)
+    frames = [
+        decoder.from_counts(
+            int(row["receive_ns"]),
+            [row[f"pressure_adc_{i}"] for i in range(n)],
+            [row[f"temperature_adc_{i}"] for i in range(n)],
+        )
+        for row in raw.iter_rows(named=True)
+    ]
+    samples = [
+        RobotSample(
+            controller_time_s=row["controller_time_s"],
+            receive_ns=row["receive_ns"],
+            sample_ns=row["sample_ns"],
+            tcp_pose=six(row, "tcp_pose"),
+            tcp_speed=six(row, "tcp_speed"),
+            tcp_force=six(row, "tcp_force"),
+        )
+        for row in robot.iter_rows(named=True)
+    ]
+    config = RecorderConfig(out_dir=tmp_path, trial=TrialInfo(trial_id="replayed", source="imported"))
+    seen: list[int] = []
+    session = RecordingSession(
+        config,
+        takktile=ReplayedTakkTile(frames, calibration, rig.alive_map),
+        robot=ListReplaySource("robot", samples),
+        clock=VirtualClock(),
+    )
+    started = time.perf_counter()
+    result = session.replay(progress=seen.append)
+    elapsed = time.perf_counter() - started
+    assert result.complete and seen[-1] == len(frames)
+    again = read(result.path, topics.SYNC_SAMPLE)
+    assert len(again) == len(sync)
+    columns = [
+        "takktile_seq",
+        "robot_seq",
+        "stamp_ns",
+        "robot_age_ns",
+        "robot_skew_ns",
+        *[f"tcp_pose_{i}" for i in range(6)],
+        *[f"tcp_speed_{i}" for i in range(6)],
+        *[f"pressure_zeroed_kpa_{i}" for i in range(6)],
+    ]
+    assert again.select(columns).equals(sync.select(columns))
+    assert len(frames) / elapsed > 1000  # far faster than real time (the benchmark has figures)
+    assert math.isclose(result.timing.effective_rate_hz, moving.result.timing.effective_rate_hz, rel_tol=1e-9)
