@@ -1,0 +1,88 @@
+"""`slipkit import` and `slipkit export-bag` as a user runs them: output, exit status, one-line errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from schemas.trial import TrialReader
+from tests.recorder.bagbuilder import BagSpec, recording, write_ros1_bag
+from tests.slipkit.conftest import assert_clean_error, run_cli
+
+
+@pytest.fixture(scope="module")
+def bags(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("bags")
+    rec = recording(1.0)
+    return {
+        "ok": write_ros1_bag(root / "ok.bag", rec),
+        "custom": write_ros1_bag(
+            root / "custom.bag",
+            rec,
+            BagSpec(velocity_topic="/slip_velocity", velocity_type="Twist", pose_topic=None),
+        ),
+        "novel": write_ros1_bag(root / "novel.bag", rec, BagSpec(velocity_topic=None, pose_topic=None)),
+    }
+
+
+def test_import_then_export(tmp_path: Path, bags: dict[str, Path]) -> None:
+    result = run_cli(
+        "import",
+        str(bags["ok"]),
+        str(bags["custom"]),
+        "-o",
+        str(tmp_path),
+        "--surface",
+        "sphere",
+        "--material",
+        "plastic",
+        "--map",
+        "velocity=/slip_velocity",
+        "--map",
+        "pose=",
+    )
+    assert result.code != 0  # ok.bag has no /slip_velocity
+    assert_clean_error(result, "--map velocity=/slip_velocity")
+    result = run_cli(
+        "import",
+        str(bags["custom"]),
+        "-o",
+        str(tmp_path),
+        "--surface",
+        "sphere",
+        "--material",
+        "plastic",
+        "--map",
+        "velocity=/slip_velocity",
+    )
+    assert result.code == 0, result.err
+    assert f"{tmp_path / 'custom.mcap'}: 100 samples" in result.out
+    with TrialReader(tmp_path / "custom.mcap") as reader:
+        assert reader.trial.surface == "sphere" and reader.trial.surface_radius_m == pytest.approx(0.0381)
+        assert reader.trial.material == "plastic"
+    out = tmp_path / "bags"
+    out.mkdir()
+    result = run_cli("export-bag", str(tmp_path / "custom.mcap"), "-o", str(out))
+    assert result.code == 0, result.err
+    assert (out / "custom" / "metadata.yaml").is_file() and (out / "custom" / "custom.mcap").is_file()
+
+
+def test_import_errors_are_one_line(tmp_path: Path, bags: dict[str, Path]) -> None:
+    assert_clean_error(run_cli("import", str(bags["novel"]), "-o", str(tmp_path)), "has no velocity source")
+    bad = tmp_path / "bad.bag"
+    bad.write_bytes(b"#ROSBAG V2.0\n" + bytes(64))
+    assert_clean_error(run_cli("import", str(bad), "-o", str(tmp_path)), "bad.bag: not a readable bag")
+    assert_clean_error(
+        run_cli("import", str(bags["ok"]), "-o", str(tmp_path), "--map", "speed=/x"), "unknown stream 'speed'"
+    )
+    assert_clean_error(
+        run_cli("export-bag", str(tmp_path / "none.mcap"), "-o", str(tmp_path)), "no such file"
+    )
+
+
+def test_help_names_the_options() -> None:
+    result = run_cli("import", "--help")
+    assert result.code == 0
+    for option in ("--map", "--trial-per", "--velocity-frame", "--surface", "--material", "--join"):
+        assert option in result.out
