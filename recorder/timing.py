@@ -121,6 +121,7 @@ class TimingCollector:
             samples=self.samples,
             effective_rate_hz=round(self.effective_rate_hz(), 6),
             overruns=self.overruns,
+            late_ticks=self.late_ticks,
             interval_error_p50_ns=percentile_ns(errors, 50),
             interval_error_p99_ns=percentile_ns(errors, 99),
             skew_p50_ns=percentile_ns(self._skews, 50),

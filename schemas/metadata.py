@@ -215,6 +215,7 @@ class TimingReport(MetadataRecord):
     samples: int = 0
     effective_rate_hz: float = 0.0
     overruns: int = 0
+    late_ticks: int = 0  # loop ticks that started after their deadline
     interval_error_p50_ns: int = 0
     interval_error_p99_ns: int = 0
     skew_p50_ns: int = 0
