@@ -1,1 +1,110 @@
-"""Sliding paths, force regulation, the arm's safety envelope and campaign plans."""
+"""Sliding paths, force regulation, the arm's safety envelope and campaign plans.
+
+* `paths`: timed velocity profiles in the fingertip (sensor) frame — asterisk strokes,
+  pendulum rotations, static holds.
+* `force`: the normal-force PID and the approach / settle / regulate phases.
+* `surfaces`: curved-surface height feedforward and contact normal.
+* `arm`: the `Arm` protocol and `UrArm` (ur-rtde control + receive); frame helpers.
+* `safety`: the envelope checked every cycle (force, workspace, speeds, stops, link).
+* `executor`: one maneuver on an arm, one `CycleRecord` per control cycle.
+* `plan` (with `planfile`, typed TOML reads): campaign TOML → validated trial specs;
+  `campaign`: runs and records them.
+"""
+
+from maneuvers.arm import Arm, ArmState, UrArm, normal_force_n, rotation_matrix, sensor_to_base
+from maneuvers.campaign import (
+    CampaignConfig,
+    CampaignRunner,
+    RigEndpoints,
+    RigProvider,
+    TrialReport,
+    check_outputs,
+)
+from maneuvers.errors import (
+    ArmConnectionError,
+    ManeuverError,
+    PlanError,
+    SafetyError,
+    TrialAbortedError,
+)
+from maneuvers.executor import (
+    CycleRecord,
+    ExecutionResult,
+    ExecutorConfig,
+    ManeuverExecutor,
+    Outcome,
+    check_maneuver,
+)
+from maneuvers.force import ContactPhase, ForceConfig, ForceController, ForcePid, PidConfig
+from maneuvers.paths import (
+    AsteriskSpec,
+    Pauses,
+    PendulumSpec,
+    Phase,
+    Profile,
+    Segment,
+    StaticSpec,
+    asterisk,
+    build_profile,
+    pendulum,
+    static_hold,
+)
+from maneuvers.plan import Plan, RigSettings, SurfaceSpec, TrialEstimate, TrialSpec, load_plan, parse_plan
+from maneuvers.safety import SafetyEnvelope, SafetyLimits, SafetyStatus, Violation, ViolationKind
+from maneuvers.surfaces import SurfaceModel, surface_model
+
+__all__ = [
+    "Arm",
+    "ArmConnectionError",
+    "ArmState",
+    "AsteriskSpec",
+    "CampaignConfig",
+    "CampaignRunner",
+    "ContactPhase",
+    "CycleRecord",
+    "ExecutionResult",
+    "ExecutorConfig",
+    "ForceConfig",
+    "ForceController",
+    "ForcePid",
+    "ManeuverError",
+    "ManeuverExecutor",
+    "Outcome",
+    "Pauses",
+    "PendulumSpec",
+    "Phase",
+    "PidConfig",
+    "Plan",
+    "PlanError",
+    "Profile",
+    "RigEndpoints",
+    "RigProvider",
+    "RigSettings",
+    "SafetyEnvelope",
+    "SafetyError",
+    "SafetyLimits",
+    "SafetyStatus",
+    "Segment",
+    "StaticSpec",
+    "SurfaceModel",
+    "SurfaceSpec",
+    "TrialAbortedError",
+    "TrialEstimate",
+    "TrialReport",
+    "TrialSpec",
+    "UrArm",
+    "Violation",
+    "ViolationKind",
+    "asterisk",
+    "build_profile",
+    "check_maneuver",
+    "check_outputs",
+    "load_plan",
+    "normal_force_n",
+    "parse_plan",
+    "pendulum",
+    "rotation_matrix",
+    "sensor_to_base",
+    "static_hold",
+    "surface_model",
+]

@@ -1,0 +1,252 @@
+"""The arm behind a small protocol, and ur-rtde's control and receive interfaces implementing it.
+
+Frames: poses are [x y z rx ry rz] in the base frame (rotation vector). The sensor frame is the
+TCP frame; its z axis is the fingertip's outward normal. `actual_TCP_force` is the environment's
+force on the tool in the base frame, so pressing on a surface below gives +Fz, and the normal force
+is the component of the force against the sensor's z axis.
+
+A lost control connection is fatal for the trial: ur-rtde's own reconnect of the control
+interface has crashed the process (reference ur-rtde.md §4.5), so nothing here ever calls it.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import socket
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from types import TracebackType
+from typing import Any, Protocol, Self
+
+import numpy as np
+import rtde_control  # untyped: kept behind the Arm protocol
+import rtde_receive
+from numpy.typing import NDArray
+
+from maneuvers.errors import ArmConnectionError
+
+_log = logging.getLogger(__name__)
+
+Vector6 = tuple[float, float, float, float, float, float]
+
+DASHBOARD_PORT = 29999  # fixed by the controller
+
+#: The receive recipe the executor needs (every name is a standard RTDE output).
+RECEIVE_VARIABLES = (
+    "timestamp",
+    "actual_TCP_pose",
+    "actual_TCP_speed",
+    "actual_TCP_force",
+    "safety_status_bits",
+    "runtime_state",
+)
+
+
+def rotation_matrix(rotvec: Sequence[float] | NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rodrigues: the rotation matrix of a rotation vector [rad]."""
+    r = np.asarray(rotvec[:3], dtype=np.float64)
+    angle = float(np.linalg.norm(r))
+    if angle < 1e-12:
+        return np.eye(3)
+    k = r / angle
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    rot: NDArray[np.float64] = np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * (kx @ kx)
+    return rot
+
+
+def sensor_to_base(
+    twist: Sequence[float] | NDArray[np.float64], pose: Sequence[float]
+) -> NDArray[np.float64]:
+    """A sensor-frame twist [v w] expressed in the base frame (the TCP is the reference point)."""
+    rot = rotation_matrix(pose[3:6])
+    t = np.asarray(twist, dtype=np.float64)
+    return np.concatenate([rot @ t[:3], rot @ t[3:6]])
+
+
+def base_to_sensor(
+    twist: Sequence[float] | NDArray[np.float64], pose: Sequence[float]
+) -> NDArray[np.float64]:
+    """A base-frame twist expressed in the sensor frame."""
+    rot = rotation_matrix(pose[3:6])
+    t = np.asarray(twist, dtype=np.float64)
+    return np.concatenate([rot.T @ t[:3], rot.T @ t[3:6]])
+
+
+def normal_force_n(pose: Sequence[float], force: Sequence[float]) -> float:
+    """The pressing force along the fingertip's normal (positive when in contact)."""
+    normal = rotation_matrix(pose[3:6])[:, 2]
+    return -float(normal @ np.asarray(force[:3], dtype=np.float64))
+
+
+def offset_along_normal(pose: Sequence[float], distance_m: float) -> Vector6:
+    """The pose moved by `distance_m` along the sensor normal (negative: away from the surface)."""
+    normal = rotation_matrix(pose[3:6])[:, 2]
+    p = np.asarray(pose[:3], dtype=np.float64) + distance_m * normal
+    return (float(p[0]), float(p[1]), float(p[2]), float(pose[3]), float(pose[4]), float(pose[5]))
+
+
+@dataclass(frozen=True, slots=True)
+class ArmState:
+    """One read of the arm, stamped with the host monotonic clock."""
+
+    stamp_ns: int
+    controller_time_s: float
+    tcp_pose: Vector6
+    tcp_speed: Vector6
+    tcp_force: Vector6
+    safety_status_bits: int
+    connected: bool
+    program_running: bool = True
+
+
+class Arm(Protocol):
+    """What the executor needs from an arm. Commands return False when the controller refuses."""
+
+    def read(self) -> ArmState:
+        """The latest state."""
+        ...
+
+    def speed(self, twist: Sequence[float], accel_mps2: float) -> bool:
+        """Start or update a base-frame TCP velocity (speedL)."""
+        ...
+
+    def stop(self, decel_mps2: float) -> bool:
+        """Decelerate to rest (speedStop)."""
+        ...
+
+    def move(self, pose: Sequence[float], speed_mps: float, accel_mps2: float) -> bool:
+        """Start a linear move to `pose` without waiting (moveL, asynchronous)."""
+        ...
+
+    def stop_move(self, decel_mps2: float) -> None:
+        """Abort a move started by `move` (stopL)."""
+        ...
+
+    def zero_force_sensor(self) -> bool:
+        """Take the current force reading as zero (out of contact, at rest)."""
+        ...
+
+    def halt(self) -> bool:
+        """Stop the arm without the control link (it may be gone): True if the robot confirmed."""
+        ...
+
+
+def _vector6(values: Sequence[float]) -> Vector6:
+    v = [float(x) for x in values]
+    if len(v) != 6:
+        raise ArmConnectionError(f"The controller sent a {len(v)}-element vector where 6 were expected.")
+    return (v[0], v[1], v[2], v[3], v[4], v[5])
+
+
+class UrArm:
+    """A UR arm through ur-rtde 1.6.5. The constructor does no I/O; `connect()` does."""
+
+    def __init__(self, host: str, *, frequency_hz: float = 125.0, halt_timeout_s: float = 1.0) -> None:
+        self.host = host
+        self.frequency_hz = frequency_hz
+        self.halt_timeout_s = halt_timeout_s
+        self._control: Any = None
+        self._receive: Any = None
+
+    def connect(self) -> None:
+        """Open the receive and control interfaces (uploads the control script)."""
+        try:
+            self._receive = rtde_receive.RTDEReceiveInterface(
+                self.host, self.frequency_hz, list(RECEIVE_VARIABLES)
+            )
+            self._control = rtde_control.RTDEControlInterface(self.host, self.frequency_hz)
+        except RuntimeError as exc:
+            self.close()
+            raise ArmConnectionError(
+                f"Could not connect to the UR controller at {self.host}: {exc}. Check that the arm "
+                "is powered, in remote control, and reachable."
+            ) from exc
+        _log.info("connected to the UR controller at %s", self.host)
+
+    def __enter__(self) -> Self:
+        self.connect()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def _require(self) -> tuple[Any, Any]:
+        if self._control is None or self._receive is None:
+            raise ArmConnectionError(f"The arm at {self.host} is not connected; call connect() first.")
+        return self._control, self._receive
+
+    def read(self) -> ArmState:
+        control, receive = self._require()
+        connected = bool(control.isConnected()) and bool(receive.isConnected())
+        return ArmState(
+            stamp_ns=time.monotonic_ns(),
+            controller_time_s=float(receive.getTimestamp()),
+            tcp_pose=_vector6(receive.getActualTCPPose()),
+            tcp_speed=_vector6(receive.getActualTCPSpeed()),
+            tcp_force=_vector6(receive.getActualTCPForce()),
+            safety_status_bits=int(receive.getSafetyStatusBits()),
+            connected=connected,
+            program_running=connected and int(receive.getRuntimeState()) == 2,
+        )
+
+    def speed(self, twist: Sequence[float], accel_mps2: float) -> bool:
+        control, _ = self._require()
+        return bool(control.speedL([float(v) for v in twist], accel_mps2, 0.0))
+
+    def stop(self, decel_mps2: float) -> bool:
+        control, _ = self._require()
+        return bool(control.speedStop(decel_mps2))
+
+    def move(self, pose: Sequence[float], speed_mps: float, accel_mps2: float) -> bool:
+        control, _ = self._require()
+        return bool(control.moveL([float(v) for v in pose], speed_mps, accel_mps2, True))
+
+    def stop_move(self, decel_mps2: float) -> None:
+        control, _ = self._require()
+        control.stopL(decel_mps2, False)
+
+    def zero_force_sensor(self) -> bool:
+        control, _ = self._require()
+        return bool(control.zeroFtSensor())
+
+    def halt(self) -> bool:
+        """Stop the program through the dashboard server (port 29999), a connection of its own:
+        after a lost RTDE link the controller would otherwise keep the last speedL forever."""
+        try:
+            with socket.create_connection((self.host, DASHBOARD_PORT), timeout=self.halt_timeout_s) as sock:
+                reader = sock.makefile("r", encoding="utf-8", newline="\n")
+                reader.readline()  # the welcome line
+                sock.sendall(b"stop\n")
+                reply = reader.readline().strip()
+        except OSError as exc:
+            _log.error("stopping the arm through the dashboard at %s failed: %s", self.host, exc)
+            return False
+        if reply != "Stopped":
+            _log.error("the dashboard at %s answered %r to stop", self.host, reply)
+            return False
+        _log.warning("stopped the program on %s through the dashboard server", self.host)
+        return True
+
+    def close(self) -> None:
+        """Stop the control script and close both interfaces (idempotent)."""
+        control, receive = self._control, self._receive
+        self._control = self._receive = None
+        if control is not None:
+            try:
+                if control.isConnected():
+                    control.stopScript()
+                control.disconnect()
+            except RuntimeError as exc:
+                _log.warning("closing the control interface failed: %s", exc)
+        if receive is not None:
+            try:
+                receive.disconnect()
+            except RuntimeError as exc:
+                _log.warning("closing the receive interface failed: %s", exc)

@@ -1,0 +1,580 @@
+"""Campaign plans: a TOML file → validated rig settings and a list of trial specs.
+
+A plan sweeps surfaces × maneuvers × speeds × forces × repeats. Each (surface, maneuver entry,
+speed, force, repeat) is one trial: asterisk strokes are recorded as maneuver "translation" (the
+stroke directions travel in /maneuver/state), pendulums as "rotation", holds as "static". Every
+value is checked, including against the safety envelope, before anything moves; a mistake names
+its key and value: ``plan.forces[2]: 12.0 N exceeds the force limit 10.0 N``.
+
+Layout (see examples/thesis_campaign.toml)::
+
+    name = "thesis"                 # optional; default: the file's stem
+    surfaces = ["planar", "sphere"] # or {name = "sphere", radius_m = 0.03, start_pose = [...]}
+    forces = [2.5, 5.0]             # N
+    repeats = 1
+    [output]   directory, name (template)
+    [rig]      robot, takktile, start_pose, ... [rig.safety] [rig.force] [rig.force.pid]
+    [[maneuvers]]  kind = "asterisk" | "pendulum" | "static", with its parameters
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import typing
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Any, Literal
+
+from maneuvers.arm import Vector6
+from maneuvers.errors import ManeuverError, PlanError
+from maneuvers.executor import ExecutorConfig, check_maneuver
+from maneuvers.force import ForceConfig, PidConfig
+from maneuvers.paths import (
+    OBLIQUE_DIRECTIONS_DEG,
+    PRIMARY_DIRECTIONS_DEG,
+    AsteriskSpec,
+    ManeuverSpec,
+    Pauses,
+    PendulumSpec,
+    Profile,
+    StaticSpec,
+    build_profile,
+    trapezoid,
+)
+from maneuvers.planfile import Table, boolean, convert, dataclass_from, number, pose, positive
+from maneuvers.safety import SafetyLimits
+from schemas.errors import MetadataError
+from schemas.metadata import TrialInfo
+
+#: Default radii (DESIGN §7): sphere 1.5 in, cylinders 2 in.
+DEFAULT_RADIUS_M = {"sphere": 0.0381, "cylinder-x": 0.0508, "cylinder-y": 0.0508}
+SURFACES = ("planar", "sphere", "cylinder-x", "cylinder-y")
+KIND_ALIASES = {
+    "asterisk": "asterisk",
+    "translation": "asterisk",
+    "pendulum": "pendulum",
+    "rotation": "pendulum",
+    "static": "static",
+}
+METADATA_MANEUVER = {"asterisk": "translation", "pendulum": "rotation", "static": "static"}
+DIRECTION_SETS = {
+    "primary": PRIMARY_DIRECTIONS_DEG,
+    "oblique": OBLIQUE_DIRECTIONS_DEG,
+    "all": PRIMARY_DIRECTIONS_DEG + OBLIQUE_DIRECTIONS_DEG,
+}
+DEFAULT_NAME = "{plan}-{index:03d}-{surface}-{maneuver}-{speed}-{force}-r{repeat}"
+
+
+# ---- the plan's parts --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class SurfaceSpec:
+    """One surface of the campaign."""
+
+    name: str  # planar, sphere, cylinder-x, cylinder-y
+    radius_m: float | None = None
+    material: str = "plastic"
+    start_pose: Vector6 | None = None
+
+    @property
+    def kind(self) -> str:
+        """The metadata surface kind: planar, sphere or cylinder."""
+        return self.name.split("-")[0]
+
+    @property
+    def axis(self) -> str | None:
+        """The cylinder's axis, x or y."""
+        return self.name.split("-")[1] if "-" in self.name else None
+
+
+@dataclass(frozen=True, kw_only=True)
+class RigSettings:
+    """Where the devices are and how the executor drives the arm."""
+
+    robot_url: str = "ur://127.0.0.1"
+    takktile_url: str = "takktile://usb"
+    start_pose: Vector6 | None = None  # None: the arm's pose when the trial starts
+    contact_gap_m: float = 0.005  # expected start-to-contact distance (estimates only)
+    fingertip_radius_m: float = 0.025  # the rubber dome's radius, for the curved-surface feedforward
+    surface_feedforward: bool = True  # follow curved surfaces' heights (else the PID alone)
+    frame_rate_hz: float = 100.0
+    sim_controller: Literal["cb3", "e-series"] = "cb3"
+    executor: ExecutorConfig = field(default_factory=ExecutorConfig)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrialEstimate:
+    """Expected length and sample counts of one trial."""
+
+    duration_s: float
+    sync_samples: int
+    maneuver_states: int
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrialSpec:
+    """One trial of the campaign."""
+
+    index: int
+    name: str
+    surface: SurfaceSpec
+    kind: str  # asterisk, pendulum, static
+    maneuver: ManeuverSpec
+    target_force_n: float
+    repeat: int
+    entry: int  # index into the plan's [[maneuvers]]
+    info: TrialInfo
+
+    @cached_property
+    def profile(self) -> Profile:
+        """The maneuver's velocity profile."""
+        return build_profile(self.maneuver)
+
+    @property
+    def speed_label(self) -> str:
+        """Speed as used in names: 5cmps, 1radps, hold."""
+        if isinstance(self.maneuver, AsteriskSpec):
+            return f"{self.maneuver.speed_mps * 100:g}cmps"
+        if isinstance(self.maneuver, PendulumSpec):
+            return f"{self.maneuver.angular_speed_radps:g}radps"
+        return "hold"
+
+
+@dataclass(frozen=True, kw_only=True)
+class Plan:
+    """A validated campaign."""
+
+    name: str
+    source: str
+    output_dir: Path
+    name_template: str
+    rig: RigSettings
+    trials: tuple[TrialSpec, ...]
+
+    def estimate(self, trial: TrialSpec) -> TrialEstimate:
+        """Approach + settle + profile + retract, at the configured speeds."""
+        ex = self.rig.executor
+        fc = ex.force
+        approach = self.rig.contact_gap_m / fc.approach_speed_mps
+        settle = trial.target_force_n / fc.settle_force_rate_nps + fc.settle_hold_s + 0.2
+        lift = trapezoid(fc.retract_distance_m, ex.move_speed_mps, ex.move_accel_mps2)[0]
+        back = abs(fc.retract_distance_m - self.rig.contact_gap_m)
+        home = trapezoid(back, ex.move_speed_mps, ex.move_accel_mps2)[0] if back > 0 else 0.0
+        duration = approach + settle + trial.profile.duration_s + lift + home + 0.1
+        return TrialEstimate(
+            duration_s=duration,
+            sync_samples=round(duration * self.rig.frame_rate_hz),
+            maneuver_states=round(duration * ex.control_rate_hz),
+        )
+
+    def start_pose(self, trial: TrialSpec) -> Vector6 | None:
+        """The trial's start pose (its surface's, else the rig's; None: wherever the arm is)."""
+        return trial.surface.start_pose or self.rig.start_pose
+
+
+# ---- parsing -----------------------------------------------------------------------------------
+
+
+def load_plan(path: Path | str) -> Plan:
+    """Read and validate a campaign plan file."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError as exc:
+        raise PlanError(f"{path}: no such plan file") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise PlanError(f"{path}: not valid TOML: {exc}") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise PlanError(f"{path}: cannot read the plan: {exc}") from exc
+    return parse_plan(data, default_name=path.stem, source=str(path))
+
+
+def parse_plan(data: dict[str, Any], *, default_name: str = "plan", source: str = "") -> Plan:
+    """Validate a decoded plan."""
+    top = Table(data, "plan")
+    name = top.string("name", default_name)
+    if not name or "/" in name:
+        raise PlanError(f"plan.name: {name!r} must be a non-empty name without '/'")
+    rig = _rig(top.table("rig"))
+    output = top.table("output")
+    output_dir = Path(output.string("directory", f"trials/{name}"))
+    template = output.string("name", DEFAULT_NAME)
+    output.finish()
+    material = top.string("material", "plastic")
+    ctx = _Context(
+        name=name,
+        template=template,
+        rig=rig,
+        surfaces=_surfaces(top, "surfaces", material, required=True),
+        forces=_forces(top, "forces", rig, None),
+        repeats=_repeats(top, "repeats", 1),
+        material=material,
+        operator=top.string("operator", ""),
+        notes=top.string("notes", ""),
+    )
+    entries = top.raw("maneuvers")
+    if not isinstance(entries, list) or not entries:
+        raise PlanError("plan.maneuvers: expected at least one [[maneuvers]] table")
+    top.finish()
+
+    trials: list[TrialSpec] = []
+    expanded = [_entry(Table(e, f"plan.maneuvers[{i}]"), i, ctx) for i, e in enumerate(entries)]
+    for surface in _ordered_surfaces(expanded):
+        for entry in expanded:
+            for spec, force, repeat in entry.combinations(surface):
+                trials.append(
+                    _trial(
+                        ctx,
+                        index=len(trials),
+                        surface=surface,
+                        entry=entry,
+                        spec=spec,
+                        force=force,
+                        repeat=repeat,
+                    )
+                )
+    _unique(trials)
+    return Plan(
+        name=name, source=source, output_dir=output_dir, name_template=template, rig=rig, trials=tuple(trials)
+    )
+
+
+def _rig(table: Table) -> RigSettings:
+    safety = dataclass_from(SafetyLimits, table.table("safety"))
+    force_table = table.table("force")
+    pid = dataclass_from(PidConfig, force_table.table("pid"))
+    if force_table.has("max_force_n"):
+        raise PlanError(
+            f"{force_table.key('max_force_n')}: set the force limit as plan.rig.safety.max_force_n"
+        )
+    force = dataclass_from(ForceConfig, force_table, {"pid": pid, "max_force_n": safety.max_force_n})
+    ex_kwargs: dict[str, Any] = {"force": force, "safety": safety}
+    hints = typing.get_type_hints(ExecutorConfig)
+    for f in dataclasses.fields(ExecutorConfig):
+        if f.name not in ex_kwargs and table.has(f.name):
+            ex_kwargs[f.name] = convert(table.raw(f.name), hints[f.name], table.key(f.name))
+    try:
+        executor = ExecutorConfig(**ex_kwargs)
+    except ManeuverError as exc:
+        raise PlanError(f"plan.rig: {exc}") from exc
+    start = table.raw("start_pose")
+    rig = RigSettings(
+        robot_url=table.string("robot", "ur://127.0.0.1"),
+        takktile_url=table.string("takktile", "takktile://usb"),
+        start_pose=None if start is None else pose(start, table.key("start_pose")),
+        contact_gap_m=positive(table.number("contact_gap_m", 0.005), table.key("contact_gap_m"), "m"),
+        fingertip_radius_m=positive(
+            table.number("fingertip_radius_m", 0.025), table.key("fingertip_radius_m"), "m"
+        ),
+        surface_feedforward=boolean(table, "surface_feedforward", True),
+        frame_rate_hz=positive(table.number("frame_rate_hz", 100.0), table.key("frame_rate_hz"), "Hz"),
+        sim_controller=_controller(table),
+        executor=executor,
+    )
+    table.finish("safety", "force")
+    if rig.start_pose is not None:
+        where = safety.outside(rig.start_pose[:3])
+        if where is not None:
+            raise PlanError(f"plan.rig.start_pose: outside the workspace: {where}")
+    return rig
+
+
+def _controller(table: Table) -> Literal["cb3", "e-series"]:
+    value = table.string("sim_controller", "cb3")
+    if value == "cb3":
+        return "cb3"
+    if value == "e-series":
+        return "e-series"
+    raise PlanError(f"{table.key('sim_controller')}: {value!r} is not cb3 or e-series")
+
+
+def _surfaces(table: Table, key: str, material: str, *, required: bool) -> list[SurfaceSpec]:
+    if not table.has(key):
+        if required:
+            raise PlanError(f"{table.key(key)}: missing; list at least one of {', '.join(SURFACES)}")
+        return []
+    out: list[SurfaceSpec] = []
+    for i, item in enumerate(table.array(key, [])):
+        where = f"{table.key(key)}[{i}]"
+        entry = Table({"name": item} if isinstance(item, str) else item, where)
+        name = entry.string("name", "")
+        if name not in SURFACES:
+            raise PlanError(f"{where}: {name!r} is not a surface; use one of {', '.join(SURFACES)}")
+        default_r = DEFAULT_RADIUS_M.get(name)
+        radius = entry.number("radius_m", default_r or 0.0, "m") if default_r else None
+        if radius is not None:
+            positive(radius, entry.key("radius_m"), "m")
+        start = entry.raw("start_pose")
+        out.append(
+            SurfaceSpec(
+                name=name,
+                radius_m=radius,
+                material=entry.string("material", material),
+                start_pose=None if start is None else pose(start, entry.key("start_pose")),
+            )
+        )
+        entry.finish()
+    if len({s.name for s in out}) != len(out):
+        raise PlanError(f"{table.key(key)}: each surface may appear only once")
+    return out
+
+
+def _forces(table: Table, key: str, rig: RigSettings, default: list[float] | None) -> list[float]:
+    if not table.has(key):
+        if default is None:
+            raise PlanError(f"{table.key(key)}: missing; give the normal-force set-points in N")
+        return default
+    forces = table.numbers(key, [], "N")
+    fc = rig.executor.force
+    for i, f in enumerate(forces):
+        where = f"{table.key(key)}[{i}]"
+        if f > fc.max_force_n:
+            raise PlanError(f"{where}: {f} N exceeds the force limit {fc.max_force_n} N")
+        if f <= fc.contact_threshold_n:
+            raise PlanError(f"{where}: {f} N is not above the contact threshold {fc.contact_threshold_n} N")
+        if f == fc.max_force_n:
+            raise PlanError(f"{where}: {f} N leaves no margin below the force limit {fc.max_force_n} N")
+    return forces
+
+
+def _repeats(table: Table, key: str, default: int) -> int:
+    repeats = table.integer(key, default)
+    if repeats < 1:
+        raise PlanError(f"{table.key(key)}: {repeats} must be at least 1")
+    return repeats
+
+
+def _directions(table: Table) -> tuple[float, ...]:
+    out: list[float] = []
+    for i, item in enumerate(table.array("directions", ["primary", "oblique"])):
+        where = f"{table.key('directions')}[{i}]"
+        if isinstance(item, str):
+            if item not in DIRECTION_SETS:
+                raise PlanError(
+                    f"{where}: {item!r} is not a direction set; use primary, oblique, "
+                    "all, or angles in degrees"
+                )
+            out.extend(DIRECTION_SETS[item])
+        else:
+            out.append(number(item, where, "degrees") % 360.0)
+    return tuple(dict.fromkeys(out))
+
+
+def _pauses(table: Table) -> Pauses:
+    values = {
+        k: table.number(f"pause_{k}", getattr(Pauses(), k), "s")
+        for k in ("before_s", "turn_s", "between_s", "after_s")
+    }
+    for k, v in values.items():
+        if v < 0:
+            raise PlanError(f"{table.key('pause_' + k)}: {v} s must not be negative")
+    return Pauses(**values)
+
+
+@dataclass(frozen=True)
+class _Entry:
+    index: int
+    kind: str
+    specs: list[tuple[ManeuverSpec, str]]  # spec and its key (for envelope errors)
+    surfaces: list[SurfaceSpec]
+    forces: list[float]
+    repeats: int
+
+    def combinations(self, surface: SurfaceSpec) -> list[tuple[ManeuverSpec, float, int]]:
+        if surface.name not in {s.name for s in self.surfaces}:
+            return []
+        return [(spec, f, r) for spec, _ in self.specs for f in self.forces for r in range(self.repeats)]
+
+
+@dataclass(frozen=True)
+class _Context:
+    """Plan-level settings every entry and trial inherits."""
+
+    name: str
+    template: str
+    rig: RigSettings
+    surfaces: list[SurfaceSpec]
+    forces: list[float]
+    repeats: int
+    material: str
+    operator: str
+    notes: str
+
+
+def _entry(table: Table, index: int, ctx: _Context) -> _Entry:
+    rig = ctx.rig
+    raw_kind = table.string("kind", "")
+    kind = KIND_ALIASES.get(raw_kind)
+    if kind is None:
+        raise PlanError(
+            f"{table.key('kind')}: {raw_kind!r} is not a maneuver; use asterisk, pendulum or static"
+        )
+    lim = rig.executor.safety
+    specs: list[tuple[ManeuverSpec, str]] = []
+    try:
+        if kind == "asterisk":
+            length = positive(table.number("stroke_length_m", 0.02), table.key("stroke_length_m"), "m")
+            accel = positive(table.number("accel_mps2", 0.5), table.key("accel_mps2"), "m/s²")
+            directions, pauses = _directions(table), _pauses(table)
+            if not table.has("speeds"):
+                raise PlanError(f"{table.key('speeds')}: missing; give stroke speeds in m/s")
+            for i, v in enumerate(table.numbers("speeds", [], "m/s")):
+                key = f"{table.key('speeds')}[{i}]"
+                positive(v, key, "m/s")
+                if v > lim.max_speed_mps:
+                    raise PlanError(f"{key}: {v} m/s exceeds the speed limit {lim.max_speed_mps} m/s")
+                specs.append(
+                    (
+                        AsteriskSpec(
+                            speed_mps=v,
+                            stroke_length_m=length,
+                            directions_deg=directions,
+                            accel_mps2=accel,
+                            pauses=pauses,
+                        ),
+                        key,
+                    )
+                )
+        elif kind == "pendulum":
+            amplitude = positive(table.number("amplitude_rad", 0.5), table.key("amplitude_rad"), "rad")
+            accel = positive(table.number("accel_radps2", 5.0), table.key("accel_radps2"), "rad/s²")
+            swings, pauses = table.integer("swings", 1), _pauses(table)
+            if swings < 1:
+                raise PlanError(f"{table.key('swings')}: {swings} must be at least 1")
+            for i, w in enumerate(table.numbers("angular_speeds", [1.0], "rad/s")):
+                key = f"{table.key('angular_speeds')}[{i}]"
+                positive(w, key, "rad/s")
+                if w > lim.max_angular_speed_radps:
+                    raise PlanError(
+                        f"{key}: {w} rad/s exceeds the angular speed limit "
+                        f"{lim.max_angular_speed_radps} rad/s"
+                    )
+                specs.append(
+                    (
+                        PendulumSpec(
+                            angular_speed_radps=w,
+                            amplitude_rad=amplitude,
+                            swings=swings,
+                            accel_radps2=accel,
+                            pauses=pauses,
+                        ),
+                        key,
+                    )
+                )
+        else:
+            hold = positive(table.number("hold_s", 3.0), table.key("hold_s"), "s")
+            specs.append((StaticSpec(hold_s=hold), table.key("hold_s")))
+    except ManeuverError as exc:
+        if isinstance(exc, PlanError):
+            raise
+        raise PlanError(f"{table.path}: {exc}") from exc
+    own = _surfaces(table, "surfaces", ctx.material, required=False)
+    entry = _Entry(
+        index=index,
+        kind=kind,
+        specs=specs,
+        surfaces=own or ctx.surfaces,
+        forces=_forces(table, "forces", rig, ctx.forces),
+        repeats=_repeats(table, "repeats", ctx.repeats),
+    )
+    table.finish()
+    _check_reach(table, entry, rig)
+    return entry
+
+
+def _check_reach(table: Table, entry: _Entry, rig: RigSettings) -> None:
+    """Each maneuver keeps to the speed limits and, from each known start pose, to the workspace
+    (a start pose read from the arm at run time is checked then)."""
+    for surface in entry.surfaces:
+        start = surface.start_pose or rig.start_pose
+        for spec, key in entry.specs:
+            try:
+                check_maneuver(rig.executor, build_profile(spec), start)
+            except ManeuverError as exc:
+                raise PlanError(f"{key}: on {surface.name}: {exc}") from exc
+
+
+def _ordered_surfaces(entries: list[_Entry]) -> list[SurfaceSpec]:
+    seen: dict[str, SurfaceSpec] = {}
+    for e in entries:
+        for s in e.surfaces:
+            seen.setdefault(s.name, s)
+    return list(seen.values())
+
+
+def _trial(
+    ctx: _Context,
+    *,
+    index: int,
+    surface: SurfaceSpec,
+    entry: _Entry,
+    spec: ManeuverSpec,
+    force: float,
+    repeat: int,
+) -> TrialSpec:
+    plan, template = ctx.name, ctx.template
+    maneuver = METADATA_MANEUVER[entry.kind]
+    probe = TrialSpec(
+        index=index,
+        name="",
+        surface=surface,
+        kind=entry.kind,
+        maneuver=spec,
+        target_force_n=force,
+        repeat=repeat,
+        entry=entry.index,
+        info=TrialInfo(trial_id="probe"),
+    )
+    fields = {
+        "plan": plan,
+        "index": index,
+        "surface": surface.name,
+        "kind": entry.kind,
+        "maneuver": maneuver,
+        "speed": probe.speed_label,
+        "force": f"{force:g}N",
+        "repeat": repeat,
+        "entry": entry.index,
+    }
+    try:
+        name = template.format(**fields)
+    except (KeyError, IndexError, ValueError) as exc:
+        raise PlanError(
+            f"plan.output.name: {template!r} cannot be filled ({exc}); known fields: {', '.join(fields)}"
+        ) from exc
+    directions = spec.directions_deg if isinstance(spec, AsteriskSpec) else ()
+    try:
+        info = TrialInfo(
+            trial_id=name,
+            maneuver=maneuver,
+            surface=surface.kind,
+            surface_radius_m=surface.radius_m,
+            surface_axis=surface.axis,
+            material=surface.material,
+            speed_mps=spec.speed_mps if isinstance(spec, AsteriskSpec) else None,
+            angular_speed_radps=spec.angular_speed_radps if isinstance(spec, PendulumSpec) else None,
+            direction_deg=directions[0] if len(directions) == 1 else None,
+            target_force_n=force,
+            stroke_length_m=spec.stroke_length_m if isinstance(spec, AsteriskSpec) else None,
+            repeat=repeat,
+            operator=ctx.operator,
+            notes=ctx.notes,
+            plan=f"{plan}:maneuvers[{entry.index}]",
+        )
+    except MetadataError as exc:
+        raise PlanError(f"plan.output.name: trial {index}: {exc}") from exc
+    return dataclasses.replace(probe, name=name, info=info)
+
+
+def _unique(trials: list[TrialSpec]) -> None:
+    seen: dict[str, int] = {}
+    for t in trials:
+        if t.name in seen:
+            raise PlanError(
+                f"plan.output.name: trials {seen[t.name]} and {t.index} are both named "
+                f"{t.name!r}; add {{index}} or more fields to the template"
+            )
+        seen[t.name] = t.index

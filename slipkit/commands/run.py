@@ -1,0 +1,252 @@
+"""`slipkit run PLAN.toml`: run a campaign of maneuvers, each recorded as its own trial."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from maneuvers.arm import UrArm
+from maneuvers.campaign import (
+    ABORTED_DIR,
+    CampaignConfig,
+    CampaignRunner,
+    ConnectedArm,
+    RigEndpoints,
+    RigProvider,
+    TrialReport,
+    check_outputs,
+    finished_path,
+)
+from maneuvers.errors import TrialAbortedError
+from maneuvers.plan import Plan, SurfaceSpec, TrialSpec, load_plan
+from recorder.rigfile import RigConfig, RigLimits
+from slipkit.devices import open_robot, open_takktile, parse_robot_url
+from slipkit.errors import CliError
+from slipkit.version import git_revision
+
+#: Where the simulated rig's surfaces are: top at z = 0.200 m under the home pose; start 5 mm up.
+SIM_START_POSE = (0.40, -0.30, 0.205, math.pi, 0.0, 0.0)
+SIM_RADIUS_M = {"sphere": 0.0381, "cylinder-x": 0.0508, "cylinder-y": 0.0508}
+
+_err = Console(stderr=True, highlight=False)
+
+
+def _connected_arm(host: str, rate_hz: float) -> ConnectedArm:
+    arm = UrArm(host, frequency_hz=rate_hz)
+    arm.connect()
+    return arm
+
+
+def _endpoints(plan: Plan, robot_url: str, takktile_url: str) -> RigEndpoints:
+    host = parse_robot_url(robot_url)
+    rate = plan.rig.executor.control_rate_hz
+    return RigEndpoints(
+        robot_url=robot_url,
+        takktile_url=takktile_url,
+        open_arm=lambda: _connected_arm(host, rate),
+        open_takktile=lambda: open_takktile(takktile_url, rate_hz=plan.rig.frame_rate_hz),
+        open_robot=lambda: open_robot(robot_url),
+    )
+
+
+def _sim_rigs(plan: Plan) -> RigProvider:
+    """One simulated rig per surface (its surface is fixed for the process's life)."""
+    from sim.launcher import SimRig, SimRigConfig  # only --sim touches the simulation
+
+    @contextlib.contextmanager
+    def provide(surface: SurfaceSpec) -> Iterator[RigEndpoints]:
+        _err.print(f"starting the simulated rig with the {surface.name} surface")
+        config = SimRigConfig(controller=plan.rig.sim_controller, surface=surface.name, lifetime_s=3600.0)
+        with SimRig(config) as rig:
+            yield _endpoints(plan, rig.robot_url, rig.takktile_url)
+
+    return provide
+
+
+def _real_rigs(plan: Plan, *, ask: bool) -> RigProvider:
+    """The plan's devices; the operator mounts each surface in turn."""
+
+    @contextlib.contextmanager
+    def provide(surface: SurfaceSpec) -> Iterator[RigEndpoints]:
+        if ask and not typer.confirm(f"Mount the {surface.name} surface under the fingertip. Ready?"):
+            raise typer.Abort()
+        yield _endpoints(plan, plan.rig.robot_url, plan.rig.takktile_url)
+
+    return provide
+
+
+def _for_sim(plan: Plan) -> Plan:
+    """Check the plan fits the simulated rig; give it the rig's start pose where it has none."""
+    for trial in plan.trials:
+        expected = SIM_RADIUS_M.get(trial.surface.name)
+        if expected is not None and trial.surface.radius_m != expected:
+            raise CliError(
+                f"--sim models the {trial.surface.name} with radius {expected} m, but the plan "
+                f"says {trial.surface.radius_m} m; drop radius_m from the plan's surface to use --sim",
+                exit_code=2,
+            )
+    if plan.rig.start_pose is None:
+        plan = dataclasses.replace(plan, rig=dataclasses.replace(plan.rig, start_pose=SIM_START_POSE))
+    return plan
+
+
+def _dry_run(plan: Plan, out_dir: Path, *, resume: bool, sim: bool) -> None:
+    console = Console(highlight=False, width=max(Console().width, 110), soft_wrap=True)  # long names
+    done = {t.name for t in plan.trials if finished_path(out_dir, t).exists()}
+    table = Table(title=f"plan {plan.name}: {len(plan.trials)} trials → {out_dir}")
+    table.add_column("#", justify="right")
+    table.add_column("trial", no_wrap=True)
+    table.add_column("strokes", justify="right")
+    table.add_column("est. s", justify="right")
+    table.add_column("/sync/sample", justify="right")
+    table.add_column("/maneuver/state", justify="right")
+    total_s = 0.0
+    samples = 0
+    for trial in plan.trials:
+        est = plan.estimate(trial)
+        skipped = resume and trial.name in done
+        if not skipped:
+            total_s += est.duration_s
+            samples += est.sync_samples
+        table.add_row(
+            str(trial.index),
+            trial.name + (" (recorded: skip)" if skipped else ""),
+            str(trial.profile.stroke_count),
+            f"{est.duration_s:.1f}",
+            str(est.sync_samples),
+            str(est.maneuver_states),
+        )
+    console.print(table)
+    lim = plan.rig.executor.safety
+    console.print(
+        f"total: {total_s:.0f} s of maneuvers, {samples} sync samples at {plan.rig.frame_rate_hz:g} Hz"
+    )
+    console.print(
+        f"envelope: force ≤ {lim.max_force_n:g} N, speed ≤ {lim.max_speed_mps:g} m/s, "
+        f"ω ≤ {lim.max_angular_speed_radps:g} rad/s, workspace {list(lim.workspace_min_m)} … "
+        f"{list(lim.workspace_max_m)} m: every parameter checked"
+    )
+    start = plan.rig.start_pose or (SIM_START_POSE if sim else None)
+    if start is None and not all(t.surface.start_pose for t in plan.trials):
+        console.print("start pose: read from the arm when each trial starts (its reach is checked then)")
+    if done and not resume:
+        console.print(f"[yellow]{len(done)} trials are already recorded; a real run needs --resume[/]")
+    console.print("dry run: nothing moved")
+
+
+def _report_line(report: TrialReport) -> str:
+    name = report.trial.name
+    if report.status == "skipped":
+        return f"  skipped {name} (already recorded)"
+    if report.status == "recorded":
+        sync = report.messages.get("/sync/sample", 0)
+        cycles = report.result.cycles if report.result else 0
+        return f"  recorded {name}: {sync} sync samples, {cycles} control cycles"
+    return f"  [red]aborted[/] {name}: {report.message} (kept in {report.path})"
+
+
+def register(app: typer.Typer) -> None:
+    """Add the `run` command to the CLI."""
+
+    @app.command("run")
+    def run_command(  # noqa: PLR0917  # one parameter per command-line option
+        plan_file: Annotated[
+            Path,
+            typer.Argument(
+                metavar="PLAN.toml", help="Campaign plan (TOML), e.g. examples/demo_campaign.toml."
+            ),
+        ],
+        sim: Annotated[
+            bool,
+            typer.Option("--sim", help="Run on the simulated rig: one emulated UR10 + TakkTile per surface."),
+        ] = False,
+        out: Annotated[
+            Path | None,
+            typer.Option("--out", help="Output directory (default: the plan's [output] directory)."),
+        ] = None,
+        dry_run: Annotated[
+            bool,
+            typer.Option("--dry-run", help="List the trials with durations and sample counts; move nothing."),
+        ] = False,
+        resume: Annotated[
+            bool,
+            typer.Option("--resume", help="Skip trials whose OUT/NAME.mcap already exists."),
+        ] = False,
+        yes: Annotated[
+            bool,
+            typer.Option("--yes", "-y", help="Real rig: do not ask before each surface."),
+        ] = False,
+    ) -> None:
+        """Run a campaign plan: surfaces x maneuvers x speeds x forces x repeats, one trial file each.
+
+        Every value is checked against the safety envelope (force limit, speeds, workspace) before
+        anything moves. Each trial records the TakkTile, the robot state, /sync/sample and one
+        /maneuver/state per control cycle. A trial that ends early (force limit, protective stop,
+        lost connection) is kept in OUT/aborted/ and stops the campaign; fix the cause and rerun
+        with --resume.
+        """
+        plan = load_plan(plan_file)
+        if sim:
+            plan = _for_sim(plan)
+        out_dir = out if out is not None else plan.output_dir
+        if dry_run:
+            _dry_run(plan, out_dir, resume=resume, sim=sim)
+            return
+        todo = check_outputs(plan, out_dir, resume=resume)
+        lim = plan.rig.executor.safety
+        config = CampaignConfig(
+            out_dir=out_dir,
+            resume=resume,
+            source="simulated" if sim else "recorded",
+            recorder_rig=RigConfig(
+                robot_url=plan.rig.robot_url,
+                takktile_url=plan.rig.takktile_url,
+                rate_hz=plan.rig.frame_rate_hz,
+                limits=RigLimits(
+                    max_force_n=lim.max_force_n,
+                    max_speed_mps=lim.max_speed_mps,
+                    max_angular_speed_radps=lim.max_angular_speed_radps,
+                    workspace_min_m=lim.workspace_min_m,
+                    workspace_max_m=lim.workspace_max_m,
+                ),
+            ),
+            git_revision=git_revision(),
+        )
+        rigs = _sim_rigs(plan) if sim else _real_rigs(plan, ask=not yes)
+        reports = _run(plan, config, rigs, todo)
+        aborted = [r for r in reports if r.status == "aborted"]
+        recorded = sum(r.status in ("recorded", "skipped") for r in reports)
+        if aborted:
+            first = aborted[0]
+            raise TrialAbortedError(
+                f"trial {first.trial.name} ended early: {first.message} It is kept in "
+                f"{out_dir / ABORTED_DIR}; {recorded} of {len(plan.trials)} trials are recorded. "
+                "Fix the cause, then rerun with --resume."
+            )
+        _err.print(f"done: {recorded} of {len(plan.trials)} trials in {out_dir}")
+
+
+def _run(plan: Plan, config: CampaignConfig, rigs: RigProvider, todo: list[TrialSpec]) -> list[TrialReport]:
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    with Progress(*columns, console=_err, transient=False) as progress:
+        task = progress.add_task("trials", total=len(todo))
+
+        def started(trial: TrialSpec) -> None:
+            progress.update(task, description=f"{trial.name}")
+
+        def ended(report: TrialReport) -> None:
+            progress.console.print(_report_line(report), markup=True)
+            if report.status != "skipped":
+                progress.advance(task)
+
+        runner = CampaignRunner(plan, config, rigs, on_start=started, on_trial=ended)
+        return runner.run()

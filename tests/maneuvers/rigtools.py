@@ -1,0 +1,83 @@
+"""Helpers for the maneuver tests on the simulated rig (real ur-rtde client, emulated UR10)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import numpy as np
+from numpy.typing import NDArray
+
+from maneuvers.arm import UrArm, base_to_sensor
+from maneuvers.executor import CycleRecord, ExecutionResult, ExecutorConfig, ManeuverExecutor
+from maneuvers.force import ForceConfig
+from maneuvers.paths import AsteriskSpec, Pauses, Phase, Profile, Segment, asterisk
+from maneuvers.safety import SafetyLimits
+from maneuvers.surfaces import surface_model
+
+START = (0.40, -0.30, 0.205, math.pi, 0.0, 0.0)  # 5 mm above the simulated surfaces' top
+RADII = {"planar": None, "sphere": 0.0381, "cylinder-x": 0.0508, "cylinder-y": 0.0508}
+SAFETY = SafetyLimits(workspace_min_m=(0.2, -0.5, 0.17), workspace_max_m=(0.6, -0.1, 0.45))
+CONFIG = ExecutorConfig(safety=SAFETY, force=ForceConfig(approach_speed_mps=0.01), move_speed_mps=0.1)
+SHORT = Pauses(before_s=0.3, turn_s=0.1, between_s=0.2, after_s=0.2)
+
+
+@contextmanager
+def ur_arm(host: str) -> Iterator[UrArm]:
+    """ur-rtde's control and receive interfaces on the rig, closed (script stopped) after."""
+    arm = UrArm(host)
+    arm.connect()
+    try:
+        yield arm
+    finally:
+        arm.close()
+
+
+def strokes(speed_mps: float, directions: tuple[float, ...] = (0.0, 135.0)) -> Profile:
+    return asterisk(AsteriskSpec(speed_mps=speed_mps, stroke_length_m=0.012, accel_mps2=1.0,
+                                 directions_deg=directions, pauses=SHORT))  # fmt: skip
+
+
+def run(arm: UrArm, profile: Profile, target_n: float, surface: str = "planar",
+        config: ExecutorConfig = CONFIG) -> tuple[ExecutionResult, list[CycleRecord]]:  # fmt: skip
+    records: list[CycleRecord] = []
+    executor = ManeuverExecutor(arm, config, on_cycle=records.append)
+    model = surface_model(surface, RADII[surface], 0.025)
+    return executor.run(profile, target_n, start_pose=START, surface=model), records
+
+
+STARVED_S = 0.03  # a cycle this late (about 4 periods) means the machine starved the loop or the rig
+
+
+def run_on_time(arm: UrArm, profile: Profile, target_n: float, surface: str = "planar",
+                attempts: int = 3) -> tuple[ExecutionResult, list[CycleRecord]]:  # fmt: skip
+    """`run`, repeated (up to `attempts`) while a starved loop spoils the run: on a loaded 2-core
+    machine a 100 ms stall of this process or of the rig moves the arm on its last command, which
+    no controller can undo; the result reports it as `max_cycle_gap_s`."""
+    for _ in range(attempts - 1):
+        result, records = run(arm, profile, target_n, surface)
+        if result.max_cycle_gap_s <= STARVED_S:
+            return result, records
+    return run(arm, profile, target_n, surface)
+
+
+def moving_average(values: NDArray[np.float64], n: int) -> NDArray[np.float64]:
+    kernel = np.ones(n) / n
+    smoothed: NDArray[np.float64] = np.convolve(values, kernel, mode="valid")
+    return smoothed
+
+
+def slide_forces(records: list[CycleRecord]) -> NDArray[np.float64]:
+    return np.array([r.measured_force_n for r in records if r.phase is Phase.SLIDE])
+
+
+def cruise(seg: Segment, records: list[CycleRecord], lag_s: float = 0.02) -> list[CycleRecord]:
+    """Records of the slide `seg` where the plan holds its peak speed (the arm `lag_s` behind)."""
+    ramp = seg.peak / seg.accel
+    lo, hi = seg.start_s + ramp + lag_s, seg.end_s - ramp
+    return [r for r in records if lo <= r.profile_time_s <= hi]
+
+
+def sensor_velocity(record: CycleRecord) -> NDArray[np.float64]:
+    return base_to_sensor(record.state.tcp_speed, record.state.tcp_pose)[:3]
