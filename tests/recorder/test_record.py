@@ -226,7 +226,7 @@ def test_rtde_drop_mid_trial_records_the_gap(sim_rig: SimRig, tmp_path: Path) ->
     robot, sync = read(result.path, topics.ROBOT_STATE), read(result.path, topics.SYNC_SAMPLE)
     assert len(sync) == len(read(result.path, topics.TAKKTILE_RAW))
     steps = np.diff(robot["controller_time_s"].to_numpy())
-    assert steps.max() > 0.016  # packages missing while reconnecting ...
+    assert steps.max() > 1.5 * 0.008  # packages missing while reconnecting (one or more periods) ...
     assert (steps > 0).all()  # ... and none duplicated
     assert (sync["robot_skew_ns"] > 0).any()  # frames in the gap hold the last state, with its age
 
