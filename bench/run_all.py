@@ -22,6 +22,7 @@ from rich.table import Table
 BENCHES: dict[str, list[str]] = {  # name -> flags for --quick
     "trial_io": ["--minutes", "2"],
     "sim": ["--seconds", "3"],
+    "takktile_stream": ["--seconds", "1"],
     "record": ["--seconds", "10"],
     "force": ["--quick"],
     "export": ["--hours", "0.25"],
