@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import subprocess
 import sys
@@ -66,7 +67,13 @@ def main() -> int:
     parser.add_argument("--quick", action="store_true", help="shortened runs (a few minutes in all)")
     parser.add_argument("--only", nargs="*", default=None, help="benchmark names to run")
     parser.add_argument("--timeout", type=float, default=900.0, help="per benchmark, seconds")
+    parser.add_argument("--all", action="store_true", help="every figure, not only those with a target")
+    parser.add_argument("--save", type=Path, help="also write the collected results as JSON here")
+    parser.add_argument("--markdown", type=Path, help="render a saved JSON file as a Markdown table and exit")
     args = parser.parse_args()
+    if args.markdown:
+        print(markdown(json.loads(args.markdown.read_text(encoding="utf-8"))))
+        return 0
     console = Console(highlight=False)
     table = Table(
         title=f"slipkit benchmarks — {platform.node()} ({platform.processor() or platform.machine()}, "
@@ -76,6 +83,7 @@ def main() -> int:
     for column in ("benchmark", "figure", "value", "target"):
         table.add_column(column)
     failures = 0
+    collected: dict[str, Any] = {"machine": machine(), "quick": args.quick, "results": []}
     for name, quick_flags in BENCHES.items():
         if args.only and name not in args.only:
             continue
@@ -88,16 +96,48 @@ def main() -> int:
             failures += 1
             table.add_row(name, "status", status, "")
             continue
+        collected["results"] += [dict(r, bench=name, wall_s=round(elapsed, 1)) for r in results]
         for result in results:
             targets = result.get("targets", {})
             for key, value in result["figures"].items():
-                table.add_row(result["name"], key, _fmt(value), targets.get(key, ""))
+                if args.all or key in targets:
+                    table.add_row(result["name"], key, _fmt(value), targets.get(key, ""))
             if result.get("ratio"):
                 label, value = result["ratio"]
                 table.add_row(result["name"], f"ratio: {label}", f"{value:.3g}x", "")
         table.add_row(name, "wall time of the benchmark", f"{elapsed:.1f} s", "", end_section=True)
     console.print(table)
+    if args.save:
+        args.save.write_text(json.dumps(collected, indent=1), encoding="utf-8")
     return 1 if failures else 0
+
+
+def machine() -> str:
+    """The machine a run measured: host kind, cores, Python, and how busy it was."""
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return (
+        f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+        f"1-min load {load:.1f} at the end"
+    )
+
+
+def markdown(collected: dict[str, Any]) -> str:
+    """The headline figures (those with a target) and every ratio, one Markdown row each."""
+    lines = [
+        f"Machine: {collected['machine']}" + (" (quick run)" if collected.get("quick") else ""),
+        "",
+        "| benchmark | figure | value | target |",
+        "|---|---|---|---|",
+    ]
+    for result in collected["results"]:
+        targets = result.get("targets", {})
+        for key, value in result["figures"].items():
+            if key in targets:
+                lines.append(f"| {result['name']} | {key} | {_fmt(value)} | {targets[key]} |")
+        if result.get("ratio"):
+            label, value = result["ratio"]
+            lines.append(f"| {result['name']} | ratio: {label} | {value:.3g}x | |")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":
