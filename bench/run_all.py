@@ -121,6 +121,10 @@ def machine() -> str:
     )
 
 
+def _cell(value: object) -> str:
+    return str(value).replace("|", "\\|")
+
+
 def markdown(collected: dict[str, Any]) -> str:
     """The headline figures (those with a target) and every ratio, one Markdown row each."""
     lines = [
@@ -133,10 +137,12 @@ def markdown(collected: dict[str, Any]) -> str:
         targets = result.get("targets", {})
         for key, value in result["figures"].items():
             if key in targets:
-                lines.append(f"| {result['name']} | {key} | {_fmt(value)} | {targets[key]} |")
+                lines.append(
+                    f"| {_cell(result['name'])} | {_cell(key)} | {_fmt(value)} | {_cell(targets[key])} |"
+                )
         if result.get("ratio"):
             label, value = result["ratio"]
-            lines.append(f"| {result['name']} | ratio: {label} | {value:.3g}x | |")
+            lines.append(f"| {_cell(result['name'])} | ratio: {_cell(label)} | {value:.3g}x | |")
     return "\n".join(lines)
 
 
