@@ -42,8 +42,14 @@ WRITER = textwrap.dedent(
 
 def test_full_disk_gives_a_clean_error_and_a_recoverable_trial(tmp_path: Path) -> None:
     path = tmp_path / "full.mcap"
-    proc = subprocess.run([sys.executable, "-c", WRITER, str(path)], capture_output=True, text=True, cwd=ROOT,
-                          timeout=120, check=False)
+    proc = subprocess.run(
+        [sys.executable, "-c", WRITER, str(path)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+        check=False,
+    )
     assert proc.returncode == 1, proc.stderr
     assert "Traceback" not in proc.stderr
     assert proc.stderr.startswith("error: writing ") and "recoverable" in proc.stderr
