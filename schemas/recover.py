@@ -26,6 +26,12 @@ from schemas.writer import LIBRARY, PARTIAL_SUFFIX
 log = logging.getLogger(__name__)
 
 
+class NothingRecoverableError(TrialError):
+    """The source holds no complete message: `slipkit recover` exits 1."""
+
+    exit_code = 1
+
+
 @dataclass(frozen=True)
 class RecoveryReport:
     """What a recovery found and wrote."""
@@ -42,9 +48,7 @@ class RecoveryReport:
 
     @property
     def exit_code(self) -> int:
-        """0 all complete messages recovered, 3 something lost, 1 nothing recovered."""
-        if self.messages == 0:
-            return 1
+        """0 all complete messages recovered, 3 something lost (nothing recovered raises instead)."""
         return 0 if self.complete else 3
 
 
@@ -179,6 +183,11 @@ def recover(
     with source.open("rb") as src:
         src.seek(max(size - len(MAGIC), 0))
         ends_with_magic = src.read() == MAGIC
+    if copier.messages == 0:
+        # An empty NAME.mcap would read as a recorded trial (and `run --resume` would skip it).
+        tmp.unlink()
+        why = f" ({reason})" if reason else ""
+        raise NothingRecoverableError(f"{source}: no complete message to recover{why}; nothing written")
     dropped = 0 if ends_with_magic and not reason else max(size - consumed, 0)
     complete = not reason or dropped == 0
     if overwrite and out.exists():

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from schemas.errors import TrialError, TrialExistsError
 from schemas.reader import TrialReader
-from schemas.recover import recover
+from schemas.recover import NothingRecoverableError, recover
 from sim.synthetic import SyntheticTrial, write_synthetic_trial
 
 WRITER = textwrap.dedent(
@@ -87,13 +87,17 @@ def test_any_truncation_recovers_a_prefix(
         with pytest.raises(TrialError, match="not an MCAP file"):
             recover(source)
         return
-    report = recover(source)
+    try:
+        report = recover(source)
+    except NothingRecoverableError:
+        assert not (folder / "t.mcap").exists(), "nothing recoverable must leave no trial behind"
+        return
     with TrialReader(report.output, require_trial=False) as reader:
         assert reader.finished
         if report.messages:
             seqs = reader.frame("/sync/sample")["seq"].to_list() if "/sync/sample" in reader.channels else []
             assert seqs == list(range(len(seqs))), "recovered data must be a gap-free prefix"
-    assert report.exit_code == (1 if report.messages == 0 else report.exit_code)
+    assert report.messages > 0 and report.exit_code in (0, 3)
 
 
 def test_recover_refuses_to_overwrite(tmp_path: Path, finished_bytes: bytes) -> None:
