@@ -56,7 +56,14 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
 
 def chunk_payload(buf: memoryview, offset: int, verify_crc: bool = False) -> bytes:
     """The decompressed records of the chunk record at `offset`."""
-    if buf[offset] != CHUNK_OPCODE:
+    try:
+        return _chunk_payload(buf, offset, verify_crc)
+    except (struct.error, IndexError, ValueError, zstandard.ZstdError) as exc:
+        raise IndexReadError(f"unreadable chunk at offset {offset}: {exc}") from exc
+
+
+def _chunk_payload(buf: memoryview, offset: int, verify_crc: bool) -> bytes:
+    if not 0 <= offset < len(buf) or buf[offset] != CHUNK_OPCODE:
         raise IndexReadError(f"no chunk at offset {offset}")
     pos = offset + 9 + 16  # opcode, length, start and end time
     uncompressed_size, crc = struct.unpack_from("<QI", buf, pos)
@@ -77,9 +84,11 @@ def chunk_payload(buf: memoryview, offset: int, verify_crc: bool = False) -> byt
 
 
 def _message_index(buf: memoryview, offset: int) -> npt.NDArray[np.uint64]:
-    if buf[offset] != MESSAGE_INDEX_OPCODE:
+    if not 0 <= offset < len(buf) - 15 or buf[offset] != MESSAGE_INDEX_OPCODE:
         raise IndexReadError(f"no message index at offset {offset}")
     (records_len,) = struct.unpack_from("<I", buf, offset + 9 + 2)
+    if offset + 15 + records_len > len(buf) or records_len % 16:
+        raise IndexReadError(f"message index at offset {offset} runs past the end of the file")
     pairs = np.frombuffer(buf, dtype="<u8", count=records_len // 8, offset=offset + 15)
     return pairs.reshape(-1, 2)
 
@@ -135,6 +144,6 @@ def verify_chunk_crcs(buf: memoryview, chunk_indexes: Sequence[Any]) -> tuple[in
     for index in chunk_indexes:
         try:
             chunk_payload(buf, index.chunk_start_offset, verify_crc=True)
-        except (IndexReadError, zstandard.ZstdError, struct.error):
+        except IndexReadError:
             bad.append(index.chunk_start_offset)
     return len(chunk_indexes), bad

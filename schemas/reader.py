@@ -292,7 +292,13 @@ class TrialReader:
         """(log time ns, deserialised message) for every message of a topic, in file order."""
         info = self._channel(topic)
         for log_time, _, data in self._iter_raw({info.channel_id}):
-            yield log_time, deserialize(data, info.typename)
+            yield log_time, self._deserialize(info, data)
+
+    def _deserialize(self, info: ChannelInfo, data: bytes) -> Any:
+        try:
+            return deserialize(data, info.typename)
+        except Exception as exc:  # rosbags raises SerdeError, or the codec's own errors on garbage
+            raise TrialFormatError(f"{self.path}: a damaged {info.topic} message ({exc})") from exc
 
     def frame(self, topic: str, *, vectorised: bool = True) -> pl.DataFrame:
         """One stream as a DataFrame: `log_time_ns` then the flattened message fields."""
@@ -317,7 +323,7 @@ class TrialReader:
         messages: list[object] = []
         for log_time, _, data in self._iter_raw({info.channel_id}):
             times.append(log_time)
-            messages.append(deserialize(data, info.typename))
+            messages.append(self._deserialize(info, data))
         if not messages:
             return pl.DataFrame({"log_time_ns": pl.Series([], dtype=pl.Int64)})
         columns = decode_generic(info.typename, messages)

@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from schemas.mcapindex import channel_log_times, verify_chunk_crcs
+from schemas.errors import TrialFormatError
+from schemas.mcapindex import IndexReadError, channel_log_times, verify_chunk_crcs
 from schemas.reader import TrialReader
 
 GAP_FACTOR = 2.0  # an interval longer than this many median intervals counts as a gap
@@ -77,10 +78,15 @@ def summarize(path: Path | str, *, check_crc: bool = True) -> TrialSummary:
         view = reader.indexed_view()
         if view is not None:
             buf, summary = view
-            arrays = {
-                c.channel_id: channel_log_times(buf, summary.chunk_indexes, c.channel_id)
-                for c in reader.channels.values()
-            }
+            try:
+                arrays = {
+                    c.channel_id: channel_log_times(buf, summary.chunk_indexes, c.channel_id)
+                    for c in reader.channels.values()
+                }
+            except IndexReadError as exc:
+                raise TrialFormatError(
+                    f"{path}: damaged index ({exc}); `slipkit recover` may salvage the complete chunks"
+                ) from exc
             if check_crc:
                 checked, bad = verify_chunk_crcs(buf, summary.chunk_indexes)
                 crc = "ok" if not bad else f"failed ({len(bad)} of {checked} chunks)"
