@@ -197,6 +197,8 @@ def load_rig(path: Path | str) -> RigConfig:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise RecorderConfigError(f"cannot read rig file {p}: {exc.strerror or exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise RecorderConfigError(f"{p} is not a rig file: it is not UTF-8 text (a TOML file).") from exc
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

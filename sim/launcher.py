@@ -16,6 +16,7 @@ then SIGKILL); the process also exits when its parent dies and after ``lifetime_
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import selectors
 import signal
@@ -32,9 +33,9 @@ from typing import IO
 
 from sim.controller.controller import Generation
 from sim.controller.faults import FaultClient
-from sim.errors import SimStartError
+from sim.errors import SimConfigError, SimStartError
 from sim.feed import FEED_PORT, FeedClient
-from sim.rig import ALL_PORTS, require_loopback
+from sim.rig import ALL_PORTS, MAX_SEED, require_loopback
 from sim.world_geometry import SURFACES
 
 _EXIT_BIND_FAILED = 3
@@ -90,8 +91,17 @@ class SimRigConfig:
             raise SimStartError(f"Controller {self.controller!r} is not one of cb3, e-series.")
         if self.surface not in SURFACES:
             raise SimStartError(f"Surface {self.surface!r} is not one of {', '.join(SURFACES)}.")
-        if self.lifetime_s <= 0 or self.start_timeout_s <= 0:
-            raise SimStartError("The rig's lifetime and start timeout must be positive.")
+        if not math.isfinite(self.lifetime_s) or self.lifetime_s <= 0:
+            raise SimConfigError(
+                f"The rig's lifetime must be a finite, positive number of seconds (got {self.lifetime_s})."
+            )
+        if not math.isfinite(self.start_timeout_s) or self.start_timeout_s <= 0:
+            raise SimConfigError(
+                f"The rig's start timeout must be a finite, positive number of seconds "
+                f"(got {self.start_timeout_s})."
+            )
+        if not 0 <= self.seed <= MAX_SEED:
+            raise SimConfigError(f"The world seed must be between 0 and {MAX_SEED} (got {self.seed}).")
 
 
 def _kill_group(process: subprocess.Popen[bytes]) -> None:

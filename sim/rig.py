@@ -19,6 +19,7 @@ import gc
 import ipaddress
 import json
 import logging
+import math
 import os
 import signal
 import sys
@@ -44,6 +45,7 @@ RTDE_PORT = 30004
 DASHBOARD_PORT = 29999
 SCRIPT_PORTS = (30001, 30002, 30003)
 ALL_PORTS = (RTDE_PORT, DASHBOARD_PORT, *SCRIPT_PORTS, FEED_PORT, FAULT_PORT)
+MAX_SEED = 2**32 - 1  # numpy seed sequences take any non-negative int; keep seeds to 32 bits
 _MAX_CATCH_UP_CYCLES = 50
 _MAX_BURST_CYCLES = 3
 _LATENESS_WINDOW = 2500
@@ -84,8 +86,12 @@ class RigConfig:
         object.__setattr__(self, "host", require_loopback(self.host))
         if self.surface not in SURFACES:
             raise SimConfigError(f"Surface {self.surface!r} is not one of {', '.join(SURFACES)}.")
-        if self.lifetime_s <= 0:
-            raise SimConfigError("The rig's lifetime must be a positive number of seconds.")
+        if not math.isfinite(self.lifetime_s) or self.lifetime_s <= 0:
+            raise SimConfigError(
+                f"The rig's lifetime must be a finite, positive number of seconds (got {self.lifetime_s})."
+            )
+        if not 0 <= self.seed <= MAX_SEED:
+            raise SimConfigError(f"The world seed must be between 0 and {MAX_SEED} (got {self.seed}).")
 
 
 class Rig:

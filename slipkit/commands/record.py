@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import math
 import signal
 import time
 from datetime import UTC, datetime
@@ -167,8 +168,8 @@ def register(app: typer.Typer) -> None:
         """
         if surface not in SURFACES:
             raise CliError(f"--surface must be one of {', '.join(SURFACES)}, got {surface!r}")
-        if duration is not None and duration <= 0:
-            raise CliError(f"--duration must be > 0 seconds, got {duration}")
+        if duration is not None and not (math.isfinite(duration) and duration > 0):
+            raise CliError(f"--duration must be a finite number of seconds > 0, got {duration}")
         if sim and (takktile or robot):
             raise CliError("--sim starts its own rig and devices; drop --takktile and --robot")
         if not out_dir.is_dir():
