@@ -71,9 +71,13 @@ class WindowConfig:
     length: int = 100
     gap_factor: float = 1.5
 
+    MAX_LENGTH: ClassVar[int] = 10_000  # 100 s at 100 Hz; far longer windows only exhaust memory
+
     def __post_init__(self) -> None:
-        if self.length < 1:
-            raise LabelConfigError(f"window.length must be >= 1 sample, got {self.length}.")
+        if not 1 <= self.length <= self.MAX_LENGTH:
+            raise LabelConfigError(
+                f"window.length must be within 1..{self.MAX_LENGTH} samples, got {self.length}."
+            )
         if not (math.isfinite(self.gap_factor) and self.gap_factor > 1.0):
             raise LabelConfigError(f"window.gap_factor must be > 1, got {self.gap_factor!r}.")
 

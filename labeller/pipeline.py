@@ -139,6 +139,11 @@ def export_dataset(
         if not indexed:
             listing = " ".join(reason for _, reason in skipped)
             raise UnusableTrialError(f"none of the {len(paths)} trials is usable: {listing}")
+        if not any(sum(i.windows) for i in indexed):
+            raise LabelConfigError(
+                f"no valid window of {config.window.length} samples fits in any of the "
+                f"{len(indexed)} trials; choose a shorter --window."
+            )
         _assign(indexed, config)
         _balance(indexed, config)
         started = time.perf_counter()

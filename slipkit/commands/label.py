@@ -93,6 +93,8 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Print each trial's label summary: counts, slip fraction, per stroke (when the trial has
         /maneuver/state) or else per contiguous slip segment."""
+        if limit < 0:
+            raise CliError(f"--limit must be >= 0 rows, got {limit}.", exit_code=2)
         config = LabelConfig(
             slip_speed_mps=slip_speed,
             slip_omega_radps=slip_omega,
