@@ -43,7 +43,7 @@ from maneuvers.paths import (
     build_profile,
     trapezoid,
 )
-from maneuvers.planfile import Table, boolean, convert, dataclass_from, number, pose, positive
+from maneuvers.planfile import Table, at_most, boolean, convert, dataclass_from, number, pose, positive, url
 from maneuvers.safety import SafetyLimits
 from schemas.errors import MetadataError
 from schemas.metadata import TrialInfo
@@ -64,6 +64,12 @@ DIRECTION_SETS = {
     "oblique": OBLIQUE_DIRECTIONS_DEG,
     "all": PRIMARY_DIRECTIONS_DEG + OBLIQUE_DIRECTIONS_DEG,
 }
+#: Hard bounds (not tunables): DESIGN §4 says never above 10 N; the rest keep a dry run finite.
+FORCE_CEILING_N = 10.0
+MAX_FRAME_RATE_HZ = 1000.0
+MAX_DURATION_S = 3600.0  # any one hold or pause
+MAX_REPEATS = 1000
+MAX_TRIALS = 10_000
 DEFAULT_NAME = "{plan}-{index:03d}-{surface}-{maneuver}-{speed}-{force}-r{repeat}"
 
 
@@ -222,6 +228,7 @@ def parse_plan(data: dict[str, Any], *, default_name: str = "plan", source: str 
 
     trials: list[TrialSpec] = []
     expanded = [_entry(Table(e, f"plan.maneuvers[{i}]"), i, ctx) for i, e in enumerate(entries)]
+    _check_count(expanded)
     for surface in _ordered_surfaces(expanded):
         for entry in expanded:
             for spec, force, repeat in entry.combinations(surface):
@@ -242,8 +249,18 @@ def parse_plan(data: dict[str, Any], *, default_name: str = "plan", source: str 
     )
 
 
+def _check_count(entries: list[_Entry]) -> None:
+    """Refuse a campaign too large to list before expanding it (a typo'd repeat count would hang)."""
+    count = sum(len(e.specs) * len(e.forces) * e.repeats * len(e.surfaces) for e in entries)
+    if count > MAX_TRIALS:
+        raise PlanError(f"plan: {count} trials exceed the limit of {MAX_TRIALS}; split the campaign")
+
+
 def _rig(table: Table) -> RigSettings:
     safety = dataclass_from(SafetyLimits, table.table("safety"))
+    at_most(
+        safety.max_force_n, f"{table.key('safety')}.max_force_n", "N", FORCE_CEILING_N, "the hard ceiling"
+    )
     force_table = table.table("force")
     pid = dataclass_from(PidConfig, force_table.table("pid"))
     if force_table.has("max_force_n"):
@@ -262,15 +279,15 @@ def _rig(table: Table) -> RigSettings:
         raise PlanError(f"plan.rig: {exc}") from exc
     start = table.raw("start_pose")
     rig = RigSettings(
-        robot_url=table.string("robot", "ur://127.0.0.1"),
-        takktile_url=table.string("takktile", "takktile://usb"),
+        robot_url=url(table, "robot", "ur://127.0.0.1", "ur://", "ur://127.0.0.1"),
+        takktile_url=url(table, "takktile", "takktile://usb", "takktile://", "takktile://usb"),
         start_pose=None if start is None else pose(start, table.key("start_pose")),
         contact_gap_m=positive(table.number("contact_gap_m", 0.005), table.key("contact_gap_m"), "m"),
         fingertip_radius_m=positive(
             table.number("fingertip_radius_m", 0.025), table.key("fingertip_radius_m"), "m"
         ),
         surface_feedforward=boolean(table, "surface_feedforward", True),
-        frame_rate_hz=positive(table.number("frame_rate_hz", 100.0), table.key("frame_rate_hz"), "Hz"),
+        frame_rate_hz=_frame_rate(table),
         sim_controller=_controller(table),
         executor=executor,
     )
@@ -280,6 +297,17 @@ def _rig(table: Table) -> RigSettings:
         if where is not None:
             raise PlanError(f"plan.rig.start_pose: outside the workspace: {where}")
     return rig
+
+
+def _frame_rate(table: Table) -> float:
+    key = table.key("frame_rate_hz")
+    rate = positive(table.number("frame_rate_hz", 100.0), key, "Hz")
+    return at_most(rate, key, "Hz", MAX_FRAME_RATE_HZ, "the frame-rate limit")
+
+
+def _duration(table: Table, key: str, default: float) -> float:
+    """A hold or pause in s: finite (checked on read) and at most MAX_DURATION_S."""
+    return at_most(table.number(key, default, "s"), table.key(key), "s", MAX_DURATION_S, "the limit")
 
 
 def _controller(table: Table) -> Literal["cb3", "e-series"]:
@@ -344,6 +372,8 @@ def _repeats(table: Table, key: str, default: int) -> int:
     repeats = table.integer(key, default)
     if repeats < 1:
         raise PlanError(f"{table.key(key)}: {repeats} must be at least 1")
+    if repeats > MAX_REPEATS:
+        raise PlanError(f"{table.key(key)}: {repeats} exceeds the limit of {MAX_REPEATS} repeats")
     return repeats
 
 
@@ -365,7 +395,7 @@ def _directions(table: Table) -> tuple[float, ...]:
 
 def _pauses(table: Table) -> Pauses:
     values = {
-        k: table.number(f"pause_{k}", getattr(Pauses(), k), "s")
+        k: _duration(table, f"pause_{k}", getattr(Pauses(), k))
         for k in ("before_s", "turn_s", "between_s", "after_s")
     }
     for k, v in values.items():
@@ -465,7 +495,7 @@ def _entry(table: Table, index: int, ctx: _Context) -> _Entry:
                     )
                 )
         else:
-            hold = positive(table.number("hold_s", 3.0), table.key("hold_s"), "s")
+            hold = positive(_duration(table, "hold_s", 3.0), table.key("hold_s"), "s")
             specs.append((StaticSpec(hold_s=hold), table.key("hold_s")))
     except ManeuverError as exc:
         if isinstance(exc, PlanError):

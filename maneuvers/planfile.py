@@ -104,6 +104,21 @@ def positive(value: float, key: str, unit: str) -> float:
     return value
 
 
+def at_most(value: float, key: str, unit: str, ceiling: float, what: str) -> float:
+    """`value` unless it exceeds `ceiling` (a hard bound, named `what` in the error)."""
+    if value > ceiling:
+        raise PlanError(f"{key}: {value:g} {unit} exceeds {what} {ceiling:g} {unit}".replace("  ", " "))
+    return value
+
+
+def url(table: Table, key: str, default: str, scheme: str, example: str) -> str:
+    """A device URL whose scheme must be `scheme` (e.g. ``ur://``)."""
+    value = table.string(key, default)
+    if not value.startswith(scheme) or len(value) == len(scheme):
+        raise PlanError(f"{table.key(key)}: {value!r} is not a {scheme} URL (e.g. {example!r})")
+    return value
+
+
 def dataclass_from(cls: type[Any], table: Table, nested: dict[str, Any] | None = None) -> Any:
     """Build a config dataclass from a table whose keys are its field names."""
     kwargs: dict[str, Any] = dict(nested or {})
