@@ -40,6 +40,8 @@ log = logging.getLogger(__name__)
 MAGIC = b"\x89MCAP0\r\n"
 RECORD_SIZE_LIMIT = 256 * 1024 * 1024  # a garbage length must not become a huge allocation
 R = TypeVar("R", bound=MetadataRecord)
+#: What the mcap readers raise on damaged or truncated data (mcap #1220: even MemoryError).
+READ_ERRORS = (McapError, EOFError, ValueError, MemoryError, KeyError, OSError, IndexError, struct.error)
 
 
 @dataclass(frozen=True)
@@ -135,15 +137,7 @@ class TrialReader:
                 raise TrialFormatError(f"{self.path}: finished MCAP file without a summary")
             for metadata in reader.iter_metadata():
                 self.metadata[metadata.name] = dict(metadata.metadata)
-        except (
-            McapError,
-            EOFError,
-            ValueError,
-            MemoryError,
-            KeyError,
-            OSError,
-            struct.error,
-        ) as exc:
+        except READ_ERRORS as exc:
             log.info("indexed read of %s failed (%s); scanning linearly", self.path, exc)
             self.finished = False
             self._summary = None
@@ -184,16 +178,7 @@ class TrialReader:
                     )
                 elif isinstance(record, Metadata):
                     self.metadata[record.name] = dict(record.metadata)
-        except (
-            McapError,
-            EOFError,
-            ValueError,
-            MemoryError,
-            KeyError,
-            OSError,
-            IndexError,
-            struct.error,
-        ) as exc:
+        except READ_ERRORS as exc:
             self.torn_tail = True
             log.info("%s: linear scan stopped at a damaged record (%s)", self.path, exc)
         if not self.profile and not self.channels:
@@ -266,15 +251,7 @@ class TrialReader:
         try:
             for _, channel, message in reader.iter_messages(topics=topics, log_time_order=False):
                 yield message.log_time, channel.id, message.data
-        except (
-            McapError,
-            EOFError,
-            ValueError,
-            MemoryError,
-            KeyError,
-            OSError,
-            struct.error,
-        ) as exc:
+        except READ_ERRORS as exc:
             if self.finished:
                 raise TrialFormatError(f"{self.path}: damaged data ({exc})") from exc
             self.torn_tail = True

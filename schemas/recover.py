@@ -9,18 +9,16 @@ from __future__ import annotations
 
 import logging
 import os
-import struct
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mcap.exceptions import McapError
 from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from schemas.errors import TrialError, TrialExistsError, TrialFormatError
-from schemas.reader import MAGIC, RECORD_SIZE_LIMIT, check_trial_path
+from schemas.reader import MAGIC, READ_ERRORS, RECORD_SIZE_LIMIT, check_trial_path
 from schemas.writer import LIBRARY, PARTIAL_SUFFIX
 
 log = logging.getLogger(__name__)
@@ -154,16 +152,7 @@ def recover(
                 else:
                     copier.add(record)
                 consumed = src.tell()
-        except (
-            McapError,
-            EOFError,
-            ValueError,
-            MemoryError,
-            KeyError,
-            TrialFormatError,
-            OSError,
-            struct.error,
-        ) as exc:
+        except (*READ_ERRORS, TrialFormatError) as exc:
             reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
         if not started:
             writer.start(profile="", library=f"{LIBRARY} recover")
