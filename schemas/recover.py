@@ -121,6 +121,8 @@ def recover(
     out = Path(output) if output is not None else default_output(source)
     if out.resolve() == source.resolve():
         raise TrialError(f"refusing to recover {source} onto itself")
+    if not out.parent.is_dir():
+        raise TrialError(f"output directory {out.parent} does not exist")
     if out.exists() and not overwrite:
         raise TrialExistsError(f"{out} already exists; choose another output with -o")
     tmp = out.with_name(out.name + ".recovering")

@@ -52,6 +52,8 @@ def test_recover_a_truncated_trial(trial: Path, tmp_path: Path) -> None:
     assert info["health"] == "recovered"
     again = run_cli("recover", str(partial))
     assert_clean_error(again, "already exists")
+    elsewhere = run_cli("recover", str(partial), "-o", str(tmp_path / "missing" / "x.mcap"))
+    assert_clean_error(elsewhere, "output directory")
 
 
 def test_recover_exit_codes(tmp_path: Path, trial: Path) -> None:
