@@ -18,8 +18,9 @@ from rich.progress import (
 )
 from rich.table import Table
 
-from labeller.config import Balance, ExportConfig, Format, Holdout, LabelConfig, WindowConfig
+from labeller.config import Balance, ExportConfig, Format, Holdout, WindowConfig
 from labeller.pipeline import ExportResult, export_dataset
+from slipkit.commands.label_options import ContactForce, InvalidSpeed, SlipOmega, SlipSpeed, label_config
 from slipkit.errors import CliError
 
 _FORMAT_ALIASES = {"npz": Format.NPY}
@@ -144,16 +145,10 @@ def register(app: typer.Typer) -> None:
                 "instead of listing and skipping it."
             ),
         ] = False,
-        slip_speed: Annotated[float, typer.Option(help="Slip above this tangential speed [m/s].")] = 0.003,
-        slip_omega: Annotated[
-            float, typer.Option(help="Slip above this |angular speed| about the normal [rad/s].")
-        ] = 0.2,
-        invalid_speed: Annotated[
-            float, typer.Option(help="Samples at or above this tangential speed are invalid [m/s].")
-        ] = 0.3,
-        contact_force: Annotated[
-            float, typer.Option(help="Samples below this normal force are out of contact [N].")
-        ] = 0.5,
+        slip_speed: SlipSpeed = 0.003,
+        slip_omega: SlipOmega = 0.2,
+        invalid_speed: InvalidSpeed = 0.3,
+        contact_force: ContactForce = 0.5,
         npy_kpa: Annotated[
             bool, typer.Option("--npy-kpa", help="Also write pressure_kpa.npy (zeroed kPa windows).")
         ] = False,
@@ -163,12 +158,7 @@ def register(app: typer.Typer) -> None:
         Same trials, options and seed give byte-identical files.
         """
         config = ExportConfig(
-            label=LabelConfig(
-                slip_speed_mps=slip_speed,
-                slip_omega_radps=slip_omega,
-                invalid_speed_mps=invalid_speed,
-                contact_force_n=contact_force,
-            ),
+            label=label_config(slip_speed, slip_omega, invalid_speed, contact_force),
             window=WindowConfig(length=window),
             balance=balance,
             split=parse_split(split),

@@ -9,11 +9,12 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from labeller.config import LabelConfig, WindowConfig
+from labeller.config import WindowConfig
 from labeller.errors import UnusableTrialError
 from labeller.samples import LabelledTrial, label_trial
 from labeller.sources import load_trial
 from labeller.summary import has_strokes, slip_segments, stroke_table, summarize
+from slipkit.commands.label_options import ContactForce, InvalidSpeed, SlipOmega, SlipSpeed, label_config
 from slipkit.errors import CliError
 
 
@@ -78,16 +79,10 @@ def register(app: typer.Typer) -> None:
     def label(
         trials: Annotated[list[Path], typer.Argument(help="Trial files (.mcap).")],
         *,
-        slip_speed: Annotated[float, typer.Option(help="Slip above this tangential speed [m/s].")] = 0.003,
-        slip_omega: Annotated[
-            float, typer.Option(help="Slip above this |angular speed| about the normal [rad/s].")
-        ] = 0.2,
-        invalid_speed: Annotated[
-            float, typer.Option(help="Samples at or above this tangential speed are invalid [m/s].")
-        ] = 0.3,
-        contact_force: Annotated[
-            float, typer.Option(help="Samples below this normal force are out of contact [N].")
-        ] = 0.5,
+        slip_speed: SlipSpeed = 0.003,
+        slip_omega: SlipOmega = 0.2,
+        invalid_speed: InvalidSpeed = 0.3,
+        contact_force: ContactForce = 0.5,
         window: Annotated[int, typer.Option(help="Window length in samples, for the window count.")] = 100,
         limit: Annotated[int, typer.Option(help="Show at most this many strokes or slip segments.")] = 20,
     ) -> None:
@@ -95,12 +90,7 @@ def register(app: typer.Typer) -> None:
         /maneuver/state) or else per contiguous slip segment."""
         if limit < 0:
             raise CliError(f"--limit must be >= 0 rows, got {limit}.", exit_code=2)
-        config = LabelConfig(
-            slip_speed_mps=slip_speed,
-            slip_omega_radps=slip_omega,
-            invalid_speed_mps=invalid_speed,
-            contact_force_n=contact_force,
-        )
+        config = label_config(slip_speed, slip_omega, invalid_speed, contact_force)
         console = Console(highlight=False, width=None if Console().is_terminal else 160)
         status = Console(stderr=True, highlight=False)
         failed: list[str] = []
