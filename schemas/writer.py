@@ -12,15 +12,17 @@ import logging
 import os
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Any, BinaryIO, Self
+from typing import Any, BinaryIO, Self, cast
 
-from mcap.writer import CompressionType, Writer
+import numpy as np
+import numpy.typing as npt
 
 from schemas.errors import SchemaMismatchError, TrialError, TrialExistsError
+from schemas.mcapwrite import Compression, McapWriter
 from schemas.metadata import (
     Calibration,
     MetadataRecord,
@@ -93,7 +95,7 @@ class TrialWriter:
         self._wall_ns = wall_ns
         self._lock = threading.RLock()
         self._file: BinaryIO | None = None
-        self._writer: Any = None  # mcap.writer.Writer (partly untyped)
+        self._writer: McapWriter | None = None
         self._channels: dict[str, tuple[int, str]] = {}
         self._sequence: dict[int, int] = {}
         self._timing: TimingReport | None = None
@@ -120,12 +122,10 @@ class TrialWriter:
             raise TrialError(f"output directory {self.path.parent} does not exist")
         try:
             self._file = open(self.partial, "xb")  # noqa: SIM115 - closed in finish()/abort()
-            self._writer = Writer(
+            self._writer = McapWriter(
                 self._file,
                 chunk_size=self.config.chunk_size,
-                compression={"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}.get(
-                    self.config.compression, CompressionType.NONE
-                ),
+                compression=cast(Compression, self.config.compression),
             )
             self._writer.start(profile=PROFILE, library=LIBRARY)
             self._anchor_mono_ns = self._monotonic_ns()
@@ -249,24 +249,46 @@ class TrialWriter:
         with self._lock:
             writer = self._require_open()
             channel_id = self._channel(topic, typename)
-            log_time = self.wall_ns(stamp_ns)
             sequence = self._sequence[channel_id]
             self._sequence[channel_id] = sequence + 1
             try:
-                writer.add_message(
-                    channel_id,
-                    log_time=log_time,
-                    data=data,
-                    publish_time=log_time,
-                    sequence=sequence,
-                )
-                self.messages_written += 1
-                self._dirty = True
-                now = self._monotonic_ns()
-                if now - self._last_flush_ns >= self.config.flush_interval_s * 1e9:
-                    self._flush_locked()
+                writer.add_message(channel_id, sequence=sequence, log_time=self.wall_ns(stamp_ns), data=data)
+                self._wrote(1)
             except OSError as exc:
                 self._fail(exc)
+
+    def write_cdr_many(
+        self,
+        topic: str,
+        typename: str,
+        payloads: npt.NDArray[np.uint8] | Sequence[bytes],
+        stamps_ns: npt.NDArray[np.int64] | Sequence[int],
+    ) -> None:
+        """Write serialized messages of one topic in one call (an (N, size) uint8 array or N bytes)."""
+        stamps = np.asarray(stamps_ns, dtype=np.int64)
+        if stamps.size == 0:
+            return
+        with self._lock:
+            writer = self._require_open()
+            channel_id = self._channel(topic, typename)
+            sequence = self._sequence[channel_id]
+            self._sequence[channel_id] = sequence + int(stamps.size)
+            try:
+                writer.add_messages(
+                    channel_id,
+                    first_sequence=sequence,
+                    log_times=stamps + (self._anchor_wall_ns - self._anchor_mono_ns),
+                    payloads=payloads,
+                )
+                self._wrote(int(stamps.size))
+            except OSError as exc:
+                self._fail(exc)
+
+    def _wrote(self, n: int) -> None:
+        self.messages_written += n
+        self._dirty = True
+        if self._monotonic_ns() - self._last_flush_ns >= self.config.flush_interval_s * 1e9:
+            self._flush_locked()
 
     def flush(self) -> None:
         """Close the open chunk and hand everything to the OS now."""
@@ -283,7 +305,7 @@ class TrialWriter:
             self._timing = timing
 
     # -- internals -------------------------------------------------------------------------
-    def _require_open(self) -> Any:
+    def _require_open(self) -> McapWriter:
         if self._failed is not None:
             raise TrialError(f"writing {self.partial} failed earlier: {self._failed}")
         if self._writer is None:
