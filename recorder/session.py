@@ -601,7 +601,9 @@ class RecordingSession:
 
         Both devices must be `ReplaySource`s (the TakkTile one also a `TakkTileDevice`); the
         session's clock must be a `VirtualClock`. Returns when both sources are exhausted and
-        every frame is synced; `progress(synced)` is called after every tick.
+        every frame is synced; `progress(synced)` is called after every tick. It ticks once per
+        `SyncConfig.replay_tick_ns` of recorded time (frames wait for their later bracket at most
+        `max_wait_ns` live; a replay has every sample to hand, so waiting longer costs nothing).
         """
         if self._state != "new":
             raise RecorderError("a RecordingSession records one trial; create a new one")
@@ -636,7 +638,7 @@ class RecordingSession:
             return tk.exhausted and rb.exhausted and loop.counters.ticks > 0
 
         try:
-            loop.run(done)
+            loop.run(done, stride=loop.config.replay_stride)
         except BaseException as exc:
             self._error = exc
         self._finish(loop)

@@ -54,6 +54,9 @@ class SyncConfig:
     late_tick_ns: int = 2_000_000  # a tick waking later than this after its deadline is late
     history_ns: int = 2_000_000_000  # robot samples kept for interpolation
     diagnostics_period_ns: int = 1_000_000_000  # summary rate of /diagnostics
+    # A replay ticks once per this much recorded time: offline, waiting for data costs nothing,
+    # and a tick's fixed cost is then shared by ~50 frames (see `SyncLoop.run(stride=...)`).
+    replay_tick_ns: int = 500_000_000
 
     def __post_init__(self) -> None:
         if not 0 < self.rate_hz <= 1000:
@@ -67,6 +70,7 @@ class SyncConfig:
             "late_tick_ns",
             "history_ns",
             "diagnostics_period_ns",
+            "replay_tick_ns",
         ):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
@@ -74,6 +78,11 @@ class SyncConfig:
     @property
     def period_ns(self) -> int:
         return round(1e9 / self.rate_hz)
+
+    @property
+    def replay_stride(self) -> int:
+        """Deadlines per replay tick."""
+        return max(1, self.replay_tick_ns // self.period_ns)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -309,21 +318,26 @@ class SyncLoop:
         self._t0_ns = self.clock.now_ns() if t0_ns is None else t0_ns
         self._k = 0
 
-    def run(self, should_stop: Callable[[], bool]) -> None:
-        """Tick on the schedule until `should_stop()` (checked before each tick); resumable."""
+    def run(self, should_stop: Callable[[], bool], *, stride: int = 1) -> None:
+        """Tick on the schedule until `should_stop()` (checked before each tick); resumable.
+
+        `stride` > 1 ticks on every stride-th deadline only (a replay on a virtual clock).
+        """
+        if stride < 1:
+            raise ValueError(f"stride must be >= 1, got {stride}")
         if self._t0_ns is None:
             self.start()
         while not should_stop():
-            self.step()
+            self.step(stride)
 
-    def step(self) -> None:
-        """Sleep to the next deadline and run one tick."""
+    def step(self, stride: int = 1) -> None:
+        """Sleep to the next deadline and run one tick (the next deadline is `stride` later)."""
         deadline = self.deadline_ns(self._k)
         self.clock.sleep_until(deadline)
         wake = self.clock.now_ns()
         self.tick(deadline_ns=deadline, wake_ns=wake)
         end = self.clock.now_ns()
-        self._k += 1
+        self._k += stride
         if end > self.deadline_ns(self._k):  # overran: skip the deadlines already passed
             assert self._t0_ns is not None
             k_next = (end - self._t0_ns) // self.period_ns + 1

@@ -175,8 +175,9 @@ def import_bags(
     if not out_dir.is_dir():
         raise BagImportError(f"output directory {out_dir} does not exist")
     groups = [tuple(Path(p) for p in paths)] if options.join else [(Path(p),) for p in paths]
-    for group in groups:
-        check_group(group, options)
+    if len(groups) > 1:  # one recording is checked as it loads (opening a bag reads its index)
+        for group in groups:
+            check_group(group, options)
     _check_names(groups, out_dir)
     if jobs == 1 or len(groups) == 1:
         return [trial for group in groups for trial in import_group(group, options, progress)]
@@ -261,6 +262,8 @@ def _load(group: tuple[Path, ...], options: ImportOptions, progress: ImportProgr
         bags = [stack.enter_context(BagFile(p)) for p in group]
         kinds = {b.kind for b in bags}
         streams = resolve_streams(_topics(bags), options.overrides, source=label)
+        for bag in bags:
+            check_fields(bag, streams)
         wanted = set(streams.topics())
         total = sum(info.count for bag in bags for name, info in bag.topics.items() if name in wanted)
         if progress is not None:
