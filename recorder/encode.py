@@ -13,6 +13,10 @@ from __future__ import annotations
 import struct
 from collections.abc import Sequence
 from functools import cache
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
 
 from recorder.sources import Counts, FloatArray
 
@@ -23,6 +27,9 @@ TAKKTILE_RAW = "slipkit_msgs/msg/TakkTileRaw"
 TAKKTILE_PRESSURE = "slipkit_msgs/msg/TakkTilePressure"
 
 _SIZES = {"b": 1, "B": 1, "?": 1, "h": 2, "H": 2, "i": 4, "I": 4, "q": 8, "Q": 8, "d": 8}
+_NUMPY = {"b": "i1", "B": "u1", "?": "?", "h": "<i2", "H": "<u2", "i": "<i4", "I": "<u4",
+          "q": "<i8", "Q": "<u8", "d": "<f8"}  # fmt: skip
+Rows = npt.NDArray[np.uint8]  # (n, message size): n serialized messages of one layout
 
 
 class _Layout:
@@ -31,6 +38,7 @@ class _Layout:
     def __init__(self) -> None:
         self.parts = ["<"]
         self.offset = 0
+        self.fields: list[tuple[str, int, int]] = []  # (numpy format, count, offset) per value
 
     def add(self, code: str, count: int = 1) -> _Layout:
         size = _SIZES[code]
@@ -39,12 +47,14 @@ class _Layout:
             self.parts.append(f"{pad}x")
             self.offset += pad
         self.parts.append(f"{count}{code}")
+        self.fields.append((_NUMPY[code], count, self.offset))
         self.offset += size * count
         return self
 
     def string(self, nbytes_with_nul: int) -> _Layout:
         self.add("I")
         self.parts.append(f"{nbytes_with_nul}s")
+        self.fields.append((f"S{nbytes_with_nul}", 1, self.offset))
         self.offset += nbytes_with_nul
         return self
 
@@ -59,6 +69,27 @@ class _Layout:
 
     def build(self) -> struct.Struct:
         return struct.Struct("".join(self.parts))
+
+    def dtype(self) -> np.dtype[Any]:
+        """The same layout as a numpy record (with the encapsulation header): one field per value."""
+        names = ["cdr"] + [f"f{i}" for i in range(len(self.fields))]
+        formats: list[Any] = [("u1", (4,))] + [f if n == 1 else (f, (n,)) for f, n, _ in self.fields]
+        offsets = [0] + [4 + offset for _, _, offset in self.fields]
+        return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": 4 + self.offset})
+
+
+def _pack_rows(dtype: np.dtype[Any], columns: Sequence[Any]) -> Rows:
+    """Fill one record per row from `columns` (in field order) and view them as bytes."""
+    n = len(columns[0])
+    records = np.zeros(n, dtype=dtype)
+    records["cdr"] = np.frombuffer(CDR_LE, dtype=np.uint8)
+    for i, column in enumerate(columns):
+        records[f"f{i}"] = column
+    return records.view(np.uint8).reshape(n, dtype.itemsize)
+
+
+def _header_columns(wall_ns: npt.NDArray[np.int64], fid: bytes) -> list[Any]:
+    return [wall_ns // 1_000_000_000, wall_ns % 1_000_000_000, len(fid) + 1, fid]
 
 
 def _stamp(wall_ns: int) -> tuple[int, int]:
@@ -139,6 +170,42 @@ def sync_sample(
         robot_age_ns,
         robot_skew_ns,
         *flat,
+    )
+
+
+@cache
+def _sync_sample_dtype(frame_id: bytes) -> np.dtype[Any]:
+    layout = _Layout().header(frame_id).add("Q", 3).add("q").add("B").add("?").add("q", 2).add("d", 42)
+    return layout.dtype()
+
+
+def sync_sample_rows(
+    *,
+    wall_ns: npt.NDArray[np.int64],
+    seq: npt.NDArray[np.int64],
+    takktile_seq: npt.NDArray[np.int64],
+    robot_seq: npt.NDArray[np.int64],
+    stamp_ns: npt.NDArray[np.int64],
+    sync_mode: int,
+    robot_valid: npt.NDArray[np.bool_],
+    robot_age_ns: npt.NDArray[np.int64],
+    robot_skew_ns: npt.NDArray[np.int64],
+    arrays: Sequence[npt.NDArray[np.float64]],
+    frame_id: str = "",
+) -> Rows:
+    """`sync_sample` of many samples at once: `arrays` are the seven (n, 6) columns in order."""
+    fid = frame_id.encode()
+    return _pack_rows(
+        _sync_sample_dtype(fid),
+        [
+            *_header_columns(wall_ns, fid),
+            np.column_stack((seq, takktile_seq, robot_seq)),
+            stamp_ns,
+            sync_mode,
+            robot_valid,
+            np.column_stack((robot_age_ns, robot_skew_ns)),
+            np.hstack(arrays),
+        ],
     )
 
 

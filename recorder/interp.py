@@ -5,7 +5,8 @@ angle in [0, π]). Interpolating the rotation vector component-wise is wrong nea
 controller may flip between `r` and the equivalent `r·(1 − 2π/|r|)`; so orientations go through
 unit quaternions and spherical linear interpolation, and the result is returned in whichever of
 the two equivalent rotation-vector forms lies closer to the first input (no spurious flips).
-Pure Python on 3- and 6-tuples: for six numbers per sample this is faster than numpy.
+Pure Python on 3- and 6-tuples: for six numbers per sample this is faster than numpy; the `_rows`
+functions do the same maths on arrays of many samples at once.
 """
 
 from __future__ import annotations
@@ -13,9 +14,14 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numpy as np
+import numpy.typing as npt
+
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]  # (w, x, y, z), unit norm
 Vector6 = tuple[float, float, float, float, float, float]
+FloatRows = npt.NDArray[np.float64]  # (n, k)
+FloatColumn = npt.NDArray[np.float64]  # (n,)
 
 # Below this angle (rad) the series expansions replace sin(θ)/θ, avoiding 0/0.
 _SMALL_ANGLE = 1e-6
@@ -113,3 +119,63 @@ def interpolate_pose(p0: Sequence[float], p1: Sequence[float], u: float) -> Vect
     x, y, z = (p0[i] + (p1[i] - p0[i]) * u for i in range(3))
     rx, ry, rz = interpolate_rotvec(p0[3:], p1[3:], u)
     return (x, y, z, rx, ry, rz)
+
+
+# -- many at once: the same maths on (n, 6) arrays (a replay resolves ~50 frames per tick) -------
+def lerp_rows(a: FloatRows, b: FloatRows, u: FloatColumn) -> FloatRows:
+    """Row-wise `lerp`: row i is `a[i]` at u[i] = 0 and `b[i]` at u[i] = 1."""
+    out: FloatRows = a + (b - a) * u[:, None]
+    return out
+
+
+def interpolate_poses(p0: FloatRows, p1: FloatRows, u: FloatColumn) -> FloatRows:
+    """Row-wise `interpolate_pose` (tested equal to it)."""
+    out = np.empty_like(p0)
+    out[:, :3] = lerp_rows(p0[:, :3], p1[:, :3], u)
+    r0 = p0[:, 3:]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = _slerp_rows(_rotvec_to_quat_rows(r0), _rotvec_to_quat_rows(p1[:, 3:]), u)
+        r = _closest_rotvec_rows(_quat_to_rotvec_rows(q), r0)
+    out[:, 3:] = np.where((u <= 0.0)[:, None], r0, r)
+    return out
+
+
+def _rotvec_to_quat_rows(r: FloatRows) -> FloatRows:
+    angle = np.sqrt(np.sum(r * r, axis=1))
+    k = np.where(angle < _SMALL_ANGLE, 0.5 - angle * angle / 48.0, np.sin(angle / 2.0) / angle)
+    return np.column_stack((np.cos(angle / 2.0), r * k[:, None]))
+
+
+def _quat_to_rotvec_rows(q: FloatRows) -> FloatRows:
+    q = np.where((q[:, 0] < 0.0)[:, None], -q, q)
+    w, v = q[:, 0], q[:, 1:]
+    s = np.sqrt(np.sum(v * v, axis=1))
+    angle = 2.0 * np.arctan2(s, w)
+    k = np.where(s < _SMALL_ANGLE, 2.0 / w, angle / s)
+    out: FloatRows = v * k[:, None]
+    return out
+
+
+def _slerp_rows(q0: FloatRows, q1: FloatRows, u: FloatColumn) -> FloatRows:
+    dot = np.sum(q0 * q1, axis=1)
+    flip = dot < 0.0
+    q1 = np.where(flip[:, None], -q1, q1)
+    dot = np.where(flip, -dot, dot)
+    theta = np.arccos(np.minimum(1.0, dot))
+    sin_theta = np.sin(theta)
+    near = dot > _NLERP_DOT
+    k0 = np.where(near, 1.0 - u, np.sin((1.0 - u) * theta) / sin_theta)
+    k1 = np.where(near, u, np.sin(u * theta) / sin_theta)
+    q = k0[:, None] * q0 + k1[:, None] * q1
+    out: FloatRows = q / np.sqrt(np.sum(q * q, axis=1))[:, None]
+    return out
+
+
+def _closest_rotvec_rows(r: FloatRows, near: FloatRows) -> FloatRows:
+    angle = np.sqrt(np.sum(r * r, axis=1))
+    alt = r * (1.0 - 2.0 * math.pi / angle)[:, None]
+    d_r = np.sum((r - near) ** 2, axis=1)
+    d_alt = np.sum((alt - near) ** 2, axis=1)
+    use_alt = (angle >= _SMALL_ANGLE) & (d_alt < d_r)
+    out: FloatRows = np.where(use_alt[:, None], alt, r)
+    return out

@@ -45,7 +45,7 @@ from recorder.force import ForceSource, force_source
 from recorder.handlers import HandlerConfig, IntervalGapDetector, StreamHandler, StreamStats
 from recorder.rigfile import RigConfig
 from recorder.sources import FrameLike, ReplaySource, RobotSample, Source, TakkTileDevice, TakkTileInfo
-from recorder.sync import SyncConfig, SyncLoop, SyncResult
+from recorder.sync import SyncBatch, SyncConfig, SyncLoop, SyncResult
 from recorder.trialsink import TrialSink
 from recorder.ur import RobotGapDetector
 from schemas import topics
@@ -315,7 +315,7 @@ class RecordingSession:
             topics.DIAGNOSTICS,
         ):
             self._writer.register_topic(topic, topics.TOPIC_TYPES[topic])  # no first-write stall
-        self._sink = TrialSink(self._writer, on_sync=self._remember)
+        self._sink = TrialSink(self._writer, on_sync=self._remember, on_sync_batch=self._remember_batch)
         self._loop = SyncLoop(
             takktile=self._tk,
             robot=self._rb,
@@ -376,6 +376,13 @@ class RecordingSession:
                 q.put_nowait(result)
             except queue.Full:  # a slow consumer loses samples; the loop never waits
                 self.subscriber_drops += 1
+
+    def _remember_batch(self, batch: SyncBatch) -> None:
+        if self._subscribers:
+            for i in range(len(batch)):
+                self._remember(batch.result(i))
+        else:
+            self._last = batch.result(len(batch) - 1)
 
     def subscribe(self, maxsize: int = 512) -> queue.Queue[SyncResult]:
         """A bounded queue receiving every sync sample (for a live view on its own thread).

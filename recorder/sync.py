@@ -27,16 +27,33 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Literal, Protocol
 
+import numpy as np
+import numpy.typing as npt
+
 from recorder.clock import Clock
 from recorder.force import ForceSource, TcpForceSource
 from recorder.handlers import Stamped, StreamEvent, StreamHandler, StreamStats
-from recorder.interp import Vector6, fraction, interpolate_pose, lerp6
+from recorder.interp import (
+    FloatRows,
+    Vector6,
+    fraction,
+    interpolate_pose,
+    interpolate_poses,
+    lerp6,
+    lerp_rows,
+)
 from recorder.sources import Compensated, FloatArray, FrameLike, RobotSample
 from recorder.timing import TimingCollector
 
 SyncMode = Literal["interpolate", "last"]
 SYNC_MODES: tuple[SyncMode, ...] = ("interpolate", "last")
 NAN6: Vector6 = (math.nan,) * 6
+# From this many pending frames a tick resolves them with numpy (a replay's ~50); below it the
+# per-frame path is cheaper than numpy's fixed costs (live, 1-2 frames a tick).
+BATCH_MIN_FRAMES = 16
+
+I64 = npt.NDArray[np.int64]
+Bools = npt.NDArray[np.bool_]
 
 # diagnostic_msgs/DiagnosticStatus levels
 LEVEL_OK, LEVEL_WARN, LEVEL_ERROR = 0, 1, 2
@@ -127,6 +144,64 @@ class SyncResult:
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
+class RobotRows:
+    """`RobotAt` of many frames, as columns."""
+
+    valid: Bools
+    seq: I64
+    age_ns: I64
+    skew_ns: I64
+    bracketed: Bools
+    tcp_pose: FloatRows  # (n, 6)
+    tcp_speed: FloatRows
+    tcp_force: FloatRows
+
+    def at(self, i: int) -> RobotAt:
+        return RobotAt(
+            valid=bool(self.valid[i]),
+            seq=int(self.seq[i]),
+            age_ns=int(self.age_ns[i]),
+            skew_ns=int(self.skew_ns[i]),
+            bracketed=bool(self.bracketed[i]),
+            tcp_pose=_v6(self.tcp_pose[i]),
+            tcp_speed=_v6(self.tcp_speed[i]),
+            tcp_force=_v6(self.tcp_force[i]),
+        )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class SyncBatch:
+    """Consecutive `/sync/sample`s as columns (what a tick resolving many frames emits)."""
+
+    seq: I64
+    takktile_seq: I64
+    stamp_ns: I64
+    mode: SyncMode
+    robot: RobotRows
+    pressure_kpa: FloatRows  # (n, 6) unit channels
+    pressure_zeroed_kpa: FloatRows
+    pressure_zeroed_counts: FloatRows
+    temperature_c: FloatRows
+
+    def __len__(self) -> int:
+        return int(self.seq.size)
+
+    def result(self, i: int) -> SyncResult:
+        """Row `i` as a `SyncResult`."""
+        return SyncResult(
+            seq=int(self.seq[i]),
+            takktile_seq=int(self.takktile_seq[i]),
+            stamp_ns=int(self.stamp_ns[i]),
+            mode=self.mode,
+            robot=self.robot.at(i),
+            pressure_kpa=tuple(self.pressure_kpa[i].tolist()),
+            pressure_zeroed_kpa=tuple(self.pressure_zeroed_kpa[i].tolist()),
+            pressure_zeroed_counts=tuple(self.pressure_zeroed_counts[i].tolist()),
+            temperature_c=tuple(self.temperature_c[i].tolist()),
+        )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
 class DiagnosticEntry:
     """One diagnostic_msgs/DiagnosticStatus, as plain data."""
 
@@ -144,6 +219,8 @@ class SyncSink(Protocol):
     def on_frame(self, frame: Stamped[FrameLike], compensated: Compensated) -> None: ...
 
     def on_sync(self, result: SyncResult) -> None: ...
+
+    def on_sync_batch(self, batch: SyncBatch) -> None: ...
 
     def on_diagnostics(self, stamp_ns: int, entries: Sequence[DiagnosticEntry]) -> None: ...
 
@@ -184,6 +261,61 @@ class RobotHistory:
         if mode == "last":
             return self._last_received(t_ns, may_wait=may_wait)
         return self._interpolated(t_ns, may_wait=may_wait)
+
+    def resolve_rows(self, t_ns: I64, may_wait: Bools) -> RobotRows:
+        """`resolve(t, "interpolate", may_wait=w)` of ascending frame times, up to the first wait.
+
+        The rows cover the frames before the first one that must wait (all when none must).
+        """
+        n = int(t_ns.size)
+        lo = max(0, bisect.bisect_right(self._times, int(t_ns[0])) - 1) if n else 0
+        hi = min(len(self._items), bisect.bisect_right(self._times, int(t_ns[-1])) + 1) if n else 0
+        items = self._items[lo:hi]
+        m = len(items)
+        times = np.asarray(self._times[lo:hi], dtype=np.int64)
+        i = np.searchsorted(times, t_ns, side="right")
+        has_a, has_b = i > 0, i < m
+        ia, ib = np.maximum(i - 1, 0), np.minimum(i, max(m - 1, 0))
+        if m == 0:
+            times = np.zeros(1, dtype=np.int64)
+        ta, tb = times[ia], times[ib]
+        exact = has_a & (ta == t_ns)
+        between = exact | (has_a & has_b & (tb - ta <= self.config.max_bracket_ns))
+        wait = ~between & ~has_b & may_wait
+        k = int(np.argmax(wait)) if wait.any() else n
+        ia, ib, ta, tb, t = ia[:k], ib[:k], ta[:k], tb[:k], t_ns[:k]
+        has_a, exact, between = has_a[:k], exact[:k], between[:k]
+        nan = np.full((k, 6), math.nan)
+        if m:
+            pose, speed, force = (
+                np.array([getattr(it.value, name) for it in items], dtype=np.float64).reshape(m, 6)
+                for name in ("tcp_pose", "tcp_speed", "tcp_force")
+            )
+            seqs = np.fromiter((it.seq for it in items), dtype=np.int64, count=m)
+            span = (tb - ta).astype(np.float64)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                u = np.where(span > 0, np.clip((t - ta) / span, 0.0, 1.0), 0.0)
+            a_only = (exact | ~between)[:, None]  # on its own sample, or held
+            values = [
+                np.where(a_only, rows[ia], mix(rows[ia], rows[ib], u))
+                for rows, mix in ((pose, interpolate_poses), (speed, lerp_rows), (force, lerp_rows))
+            ]
+            pose_at, speed_at, force_at = (np.where(has_a[:, None], v, nan) for v in values)
+            seq = np.where(has_a, seqs[ia], 0)
+        else:
+            pose_at = speed_at = force_at = nan
+            seq = np.zeros(k, dtype=np.int64)
+        age = np.where(has_a, t - ta, 0)
+        return RobotRows(
+            valid=between | (has_a & (age <= self.config.max_robot_age_ns)),
+            seq=seq,
+            age_ns=age,
+            skew_ns=np.where(between, 0, age),
+            bracketed=between,
+            tcp_pose=pose_at,
+            tcp_speed=speed_at,
+            tcp_force=force_at,
+        )
 
     def _interpolated(self, t_ns: int, *, may_wait: bool) -> RobotAt | None:
         i = bisect.bisect_right(self._times, t_ns)
@@ -402,6 +534,9 @@ class SyncLoop:
     def _resolve(self, now_ns: int, *, final: bool) -> None:
         robot_up = self.robot.connected
         mode = self.config.mode
+        if mode == "interpolate" and len(self._pending) >= BATCH_MIN_FRAMES:
+            self._resolve_rows(now_ns, final=final or not robot_up)
+            return
         while self._pending:
             item, compensated = self._pending[0]
             t = item.receive_ns
@@ -433,6 +568,38 @@ class SyncLoop:
             self.counters.invalid += 1
         self.timing.sample(item.receive_ns, at.skew_ns)
         self.sink.on_sync(result)
+
+    def _resolve_rows(self, now_ns: int, *, final: bool) -> None:
+        """`_resolve` of many pending frames at once (interpolate mode); the same results."""
+        pending = self._pending
+        n = len(pending)
+        t = np.fromiter((item.receive_ns for item, _ in pending), dtype=np.int64, count=n)
+        may_wait = np.zeros(n, dtype=np.bool_) if final else (now_ns - t < self.config.max_wait_ns)
+        robot = self.history.resolve_rows(t, may_wait)
+        k = int(robot.seq.size)
+        if k == 0:
+            return
+        done = [pending.popleft() for _ in range(k)]
+        comps = [c for _, c in done]
+        ch = self._channels
+        batch = SyncBatch(
+            seq=np.arange(self._seq, self._seq + k, dtype=np.int64),
+            takktile_seq=np.fromiter((item.seq for item, _ in done), dtype=np.int64, count=k),
+            stamp_ns=t[:k],
+            mode=self.config.mode,
+            robot=robot,
+            pressure_kpa=_pick_rows([c.pressure_kpa for c in comps], ch),
+            pressure_zeroed_kpa=_pick_rows([c.pressure_zeroed_kpa for c in comps], ch),
+            pressure_zeroed_counts=_pick_rows([c.pressure_zeroed_counts for c in comps], ch),
+            temperature_c=_pick_rows([c.temperature_c for c in comps], ch),
+        )
+        self._seq += k
+        c = self.counters
+        c.synced += k
+        c.held += k - int(np.count_nonzero(robot.bracketed))
+        c.invalid += k - int(np.count_nonzero(robot.valid))
+        self.timing.samples_many(batch.stamp_ns, robot.skew_ns)
+        self.sink.on_sync_batch(batch)
 
     # -- diagnostics -----------------------------------------------------------------------
     def _diagnostics(self, now_ns: int) -> None:
@@ -475,6 +642,20 @@ class SyncLoop:
 
 def _pick(values: FloatArray | Sequence[float], channels: Sequence[int | None]) -> tuple[float, ...]:
     return tuple(math.nan if i is None else float(values[i]) for i in channels)
+
+
+def _pick_rows(values: Sequence[FloatArray], channels: Sequence[int | None]) -> FloatRows:
+    rows = np.asarray(values, dtype=np.float64)
+    out = np.full((len(values), len(channels)), math.nan)
+    for j, i in enumerate(channels):
+        if i is not None:
+            out[:, j] = rows[:, i]
+    return out
+
+
+def _v6(row: npt.NDArray[np.float64]) -> Vector6:
+    a, b, c, d, e, f = row.tolist()
+    return (a, b, c, d, e, f)
 
 
 def _event_entry(event: StreamEvent) -> DiagnosticEntry:

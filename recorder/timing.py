@@ -17,6 +17,7 @@ from array import array
 from collections.abc import Iterable, Mapping
 
 import numpy as np
+import numpy.typing as npt
 
 from recorder.handlers import StreamStats
 from schemas.metadata import TimingReport
@@ -78,6 +79,13 @@ class TimingCollector:
         """Record one `/sync/sample`."""
         self._stamps.append(stamp_ns)
         self._skews.append(abs(skew_ns))
+
+    def samples_many(
+        self, stamps_ns: Iterable[int] | npt.NDArray[np.int64], skews_ns: npt.NDArray[np.int64]
+    ) -> None:
+        """Record many `/sync/sample`s."""
+        self._stamps.extend(np.asarray(stamps_ns, dtype=np.int64).tolist())
+        self._skews.extend(np.abs(skews_ns).tolist())
 
     @property
     def samples(self) -> int:

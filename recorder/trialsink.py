@@ -18,7 +18,7 @@ from collections.abc import Callable, Sequence
 from recorder import encode
 from recorder.handlers import Stamped
 from recorder.sources import Compensated, FrameLike, RobotSample
-from recorder.sync import DiagnosticEntry, SyncResult
+from recorder.sync import DiagnosticEntry, SyncBatch, SyncResult
 from schemas import topics
 from schemas.trial import TrialWriter
 from schemas.types import message_class
@@ -29,9 +29,16 @@ SYNC_MODE_CODES = {"interpolate": 0, "last": 1}
 class TrialSink:
     """Encodes the loop's output and writes it with a `TrialWriter`."""
 
-    def __init__(self, writer: TrialWriter, *, on_sync: Callable[[SyncResult], None] | None = None) -> None:
+    def __init__(
+        self,
+        writer: TrialWriter,
+        *,
+        on_sync: Callable[[SyncResult], None] | None = None,
+        on_sync_batch: Callable[[SyncBatch], None] | None = None,
+    ) -> None:
         self.writer = writer
         self._on_sync = on_sync
+        self._on_sync_batch = on_sync_batch
         self._lock = threading.Lock()
         self.counts = {topics.ROBOT_STATE: 0, topics.TAKKTILE_RAW: 0, topics.TAKKTILE_PRESSURE: 0,
                        topics.SYNC_SAMPLE: 0, topics.DIAGNOSTICS: 0}  # fmt: skip
@@ -96,6 +103,35 @@ class TrialSink:
         self._write(topics.SYNC_SAMPLE, encode.SYNC_SAMPLE, data, result.stamp_ns)
         if self._on_sync is not None:
             self._on_sync(result)
+
+    def on_sync_batch(self, batch: SyncBatch) -> None:
+        r = batch.robot
+        mono, wall = self.writer.anchor
+        rows = encode.sync_sample_rows(
+            wall_ns=batch.stamp_ns + (wall - mono),
+            seq=batch.seq,
+            takktile_seq=batch.takktile_seq,
+            robot_seq=r.seq,
+            stamp_ns=batch.stamp_ns,
+            sync_mode=SYNC_MODE_CODES[batch.mode],
+            robot_valid=r.valid,
+            robot_age_ns=r.age_ns,
+            robot_skew_ns=r.skew_ns,
+            arrays=(
+                batch.pressure_kpa,
+                batch.pressure_zeroed_kpa,
+                batch.pressure_zeroed_counts,
+                batch.temperature_c,
+                r.tcp_pose,
+                r.tcp_speed,
+                r.tcp_force,
+            ),
+        )
+        self.writer.write_cdr_many(topics.SYNC_SAMPLE, encode.SYNC_SAMPLE, rows, batch.stamp_ns)
+        with self._lock:
+            self.counts[topics.SYNC_SAMPLE] += len(batch)
+        if self._on_sync_batch is not None:
+            self._on_sync_batch(batch)
 
     def on_diagnostics(self, stamp_ns: int, entries: Sequence[DiagnosticEntry]) -> None:
         self.writer.write(topics.DIAGNOSTICS, diagnostic_array(self.writer, stamp_ns, entries), stamp_ns)

@@ -14,6 +14,7 @@ import numpy as np
 
 from recorder.handlers import Stamped
 from recorder.sources import Compensated, FrameLike, RobotSample
+from recorder.sync import SyncBatch
 
 
 @dataclass(frozen=True)
@@ -116,6 +117,9 @@ class ListSink:
 
     def on_sync(self, result: object) -> None:
         self.sync.append(result)
+
+    def on_sync_batch(self, batch: SyncBatch) -> None:
+        self.sync.extend(batch.result(i) for i in range(len(batch)))
 
     def on_diagnostics(self, stamp_ns: int, entries: object) -> None:
         self.diagnostics.append((stamp_ns, list(entries)))  # type: ignore[call-overload]

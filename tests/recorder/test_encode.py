@@ -77,3 +77,30 @@ def test_takktile_raw_and_pressure(n: int, frame_id: str) -> None:
 def test_mismatched_lengths_are_refused() -> None:
     with pytest.raises(ValueError, match="differ in length"):
         encode.takktile_raw(wall_ns=0, seq=0, receive_ns=0, pressure_adc=[1, 2], temperature_adc=[1])
+
+
+@pytest.mark.parametrize("frame_id", ["", "tool0"])
+def test_sync_sample_rows_equal_one_message_at_a_time(frame_id: str) -> None:
+    n = 9
+    rng = np.random.default_rng(3)
+    arrays = [rng.normal(size=(n, 6)) for _ in range(7)]
+    arrays[1][:] = np.nan
+    columns = {
+        "wall_ns": WALL_NS + np.arange(n, dtype=np.int64) * 1_234_567_891,
+        "seq": np.arange(n, dtype=np.int64),
+        "takktile_seq": np.arange(n, dtype=np.int64) + 40,
+        "robot_seq": np.arange(n, dtype=np.int64) * 3,
+        "stamp_ns": np.arange(n, dtype=np.int64) * 10_000_000,
+        "robot_valid": np.arange(n) % 2 == 0,
+        "robot_age_ns": np.arange(n, dtype=np.int64) * 7,
+        "robot_skew_ns": -np.arange(n, dtype=np.int64),
+    }
+    rows = encode.sync_sample_rows(sync_mode=1, arrays=arrays, frame_id=frame_id, **columns)  # type: ignore[arg-type]
+    for i in range(n):
+        one = encode.sync_sample(
+            sync_mode=1,
+            arrays=[a[i].tolist() for a in arrays],
+            frame_id=frame_id,
+            **{k: (bool(v[i]) if v.dtype == bool else int(v[i])) for k, v in columns.items()},  # type: ignore[arg-type]
+        )
+        assert rows[i].tobytes() == one

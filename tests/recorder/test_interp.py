@@ -14,9 +14,11 @@ from recorder.interp import (
     closest_rotvec,
     fraction,
     interpolate_pose,
+    interpolate_poses,
     interpolate_rotvec,
     lerp,
     lerp6,
+    lerp_rows,
     quat_to_rotvec,
     rotvec_to_quat,
 )
@@ -102,3 +104,35 @@ def test_pose_interpolates_position_linearly_and_orientation_by_slerp() -> None:
     assert np.allclose(mid[3:], (0.0, 0.0, 0.5))
     with pytest.raises(ValueError, match="6-vectors"):
         interpolate_pose(p0[:5], p1, 0.5)
+
+
+_rotvec_parts = st.one_of(
+    st.floats(-2.0, 2.0),
+    st.floats(-1e-7, 1e-7),  # the small-angle series
+    st.sampled_from([0.0, math.pi / math.sqrt(3), -math.pi / math.sqrt(3)]),  # |r| = π
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3),
+            st.lists(_rotvec_parts, min_size=3, max_size=3),
+            st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3),
+            st.lists(_rotvec_parts, min_size=3, max_size=3),
+            st.one_of(st.floats(0.0, 1.0), st.sampled_from([0.0, 1.0, 1e-9])),
+        ),
+        min_size=1,
+        max_size=20,
+    )
+)
+def test_rows_equal_the_scalar_pose_interpolation(rows: list[tuple[list[float], ...]]) -> None:
+    p0 = np.array([r[0] + r[1] for r in rows])
+    p1 = np.array([r[2] + r[3] for r in rows])
+    u = np.array([r[4] for r in rows], dtype=np.float64)
+    got = interpolate_poses(p0, p1, u)
+    triples = list(zip(p0.tolist(), p1.tolist(), u.tolist(), strict=True))
+    expected = np.array([interpolate_pose(a, b, k) for a, b, k in triples])
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(lerp_rows(p0, p1, u), np.array([lerp(a, b, k) for a, b, k in triples]))

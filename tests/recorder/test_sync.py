@@ -8,11 +8,13 @@ from collections.abc import Sequence
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from recorder.clock import VirtualClock
 from recorder.handlers import HandlerConfig, StreamHandler
 from recorder.sources import ListReplaySource, RobotSample
-from recorder.sync import RobotHistory, SyncConfig, SyncLoop, SyncMode, SyncResult
+from recorder.sync import RobotHistory, SyncBatch, SyncConfig, SyncLoop, SyncMode, SyncResult
 from tests.recorder.fakes import Frame, ListSink, QueueSource, compensate, robot_sample
 
 MS = 1_000_000
@@ -270,3 +272,82 @@ def test_config_validation() -> None:
     with pytest.raises(ValueError, match="rate_hz"):
         SyncConfig(rate_hz=0)
     assert SyncConfig(rate_hz=125).period_ns == 8 * MS
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    robot_steps=st.lists(st.integers(0, 80), min_size=0, max_size=40),  # ms between robot samples
+    frame_steps=st.lists(st.integers(0, 30), min_size=1, max_size=40),  # ms between frames
+    offset_ms=st.integers(-100, 400),
+    wait_from=st.integers(0, 45),
+    nan_force=st.booleans(),
+)
+def test_resolving_many_frames_at_once_equals_one_at_a_time(
+    robot_steps: list[int], frame_steps: list[int], offset_ms: int, wait_from: int, nan_force: bool
+) -> None:
+    """The numpy path of a replay tick gives, frame by frame, what the per-frame path gives."""
+    from recorder.handlers import Stamped
+
+    history = RobotHistory(SyncConfig())
+    t = 0
+    for seq, step in enumerate(robot_steps):
+        t += step * MS
+        angle = 0.3 * seq
+        sample = RobotSample(
+            controller_time_s=t / 1e9,
+            receive_ns=t,
+            sample_ns=t,
+            tcp_pose=(0.01 * seq, 0.0, 0.1, 0.0, math.pi - 0.05 * angle, angle),
+            tcp_speed=(0.5 * seq, -1.0, 0.0, 0.0, 0.0, 2.0),
+            tcp_force=(math.nan,) * 6
+            if nan_force and seq % 3 == 0
+            else (0.0, 0.0, float(seq), 0.0, 0.0, 0.0),
+        )
+        history.add(Stamped(seq, t, sample))
+    frame_t = np.cumsum(np.array(frame_steps, dtype=np.int64) * MS) + offset_ms * MS
+    may_wait = np.arange(frame_t.size) >= wait_from
+    rows = history.resolve_rows(frame_t, may_wait)
+    expected = []
+    for i, ti in enumerate(frame_t.tolist()):
+        at = history.resolve(ti, "interpolate", may_wait=bool(may_wait[i]))
+        if at is None:
+            break
+        expected.append(at)
+    assert rows.seq.size == len(expected)
+    for i, at in enumerate(expected):
+        got = rows.at(i)
+        assert (got.valid, got.seq, got.age_ns, got.skew_ns, got.bracketed) == (
+            at.valid, at.seq, at.age_ns, at.skew_ns, at.bracketed
+        )  # fmt: skip
+        for name in ("tcp_pose", "tcp_speed", "tcp_force"):
+            np.testing.assert_allclose(getattr(got, name), getattr(at, name), rtol=0, atol=1e-12)
+
+
+def test_a_replay_tick_of_many_frames_emits_one_batch_with_the_per_frame_results() -> None:
+    class BatchCounter(ListSink):
+        batches = 0
+
+        def on_sync_batch(self, batch: SyncBatch) -> None:
+            self.batches += 1
+            super().on_sync_batch(batch)
+
+    def run(stride: int) -> BatchCounter:
+        frames = frames_at([k * 10 * MS + 3 * MS for k in range(60)])
+        loop, sink, _ = build(frames, robot_line(0, 700 * MS, 8 * MS, latency_ns=MS), sink=BatchCounter())
+        loop.start(0)
+        for _ in range(600 // (10 * stride) + 2):
+            loop.step(stride)
+        loop.finish()
+        assert isinstance(sink, BatchCounter)
+        return sink
+
+    batched, single = run(50), run(1)
+    assert batched.batches == 1 and single.batches == 0  # 50 frames at 500 ms; 10 at finish, singly
+    a, b = synced(batched), synced(single)
+    assert len(a) == 60
+    assert [(r.seq, r.takktile_seq, r.stamp_ns) for r in a] == [
+        (r.seq, r.takktile_seq, r.stamp_ns) for r in b
+    ]
+    assert [r.robot.seq for r in a] == [r.robot.seq for r in b] and all(r.robot.bracketed for r in a)
+    np.testing.assert_allclose([r.robot.tcp_pose for r in a], [r.robot.tcp_pose for r in b], atol=1e-12)
+    assert [r.pressure_kpa for r in a] == [r.pressure_kpa for r in b]
