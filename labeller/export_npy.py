@@ -55,6 +55,8 @@ class NpyStreamWriter:
             raise ValueError(f"{self.path} is not open")
         if rows.shape[1:] != self.shape[1:] or self.rows_written + rows.shape[0] > self.shape[0]:
             raise ValueError(f"{self.path}: batch {rows.shape} does not fit shape {self.shape}")
+        if rows.size == 0:  # a trial without windows; memoryview cannot cast an empty shape
+            return
         self._file.write(np.ascontiguousarray(rows, dtype=self.dtype).data.cast("B"))
         self.rows_written += rows.shape[0]
 

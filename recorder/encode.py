@@ -84,7 +84,9 @@ def _pack_rows(dtype: np.dtype[Any], columns: Sequence[Any]) -> Rows:
     records = np.zeros(n, dtype=dtype)
     records["cdr"] = np.frombuffer(CDR_LE, dtype=np.uint8)
     for i, column in enumerate(columns):
-        records[f"f{i}"] = column
+        field = records[f"f{i}"]
+        values = np.asarray(column)
+        field[...] = values.reshape(field.shape) if values.ndim > field.ndim else values
     return records.view(np.uint8).reshape(n, dtype.itemsize)
 
 
@@ -170,6 +172,88 @@ def sync_sample(
         robot_age_ns,
         robot_skew_ns,
         *flat,
+    )
+
+
+@cache
+def _robot_state_dtype(frame_id: bytes) -> np.dtype[Any]:
+    return _Layout().header(frame_id).add("Q").add("d").add("q", 2).add("d", 18).dtype()
+
+
+def robot_state_rows(
+    *,
+    wall_ns: npt.NDArray[np.int64],
+    seq: npt.NDArray[np.int64],
+    controller_time_s: npt.NDArray[np.float64],
+    receive_ns: npt.NDArray[np.int64],
+    sample_ns: npt.NDArray[np.int64],
+    values: npt.NDArray[np.float64],
+    frame_id: str = "",
+) -> Rows:
+    """`robot_state` of many samples: `values` is (n, 18) = pose, speed, force."""
+    fid = frame_id.encode()
+    return _pack_rows(
+        _robot_state_dtype(fid),
+        [
+            *_header_columns(wall_ns, fid),
+            seq,
+            controller_time_s,
+            np.column_stack((receive_ns, sample_ns)),
+            values,
+        ],
+    )
+
+
+@cache
+def _takktile_raw_dtype(frame_id: bytes, n: int) -> np.dtype[Any]:
+    return _Layout().header(frame_id).add("Q").add("q").sequence("H", n).sequence("H", n).dtype()
+
+
+def takktile_raw_rows(
+    *,
+    wall_ns: npt.NDArray[np.int64],
+    seq: npt.NDArray[np.int64],
+    receive_ns: npt.NDArray[np.int64],
+    pressure_adc: npt.NDArray[np.int64],
+    temperature_adc: npt.NDArray[np.int64],
+    frame_id: str = "",
+) -> Rows:
+    """`takktile_raw` of many frames: (k, n) count arrays, n > 0."""
+    fid = frame_id.encode()
+    n = int(pressure_adc.shape[1])
+    if temperature_adc.shape != pressure_adc.shape or n == 0:
+        raise ValueError("pressure and temperature counts must be (k, n) arrays of one shape, n > 0")
+    return _pack_rows(
+        _takktile_raw_dtype(fid, n),
+        [*_header_columns(wall_ns, fid), seq, receive_ns, n, pressure_adc, n, temperature_adc],
+    )
+
+
+@cache
+def _takktile_pressure_dtype(frame_id: bytes, n: int) -> np.dtype[Any]:
+    layout = _Layout().header(frame_id).add("Q")
+    return layout.sequence("d", n).sequence("d", n).sequence("d", n).dtype()
+
+
+def takktile_pressure_rows(
+    *,
+    wall_ns: npt.NDArray[np.int64],
+    seq: npt.NDArray[np.int64],
+    pressure_kpa: npt.NDArray[np.float64],
+    pressure_zeroed_kpa: npt.NDArray[np.float64],
+    temperature_c: npt.NDArray[np.float64],
+    frame_id: str = "",
+) -> Rows:
+    """`takktile_pressure` of many frames: (k, n) arrays, n > 0."""
+    fid = frame_id.encode()
+    n = int(pressure_kpa.shape[1])
+    if pressure_zeroed_kpa.shape != pressure_kpa.shape or temperature_c.shape != pressure_kpa.shape or n == 0:
+        raise ValueError(
+            "pressure, zeroed pressure and temperature must be (k, n) arrays of one shape, n > 0"
+        )
+    return _pack_rows(
+        _takktile_pressure_dtype(fid, n),
+        [*_header_columns(wall_ns, fid), seq, n, pressure_kpa, n, pressure_zeroed_kpa, n, temperature_c],
     )
 
 

@@ -141,14 +141,11 @@ class StreamHandler(Generic[T]):
         source = self._replay
         if source is None:
             raise TypeError(f"{self.name}: only a ReplaySource can be pumped")
-        n = 0
-        while (t := source.peek_receive_ns()) is not None and t <= until_ns:
-            sample = source.read(0)
-            if sample is None:
-                break
-            self._accept(sample)
-            n += 1
-        return n
+        samples = source.read_until(until_ns)
+        with self._lock:
+            for sample in samples:
+                self._accept_locked(sample)
+        return len(samples)
 
     @property
     def exhausted(self) -> bool:
@@ -238,38 +235,41 @@ class StreamHandler(Generic[T]):
 
     def _accept(self, sample: T) -> None:
         with self._lock:
-            item = Stamped(self._seq, sample.receive_ns, sample)
-            self._seq += 1
-            previous = self._latest
-            if previous is not None and self._gap_detector is not None:
-                missed = self._gap_detector(previous.value, sample)
-                if missed > 0:
-                    self._missed += missed
-                    self._gaps += 1
-                    self._events.append(
-                        StreamEvent(
-                            stream=self.name,
-                            kind="gap",
-                            stamp_ns=sample.receive_ns,
-                            count=missed,
-                            message=f"{self.name}: {missed} sample(s) missing before {item.seq}",
-                        )
+            self._accept_locked(sample)
+
+    def _accept_locked(self, sample: T) -> None:
+        item = Stamped(self._seq, sample.receive_ns, sample)
+        self._seq += 1
+        previous = self._latest
+        if previous is not None and self._gap_detector is not None:
+            missed = self._gap_detector(previous.value, sample)
+            if missed > 0:
+                self._missed += missed
+                self._gaps += 1
+                self._events.append(
+                    StreamEvent(
+                        stream=self.name,
+                        kind="gap",
+                        stamp_ns=sample.receive_ns,
+                        count=missed,
+                        message=f"{self.name}: {missed} sample(s) missing before {item.seq}",
                     )
-            if len(self._buffer) >= self.config.capacity:
-                self._buffer.popleft()
-                self._dropped += 1
-                if self._dropped == 1 or self._dropped % 1000 == 0:
-                    self._events.append(
-                        StreamEvent(
-                            stream=self.name,
-                            kind="overflow",
-                            stamp_ns=sample.receive_ns,
-                            count=self._dropped,
-                            message=f"{self.name}: buffer full, {self._dropped} dropped so far",
-                        )
+                )
+        if len(self._buffer) >= self.config.capacity:
+            self._buffer.popleft()
+            self._dropped += 1
+            if self._dropped == 1 or self._dropped % 1000 == 0:
+                self._events.append(
+                    StreamEvent(
+                        stream=self.name,
+                        kind="overflow",
+                        stamp_ns=sample.receive_ns,
+                        count=self._dropped,
+                        message=f"{self.name}: buffer full, {self._dropped} dropped so far",
                     )
-            self._buffer.append(item)
-            self._latest = item
+                )
+        self._buffer.append(item)
+        self._latest = item
 
     # -- consuming -------------------------------------------------------------------------
     def drain(self) -> list[Stamped[T]]:

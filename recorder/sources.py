@@ -27,6 +27,7 @@ source as close to the I/O as possible (a replayed sample carries the stamp it w
 
 from __future__ import annotations
 
+import bisect
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol, TypeVar, runtime_checkable
@@ -137,6 +138,10 @@ class ReplaySource(Source[T_co], Protocol):
         """`receive_ns` of the sample the next `read` returns; None when exhausted."""
         ...
 
+    def read_until(self, until_ns: int) -> Sequence[T_co]:
+        """Every remaining sample received at or before `until_ns`, in order (what `read` would give)."""
+        ...
+
 
 @runtime_checkable
 class TakkTileDevice(Source[FrameLike], Protocol):
@@ -185,3 +190,13 @@ class ListReplaySource(ReplaySource[S]):
         if self._next >= len(self._samples):
             return None
         return self._samples[self._next].receive_ns
+
+    def read_until(self, until_ns: int) -> list[S]:
+        start = self._next
+        end = bisect.bisect_right(self._samples, until_ns, lo=start, key=_receive_ns)
+        self._next = end
+        return self._samples[start:end]
+
+
+def _receive_ns(sample: Timestamped) -> int:
+    return sample.receive_ns

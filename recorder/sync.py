@@ -72,8 +72,8 @@ class SyncConfig:
     history_ns: int = 2_000_000_000  # robot samples kept for interpolation
     diagnostics_period_ns: int = 1_000_000_000  # summary rate of /diagnostics
     # A replay ticks once per this much recorded time: offline, waiting for data costs nothing,
-    # and a tick's fixed cost is then shared by ~50 frames (see `SyncLoop.run(stride=...)`).
-    replay_tick_ns: int = 500_000_000
+    # and a tick's fixed cost is then shared by ~100 frames (see `SyncLoop.run(stride=...)`).
+    replay_tick_ns: int = 1_000_000_000
 
     def __post_init__(self) -> None:
         if not 0 < self.rate_hz <= 1000:
@@ -218,6 +218,10 @@ class SyncSink(Protocol):
 
     def on_frame(self, frame: Stamped[FrameLike], compensated: Compensated) -> None: ...
 
+    def on_robots(self, samples: Sequence[Stamped[RobotSample]]) -> None: ...
+
+    def on_frames(self, frames: Sequence[Stamped[FrameLike]], compensated: Sequence[Compensated]) -> None: ...
+
     def on_sync(self, result: SyncResult) -> None: ...
 
     def on_sync_batch(self, batch: SyncBatch) -> None: ...
@@ -287,10 +291,11 @@ class RobotHistory:
         has_a, exact, between = has_a[:k], exact[:k], between[:k]
         nan = np.full((k, 6), math.nan)
         if m:
-            pose, speed, force = (
-                np.array([getattr(it.value, name) for it in items], dtype=np.float64).reshape(m, 6)
-                for name in ("tcp_pose", "tcp_speed", "tcp_force")
-            )
+            state = np.array(
+                [(*it.value.tcp_pose, *it.value.tcp_speed, *it.value.tcp_force) for it in items],
+                dtype=np.float64,
+            ).reshape(m, 18)
+            pose, speed, force = state[:, :6], state[:, 6:12], state[:, 12:]
             seqs = np.fromiter((it.seq for it in items), dtype=np.int64, count=m)
             span = (tb - ta).astype(np.float64)
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -515,21 +520,35 @@ class SyncLoop:
 
     # -- stages ----------------------------------------------------------------------------
     def _drain_robot(self) -> None:
-        for drained in self.robot.drain():
-            item = drained
-            if self._replace_force:
-                value = dataclasses.replace(item.value, tcp_force=self._force.wrench(item.value))
-                item = Stamped(item.seq, item.receive_ns, value)
+        drained = self.robot.drain()
+        if self._replace_force:
+            drained = [
+                Stamped(
+                    it.seq,
+                    it.receive_ns,
+                    dataclasses.replace(it.value, tcp_force=self._force.wrench(it.value)),
+                )
+                for it in drained
+            ]
+        for item in drained:
             self.history.add(item)
-            self.sink.on_robot(item)
-            self.counters.robot_samples += 1
+        if len(drained) >= BATCH_MIN_FRAMES:
+            self.sink.on_robots(drained)
+        else:
+            for item in drained:
+                self.sink.on_robot(item)
+        self.counters.robot_samples += len(drained)
 
     def _drain_frames(self) -> None:
-        for item in self.takktile.drain():
-            compensated = self._compensate(item.value)
-            self.sink.on_frame(item, compensated)
-            self._pending.append((item, compensated))
-            self.counters.frames += 1
+        drained = self.takktile.drain()
+        compensated = [self._compensate(item.value) for item in drained]
+        if len(drained) >= BATCH_MIN_FRAMES:
+            self.sink.on_frames(drained, compensated)
+        else:
+            for item, c in zip(drained, compensated, strict=True):
+                self.sink.on_frame(item, c)
+        self._pending.extend(zip(drained, compensated, strict=True))
+        self.counters.frames += len(drained)
 
     def _resolve(self, now_ns: int, *, final: bool) -> None:
         robot_up = self.robot.connected

@@ -15,6 +15,9 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable, Sequence
 
+import numpy as np
+import numpy.typing as npt
+
 from recorder import encode
 from recorder.handlers import Stamped
 from recorder.sources import Compensated, FrameLike, RobotSample
@@ -78,6 +81,52 @@ class TrialSink:
         )
         self._write(topics.TAKKTILE_PRESSURE, encode.TAKKTILE_PRESSURE, pressure, frame.receive_ns)
 
+    def on_robots(self, samples: Sequence[Stamped[RobotSample]]) -> None:
+        """`on_robot` of many samples, encoded and written at once."""
+        n = len(samples)
+        values = [s.value for s in samples]
+        sample_ns = np.fromiter((v.sample_ns for v in values), dtype=np.int64, count=n)
+        receive_ns = np.fromiter((v.receive_ns for v in values), dtype=np.int64, count=n)
+        rows = encode.robot_state_rows(
+            wall_ns=sample_ns + self._wall_offset_ns(),
+            seq=np.fromiter((s.seq for s in samples), dtype=np.int64, count=n),
+            controller_time_s=np.fromiter((v.controller_time_s for v in values), dtype=np.float64, count=n),
+            receive_ns=receive_ns,
+            sample_ns=sample_ns,
+            values=np.array([(*v.tcp_pose, *v.tcp_speed, *v.tcp_force) for v in values], dtype=np.float64),
+        )
+        self._write_many(topics.ROBOT_STATE, encode.ROBOT_STATE, rows, receive_ns)
+
+    def on_frames(self, frames: Sequence[Stamped[FrameLike]], compensated: Sequence[Compensated]) -> None:
+        """`on_frame` of many frames (one width), encoded and written at once."""
+        n = len(frames)
+        widths = {len(c.pressure_kpa) for c in compensated} | {len(f.value.pressure_adc) for f in frames}
+        if len(widths - {0}) > 1:  # not one layout: message by message
+            for frame, c in zip(frames, compensated, strict=True):
+                self.on_frame(frame, c)
+            return
+        receive = np.fromiter((f.receive_ns for f in frames), dtype=np.int64, count=n)
+        seq = np.fromiter((f.seq for f in frames), dtype=np.int64, count=n)
+        wall = receive + self._wall_offset_ns()
+        raw = [i for i, f in enumerate(frames) if len(f.value.pressure_adc) > 0]
+        if raw:
+            rows = encode.takktile_raw_rows(
+                wall_ns=wall[raw],
+                seq=seq[raw],
+                receive_ns=receive[raw],
+                pressure_adc=np.array([frames[i].value.pressure_adc for i in raw], dtype=np.int64),
+                temperature_adc=np.array([frames[i].value.temperature_adc for i in raw], dtype=np.int64),
+            )
+            self._write_many(topics.TAKKTILE_RAW, encode.TAKKTILE_RAW, rows, receive[raw])
+        rows = encode.takktile_pressure_rows(
+            wall_ns=wall,
+            seq=seq,
+            pressure_kpa=np.array([c.pressure_kpa for c in compensated], dtype=np.float64),
+            pressure_zeroed_kpa=np.array([c.pressure_zeroed_kpa for c in compensated], dtype=np.float64),
+            temperature_c=np.array([c.temperature_c for c in compensated], dtype=np.float64),
+        )
+        self._write_many(topics.TAKKTILE_PRESSURE, encode.TAKKTILE_PRESSURE, rows, receive)
+
     def on_sync(self, result: SyncResult) -> None:
         r = result.robot
         data = encode.sync_sample(
@@ -106,9 +155,8 @@ class TrialSink:
 
     def on_sync_batch(self, batch: SyncBatch) -> None:
         r = batch.robot
-        mono, wall = self.writer.anchor
         rows = encode.sync_sample_rows(
-            wall_ns=batch.stamp_ns + (wall - mono),
+            wall_ns=batch.stamp_ns + self._wall_offset_ns(),
             seq=batch.seq,
             takktile_seq=batch.takktile_seq,
             robot_seq=r.seq,
@@ -127,9 +175,7 @@ class TrialSink:
                 r.tcp_force,
             ),
         )
-        self.writer.write_cdr_many(topics.SYNC_SAMPLE, encode.SYNC_SAMPLE, rows, batch.stamp_ns)
-        with self._lock:
-            self.counts[topics.SYNC_SAMPLE] += len(batch)
+        self._write_many(topics.SYNC_SAMPLE, encode.SYNC_SAMPLE, rows, batch.stamp_ns)
         if self._on_sync_batch is not None:
             self._on_sync_batch(batch)
 
@@ -137,6 +183,17 @@ class TrialSink:
         self.writer.write(topics.DIAGNOSTICS, diagnostic_array(self.writer, stamp_ns, entries), stamp_ns)
         with self._lock:
             self.counts[topics.DIAGNOSTICS] += 1
+
+    def _wall_offset_ns(self) -> int:
+        mono, wall = self.writer.anchor
+        return wall - mono
+
+    def _write_many(
+        self, topic: str, typename: str, rows: encode.Rows, stamps_ns: npt.NDArray[np.int64]
+    ) -> None:
+        self.writer.write_cdr_many(topic, typename, rows, stamps_ns)
+        with self._lock:
+            self.counts[topic] += len(rows)
 
     def _write(self, topic: str, typename: str, data: bytes, stamp_ns: int) -> None:
         self.writer.write_cdr(topic, typename, data, stamp_ns)

@@ -14,9 +14,9 @@ sample of the recording (the bag has no controller clock; the robot gap detector
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TypeVar
+from typing import TypeVar, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -24,6 +24,7 @@ import numpy.typing as npt
 from recorder.bagimport.columns import RobotColumns, TactileColumns
 from recorder.interp import Vector6
 from recorder.sources import Compensated, FrameLike, ListReplaySource, RobotSample, TakkTileInfo, Timestamped
+from recorder.sync import NAN6
 from schemas.metadata import Calibration
 
 S = TypeVar("S", bound=Timestamped)
@@ -58,10 +59,20 @@ class CountingReplaySource(ListReplaySource[S]):
     def read(self, timeout_ms: int) -> S | None:
         sample = super().read(timeout_ms)
         if sample is not None:
-            self.delivered += 1
-            if self._progress is not None and self.delivered % 500 == 0:
-                self._progress(500)
+            self._delivered(1)
         return sample
+
+    def read_until(self, until_ns: int) -> list[S]:
+        samples = super().read_until(until_ns)
+        self._delivered(len(samples))
+        return samples
+
+    def _delivered(self, n: int) -> None:
+        before = self.delivered
+        self.delivered += n
+        done = self.delivered // 500 - before // 500
+        if self._progress is not None and done:
+            self._progress(500 * done)
 
 
 class BagTakkTile(CountingReplaySource[ImportedFrame]):
@@ -135,9 +146,11 @@ def imported_frames(columns: TactileColumns) -> list[ImportedFrame]:
 
 def robot_samples(columns: RobotColumns) -> list[RobotSample]:
     """One RobotSample per velocity message: pose and wrench interpolated at its time."""
-    pose = columns.tcp_pose.tolist()
-    speed = columns.tcp_speed.tolist()
-    force = columns.tcp_force.tolist()
+    n = len(columns.sample_ns)
+    pose = _vectors(columns.tcp_pose)
+    speed = _vectors(columns.tcp_speed)
+    # a bag without a wrench shares one NaN tuple (converting NaNs one by one is slow)
+    force = [NAN6] * n if np.isnan(columns.tcp_force).all() else _vectors(columns.tcp_force)
     receive = columns.receive_ns.tolist()
     sample = columns.sample_ns.tolist()
     t0 = sample[0] if sample else 0
@@ -146,13 +159,14 @@ def robot_samples(columns: RobotColumns) -> list[RobotSample]:
             controller_time_s=(sample[i] - t0) / 1e9,
             receive_ns=receive[i],
             sample_ns=sample[i],
-            tcp_pose=_v6(pose[i]),
-            tcp_speed=_v6(speed[i]),
-            tcp_force=_v6(force[i]),
+            tcp_pose=pose[i],
+            tcp_speed=speed[i],
+            tcp_force=force[i],
         )
-        for i in range(len(sample))
+        for i in range(n)
     ]
 
 
-def _v6(row: Sequence[float]) -> Vector6:
-    return (row[0], row[1], row[2], row[3], row[4], row[5])
+def _vectors(rows: FloatArray) -> list[Vector6]:
+    """(n, 6) rows as 6-tuples."""
+    return cast(list[Vector6], list(map(tuple, rows.tolist())))

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import queue
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -114,6 +115,14 @@ class ListSink:
 
     def on_frame(self, frame: Stamped[FrameLike], compensated: Compensated) -> None:
         self.frames.append(frame)
+
+    def on_robots(self, samples: Sequence[Stamped[RobotSample]]) -> None:
+        for sample in samples:
+            self.on_robot(sample)
+
+    def on_frames(self, frames: Sequence[Stamped[FrameLike]], compensated: Sequence[Compensated]) -> None:
+        for frame, c in zip(frames, compensated, strict=True):
+            self.on_frame(frame, c)
 
     def on_sync(self, result: object) -> None:
         self.sync.append(result)

@@ -95,7 +95,7 @@ def test_sync_sample_rows_equal_one_message_at_a_time(frame_id: str) -> None:
         "robot_age_ns": np.arange(n, dtype=np.int64) * 7,
         "robot_skew_ns": -np.arange(n, dtype=np.int64),
     }
-    rows = encode.sync_sample_rows(sync_mode=1, arrays=arrays, frame_id=frame_id, **columns)  # type: ignore[arg-type]
+    rows = encode.sync_sample_rows(sync_mode=1, arrays=arrays, frame_id=frame_id, **columns)
     for i in range(n):
         one = encode.sync_sample(
             sync_mode=1,
@@ -104,3 +104,51 @@ def test_sync_sample_rows_equal_one_message_at_a_time(frame_id: str) -> None:
             **{k: (bool(v[i]) if v.dtype == bool else int(v[i])) for k, v in columns.items()},  # type: ignore[arg-type]
         )
         assert rows[i].tobytes() == one
+
+
+@pytest.mark.parametrize(("n", "frame_id"), [(1, ""), (6, "x"), (7, "")])
+def test_frame_and_robot_rows_equal_one_message_at_a_time(n: int, frame_id: str) -> None:
+    k = 5
+    rng = np.random.default_rng(n)
+    wall = WALL_NS + np.arange(k, dtype=np.int64) * 999_999_937
+    seq = np.arange(k, dtype=np.int64) + 3
+    receive = np.arange(k, dtype=np.int64) * 10_000_000 - 7
+    padc = rng.integers(0, 1024, (k, n))
+    tadc = rng.integers(0, 1024, (k, n))
+    kpa, zeroed, temp = (rng.normal(size=(k, n)) for _ in range(3))
+    zeroed[0] = np.nan
+    raw = encode.takktile_raw_rows(
+        wall_ns=wall, seq=seq, receive_ns=receive, pressure_adc=padc, temperature_adc=tadc, frame_id=frame_id
+    )
+    pressure = encode.takktile_pressure_rows(
+        wall_ns=wall,
+        seq=seq,
+        pressure_kpa=kpa,
+        pressure_zeroed_kpa=zeroed,
+        temperature_c=temp,
+        frame_id=frame_id,
+    )
+    values = rng.normal(size=(k, 18))
+    ctime = rng.uniform(0, 100, k)
+    robot = encode.robot_state_rows(
+        wall_ns=wall, seq=seq, controller_time_s=ctime, receive_ns=receive, sample_ns=receive + 5,
+        values=values, frame_id=frame_id,
+    )  # fmt: skip
+    for i in range(k):
+        w, s, r = int(wall[i]), int(seq[i]), int(receive[i])
+        assert raw[i].tobytes() == encode.takktile_raw(
+            wall_ns=w, seq=s, receive_ns=r, pressure_adc=padc[i], temperature_adc=tadc[i], frame_id=frame_id
+        )
+        assert pressure[i].tobytes() == encode.takktile_pressure(
+            wall_ns=w, seq=s, pressure_kpa=kpa[i], pressure_zeroed_kpa=zeroed[i], temperature_c=temp[i],
+            frame_id=frame_id,
+        )  # fmt: skip
+        v = values[i].tolist()
+        assert robot[i].tobytes() == encode.robot_state(
+            wall_ns=w, seq=s, controller_time_s=float(ctime[i]), receive_ns=r, sample_ns=r + 5,
+            tcp_pose=v[:6], tcp_speed=v[6:12], tcp_force=v[12:], frame_id=frame_id,
+        )  # fmt: skip
+    with pytest.raises(ValueError, match="one shape"):
+        encode.takktile_raw_rows(
+            wall_ns=wall, seq=seq, receive_ns=receive, pressure_adc=padc, temperature_adc=tadc[:, :0]
+        )
