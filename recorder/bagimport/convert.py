@@ -229,7 +229,7 @@ def _import_parallel(
     # forkserver: workers never inherit the parent's threads (rich's refresh, writer timers)
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload([__name__])  # workers fork with numpy, rosbags, mcap imported
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+    with ProcessPoolExecutor(max_workers=min(jobs, len(groups)), mp_context=context) as pool:
         futures = {pool.submit(import_group, group, options): i for i, group in enumerate(groups)}
         try:
             for future in as_completed(futures):

@@ -127,8 +127,13 @@ def register(app: typer.Typer) -> None:
         ] = 0,
         notes: Annotated[str, typer.Option("--notes", help="Free text stored in each trial's notes.")] = "",
         jobs: Annotated[
-            int, typer.Option("--jobs", "-j", help="Worker processes (one recording each); 0: one per CPU.")
-        ] = 1,
+            int,
+            typer.Option(
+                "--jobs",
+                "-j",
+                help="Worker processes, one recording each (0: one per CPU, at most one per bag).",
+            ),
+        ] = 0,
     ) -> None:
         """Import legacy recordings (takktile_ros + UR driver topics) as slipkit trials.
 
@@ -138,6 +143,8 @@ def register(app: typer.Typer) -> None:
         the robot state interpolated at its time. Bags with only /takktile/calibrated get zeroed
         counts and NaN kPa (no coefficients in takktile_ros bags).
         """
+        if jobs < 0:
+            raise CliError(f"--jobs must be >= 0 (0: one per CPU), got {jobs}")
         if trial_per not in TRIAL_PER:
             raise CliError(f"--trial-per must be bag or segment, got {trial_per!r}")
         if velocity_frame not in VELOCITY_FRAMES:

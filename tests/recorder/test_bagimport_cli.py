@@ -79,6 +79,24 @@ def test_import_errors_are_one_line(tmp_path: Path, bags: dict[str, Path]) -> No
     assert_clean_error(
         run_cli("export-bag", str(tmp_path / "none.mcap"), "-o", str(tmp_path)), "no such file"
     )
+    assert_clean_error(
+        run_cli("import", str(bags["ok"]), "-o", str(tmp_path), "-j", "-1"), "--jobs must be >= 0"
+    )
+
+
+def test_several_bags_import_in_worker_processes_by_default(tmp_path: Path, bags: dict[str, Path]) -> None:
+    second = tmp_path / "second.bag"
+    second.write_bytes(bags["ok"].read_bytes())
+    out = tmp_path / "trials"
+    out.mkdir()
+    result = run_cli("import", str(bags["ok"]), str(second), "-o", str(out))
+    assert result.code == 0, result.err
+    lines = [line for line in result.out.splitlines() if line.strip()]
+    assert lines[0].startswith(f"{out / 'ok.mcap'}: 100 samples")  # in the order given
+    assert lines[1].startswith(f"{out / 'second.mcap'}: 100 samples")
+    for name in ("ok", "second"):
+        with TrialReader(out / f"{name}.mcap") as reader:
+            assert reader.trial.source == "imported" and reader.trial.imported_from.endswith(f"{name}.bag")
 
 
 def test_help_names_the_options() -> None:
