@@ -84,6 +84,21 @@ class RobotRows:
         )
 
 
+@dataclass(frozen=True, slots=True)
+class HistoryWindow:
+    """Consecutive history samples as arrays (sample-time order)."""
+
+    times: I64  # sample_ns
+    receive: I64
+    seq: I64
+    state: FloatRows  # (m, 18): pose, speed, force
+
+    @property
+    def in_receive_order(self) -> bool:
+        """Received in sample-time order (then what is known at any time is a prefix)."""
+        return bool(np.all(np.diff(self.receive) >= 0))
+
+
 class RobotHistory:
     """Recent robot samples ordered by sample time; answers "the robot state at time t"."""
 
@@ -121,22 +136,54 @@ class RobotHistory:
             return self._last_received(t_ns, may_wait=may_wait)
         return self._interpolated(t_ns, may_wait=may_wait)
 
-    def resolve_rows(self, t_ns: I64, may_wait: Bools) -> RobotRows:
+    def window(self, from_ns: int, *, received_by_ns: int | None = None) -> HistoryWindow:
+        """The samples from the last one taken at or before `from_ns` on (with `received_by_ns`:
+        the last one also received by then), as arrays."""
+        lo = max(0, bisect.bisect_right(self._times, from_ns) - 1)
+        if received_by_ns is not None:
+            while lo > 0 and self._items[lo].receive_ns > received_by_ns:
+                lo -= 1
+        items = self._items[lo:]
+        m = len(items)
+        state = np.array(
+            [(*it.value.tcp_pose, *it.value.tcp_speed, *it.value.tcp_force) for it in items],
+            dtype=np.float64,
+        ).reshape(m, 18)
+        return HistoryWindow(
+            times=np.asarray(self._times[lo:], dtype=np.int64),
+            receive=np.fromiter((it.receive_ns for it in items), dtype=np.int64, count=m),
+            seq=np.fromiter((it.seq for it in items), dtype=np.int64, count=m),
+            state=state,
+        )
+
+    def resolve_rows(
+        self,
+        t_ns: I64,
+        may_wait: Bools,
+        *,
+        window: HistoryWindow | None = None,
+        known_at_ns: I64 | None = None,
+    ) -> RobotRows:
         """`resolve(t, "interpolate", may_wait=w)` of ascending frame times, up to the first wait.
 
         The rows cover the frames before the first one that must wait (all when none must).
+        With `known_at_ns`, frame i sees only the samples received by `known_at_ns[i]` (as a live
+        loop would have then); that needs `window.in_receive_order`.
         """
         n = int(t_ns.size)
-        lo = max(0, bisect.bisect_right(self._times, int(t_ns[0])) - 1) if n else 0
-        hi = min(len(self._items), bisect.bisect_right(self._times, int(t_ns[-1])) + 1) if n else 0
-        items = self._items[lo:hi]
-        m = len(items)
-        times = np.asarray(self._times[lo:hi], dtype=np.int64)
-        i = np.searchsorted(times, t_ns, side="right")
-        has_a, has_b = i > 0, i < m
-        ia, ib = np.maximum(i - 1, 0), np.minimum(i, max(m - 1, 0))
-        if m == 0:
-            times = np.zeros(1, dtype=np.int64)
+        w = window if window is not None else self.window(int(t_ns[0]) if n else 0)
+        m = int(w.times.size)
+        times = w.times if m else np.zeros(1, dtype=np.int64)
+        after = np.searchsorted(w.times, t_ns, side="right")  # index of the first sample after t
+        if known_at_ns is None:
+            known = np.full(n, m)
+        else:
+            if not w.in_receive_order:
+                raise ValueError("known_at_ns needs samples received in sample-time order")
+            known = np.searchsorted(w.receive, known_at_ns, side="right")  # a prefix is known
+        i = np.minimum(after, known)
+        has_a, has_b = i > 0, after < known
+        ia, ib = np.maximum(i - 1, 0), np.minimum(after, max(m - 1, 0))
         ta, tb = times[ia], times[ib]
         exact = has_a & (ta == t_ns)
         between = exact | (has_a & has_b & (tb - ta <= self.config.max_bracket_ns))
@@ -146,12 +193,7 @@ class RobotHistory:
         has_a, exact, between = has_a[:k], exact[:k], between[:k]
         nan = np.full((k, 6), math.nan)
         if m:
-            state = np.array(
-                [(*it.value.tcp_pose, *it.value.tcp_speed, *it.value.tcp_force) for it in items],
-                dtype=np.float64,
-            ).reshape(m, 18)
-            pose, speed, force = state[:, :6], state[:, 6:12], state[:, 12:]
-            seqs = np.fromiter((it.seq for it in items), dtype=np.int64, count=m)
+            pose, speed, force = w.state[:, :6], w.state[:, 6:12], w.state[:, 12:]
             span = (tb - ta).astype(np.float64)
             with np.errstate(divide="ignore", invalid="ignore"):
                 u = np.where(span > 0, np.clip((t - ta) / span, 0.0, 1.0), 0.0)
@@ -161,7 +203,7 @@ class RobotHistory:
                 for rows, mix in ((pose, interpolate_poses), (speed, lerp_rows), (force, lerp_rows))
             ]
             pose_at, speed_at, force_at = (np.where(has_a[:, None], v, nan) for v in values)
-            seq = np.where(has_a, seqs[ia], 0)
+            seq = np.where(has_a, w.seq[ia], 0)
         else:
             pose_at = speed_at = force_at = nan
             seq = np.zeros(k, dtype=np.int64)
@@ -176,6 +218,10 @@ class RobotHistory:
             tcp_speed=speed_at,
             tcp_force=force_at,
         )
+
+    def items(self) -> list[Stamped[RobotSample]]:
+        """The samples, in sample-time order."""
+        return list(self._items)
 
     def _interpolated(self, t_ns: int, *, may_wait: bool) -> RobotAt | None:
         i = bisect.bisect_right(self._times, t_ns)

@@ -33,6 +33,7 @@ from recorder.force import ForceSource, TcpForceSource
 from recorder.handlers import Stamped, StreamEvent, StreamHandler, StreamStats
 from recorder.history import I64, NAN6, NO_ROBOT, RobotAt, RobotHistory, RobotRows
 from recorder.interp import FloatRows
+from recorder.replaygrid import ceil_to_grid, resolution_times
 from recorder.sources import Compensated, FloatArray, FrameLike, RobotSample
 from recorder.syncconfig import SYNC_MODES, SyncConfig, SyncMode
 from recorder.timing import TimingCollector
@@ -186,6 +187,7 @@ class SyncLoop:
         self._seq = 0
         self._t0_ns: int | None = None
         self._k = 0
+        self._stride = 1  # deadlines per tick (> 1: a replay; see `_resolve_on_grid`)
         self._last_summary_ns: int | None = None
         self._last_sync_time_ns = 0
 
@@ -223,6 +225,7 @@ class SyncLoop:
 
     def step(self, stride: int = 1) -> None:
         """Sleep to the next deadline and run one tick (the next deadline is `stride` later)."""
+        self._stride = stride
         deadline = self.deadline_ns(self._k)
         self.clock.sleep_until(deadline)
         wake = self.clock.now_ns()
@@ -307,9 +310,13 @@ class SyncLoop:
     def _resolve(self, now_ns: int, *, final: bool) -> None:
         robot_up = self.robot.connected
         mode = self.config.mode
-        if mode == "interpolate" and len(self._pending) >= BATCH_MIN_FRAMES:
-            self._resolve_rows(now_ns, final=final or not robot_up)
-            return
+        if mode == "interpolate" and self._pending:
+            if self._stride > 1:
+                self._resolve_on_grid(now_ns, final=final, robot_up=robot_up)
+                return
+            if len(self._pending) >= BATCH_MIN_FRAMES:
+                self._resolve_rows(now_ns, final=final or not robot_up)
+                return
         while self._pending:
             item, compensated = self._pending[0]
             t = item.receive_ns
@@ -342,16 +349,73 @@ class SyncLoop:
         self.timing.sample(item.receive_ns, at.skew_ns)
         self.sink.on_sync(result)
 
+    def _pending_times(self) -> I64:
+        return np.fromiter(
+            (item.receive_ns for item, _ in self._pending), dtype=np.int64, count=len(self._pending)
+        )
+
     def _resolve_rows(self, now_ns: int, *, final: bool) -> None:
         """`_resolve` of many pending frames at once (interpolate mode); the same results."""
-        pending = self._pending
-        n = len(pending)
-        t = np.fromiter((item.receive_ns for item, _ in pending), dtype=np.int64, count=n)
-        may_wait = np.zeros(n, dtype=np.bool_) if final else (now_ns - t < self.config.max_wait_ns)
-        robot = self.history.resolve_rows(t, may_wait)
+        t = self._pending_times()
+        may_wait = np.zeros(t.size, dtype=np.bool_) if final else (now_ns - t < self.config.max_wait_ns)
+        self._emit_rows(t, self.history.resolve_rows(t, may_wait))
+
+    def _resolve_on_grid(self, now_ns: int, *, final: bool, robot_up: bool) -> None:
+        """A replay tick standing for `stride` deadlines: each frame resolved as at its own deadline."""
+        t = self._pending_times()
+        # every frame's state comes from the samples received by its resolution time: from the
+        # last sample already received when the first frame arrived on
+        window = self.history.window(int(t[0]), received_by_ns=int(t[0]))
+        if not window.in_receive_order:
+            self._resolve_tick_by_tick(now_ns, final=final, robot_up=robot_up)
+            return
+        at = resolution_times(
+            t,
+            window,
+            t0_ns=self.deadline_ns(0),
+            period_ns=self.period_ns,
+            max_wait_ns=self.config.max_wait_ns,
+            robot_up=robot_up,
+        )
+        k = t.size if final else int(np.searchsorted(at, now_ns, side="right"))
+        if k:
+            known_at = np.minimum(at[:k], now_ns)
+            rows = self.history.resolve_rows(
+                t[:k], np.zeros(k, dtype=np.bool_), window=window, known_at_ns=known_at
+            )
+            self._emit_rows(t, rows)
+
+    def _resolve_tick_by_tick(self, now_ns: int, *, final: bool, robot_up: bool) -> None:
+        """`_resolve_on_grid` when robot samples arrived out of sample-time order (rare): the
+        per-frame path at every deadline, over the samples received by then."""
+        received = sorted(self.history.items(), key=lambda it: it.receive_ns)
+        known = RobotHistory(self.config)
+        first = int(ceil_to_grid(self._pending_times()[:1], self.deadline_ns(0), self.period_ns)[0])
+        deadlines = [*range(first, now_ns, self.period_ns), now_ns]
+        j = 0
+        for deadline in deadlines:
+            while j < len(received) and received[j].receive_ns <= deadline:
+                known.add(received[j])
+                j += 1
+            last = final and deadline == now_ns
+            while self._pending:
+                item, compensated = self._pending[0]
+                t = item.receive_ns
+                if t > deadline:
+                    break
+                may_wait = not last and robot_up and deadline - t < self.config.max_wait_ns
+                at = known.resolve(t, "interpolate", may_wait=may_wait)
+                if at is None:
+                    break
+                self._pending.popleft()
+                self._emit(item, compensated, at)
+
+    def _emit_rows(self, t: I64, robot: RobotRows) -> None:
+        """Emit the first `len(robot)` pending frames as one batch."""
         k = int(robot.seq.size)
         if k == 0:
             return
+        pending = self._pending
         done = [pending.popleft() for _ in range(k)]
         comps = [c for _, c in done]
         ch = self._channels

@@ -342,7 +342,7 @@ def test_a_replay_tick_of_many_frames_emits_one_batch_with_the_per_frame_results
         return sink
 
     batched, single = run(50), run(1)
-    assert batched.batches == 1 and single.batches == 0  # 50 frames at 500 ms; 10 at finish, singly
+    assert batched.batches == 2 and single.batches == 0  # 50 frames at 500 ms, 10 at finish
     a, b = synced(batched), synced(single)
     assert len(a) == 60
     assert [(r.seq, r.takktile_seq, r.stamp_ns) for r in a] == [
@@ -351,3 +351,43 @@ def test_a_replay_tick_of_many_frames_emits_one_batch_with_the_per_frame_results
     assert [r.robot.seq for r in a] == [r.robot.seq for r in b] and all(r.robot.bracketed for r in a)
     np.testing.assert_allclose([r.robot.tcp_pose for r in a], [r.robot.tcp_pose for r in b], atol=1e-12)
     assert [r.pressure_kpa for r in a] == [r.pressure_kpa for r in b]
+
+
+def _replay(frames: list[Frame], robots: list[RobotSample], stride: int) -> list[SyncResult]:
+    loop, sink, _ = build(frames, robots)
+    t0 = min([f.receive_ns for f in frames] + [r.receive_ns for r in robots])
+    loop.start(t0)
+    tk, rb = loop.takktile, loop.robot
+    loop.run(lambda: tk.exhausted and rb.exhausted and loop.counters.ticks > 0, stride=stride)
+    loop.finish()
+    return synced(sink)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    robot_steps=st.lists(st.integers(1, 12), min_size=1, max_size=120),  # ms between robot samples
+    latencies=st.lists(st.integers(0, 70), min_size=1, max_size=120),  # ms until each is received
+    gaps=st.sets(st.integers(0, 119), max_size=3),  # robot outages after these samples
+    frame_jitter=st.lists(st.integers(-3, 3), min_size=5, max_size=150),
+    stride=st.sampled_from([3, 50, 100]),
+)
+def test_a_coarse_replay_tick_gives_the_sync_samples_of_one_tick_per_period(
+    robot_steps: list[int], latencies: list[int], gaps: set[int], frame_jitter: list[int], stride: int
+) -> None:
+    """Waits, timeouts, held frames and late robot data come out exactly as with 10 ms ticks."""
+    robots, t = [], 0
+    for i, step in enumerate(robot_steps):
+        t += (step + (250 if i in gaps else 0)) * MS
+        latency = latencies[i % len(latencies)] * MS
+        robots.append(robot_sample(t, x=0.001 * i, vx=0.01 * (i % 7), latency_ns=latency))
+    frames = frames_at([5 * MS + k * 10 * MS + j * MS for k, j in enumerate(frame_jitter)])
+    fine, coarse = _replay(frames, robots, 1), _replay(frames, robots, stride)
+    assert len(coarse) == len(fine) == len(frames)
+    for a, b in zip(coarse, fine, strict=True):
+        assert (a.seq, a.takktile_seq, a.stamp_ns) == (b.seq, b.takktile_seq, b.stamp_ns)
+        ra, rb = a.robot, b.robot
+        assert (ra.valid, ra.seq, ra.age_ns, ra.skew_ns, ra.bracketed) == (
+            rb.valid, rb.seq, rb.age_ns, rb.skew_ns, rb.bracketed
+        ), (a, b)  # fmt: skip
+        np.testing.assert_allclose(ra.tcp_pose, rb.tcp_pose, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(ra.tcp_speed, rb.tcp_speed, rtol=0, atol=1e-12)
