@@ -11,7 +11,9 @@ Records one trial (interpolated sync, the arm sliding back and forth) and report
 * recorder CPU per second recorded, from per-thread CPU time, excluding the threads that
   emulate hardware (the TakkTile board and its world feed; the controller is its own process);
   ur-rtde's own receive thread counts as the recorder's (target ≤ 10 % of one core);
-* replay throughput (sync samples per second through `RecordingSession.replay`).
+* replay throughput (sync samples per second through `RecordingSession.replay`), and whether the
+  replay reproduced the recorded sync stream (`replay_identical`: it can differ only for frames
+  whose later robot sample arrived around `max_wait_ns`, which the live ticks' phase decided).
 
 Medians over 1-second windows are printed alongside the whole-run percentiles. Figures depend on
 the machine's load: other processes on a 2-core box add scheduling jitter to every thread.

@@ -21,6 +21,7 @@ from recorder.errors import DeviceNotFoundError
 from recorder.rigfile import RigConfig
 from recorder.session import RecorderConfig, RecordingResult, RecordingSession
 from recorder.sources import Compensated, FrameLike, ListReplaySource, RobotSample, TakkTileInfo
+from recorder.sync import SyncConfig
 from recorder.takktile_frames import FrameDecoder, TakkTileCalibrator
 from schemas import topics
 from schemas.metadata import Calibration, TrialInfo
@@ -275,13 +276,27 @@ def six(row: dict[str, Any], name: str) -> tuple[float, float, float, float, flo
     return (v[0], v[1], v[2], v[3], v[4], v[5])
 
 
-def test_replay_reproduces_the_recorded_sync_stream(moving: Recording, tmp_path: Path) -> None:
-    path = moving.result.path
-    raw, robot, sync = (
-        read(path, topics.TAKKTILE_RAW),
-        read(path, topics.ROBOT_STATE),
-        read(path, topics.SYNC_SAMPLE),
-    )
+REPLAYED_COLUMNS = [
+    "takktile_seq",
+    "robot_seq",
+    "stamp_ns",
+    "robot_valid",
+    "robot_age_ns",
+    "robot_skew_ns",
+    *[f"tcp_pose_{i}" for i in range(6)],
+    *[f"tcp_speed_{i}" for i in range(6)],
+    *[f"pressure_zeroed_kpa_{i}" for i in range(6)],
+]
+
+
+def replay_recording(
+    path: Path, out_dir: Path, *, tick_ns: int | None = None
+) -> tuple[RecordingResult, list[int], float]:
+    """Replay a recorded trial's raw streams (frames, robot samples) through a new session.
+
+    `tick_ns`: the replay's tick (default `SyncConfig.replay_tick_ns`; 10 ms = every deadline).
+    """
+    raw, robot = read(path, topics.TAKKTILE_RAW), read(path, topics.ROBOT_STATE)
     with TrialReader(path) as reader:
         calibration, rig = reader.calibration, reader.rig
     assert calibration is not None and rig is not None
@@ -306,7 +321,11 @@ def test_replay_reproduces_the_recorded_sync_stream(moving: Recording, tmp_path:
         )
         for row in robot.iter_rows(named=True)
     ]
-    config = RecorderConfig(out_dir=tmp_path, trial=TrialInfo(trial_id="replayed", source="imported"))
+    config = RecorderConfig(
+        out_dir=out_dir,
+        trial=TrialInfo(trial_id="replayed", source="imported"),
+        sync=None if tick_ns is None else SyncConfig(replay_tick_ns=tick_ns),
+    )
     seen: list[int] = []
     session = RecordingSession(
         config,
@@ -316,20 +335,44 @@ def test_replay_reproduces_the_recorded_sync_stream(moving: Recording, tmp_path:
     )
     started = time.perf_counter()
     result = session.replay(progress=seen.append)
-    elapsed = time.perf_counter() - started
-    assert result.complete and seen[-1] == len(frames)
+    return result, seen, len(frames) / (time.perf_counter() - started)
+
+
+def test_replay_reproduces_the_recorded_sync_stream(moving: Recording, tmp_path: Path) -> None:
+    sync = read(moving.result.path, topics.SYNC_SAMPLE)
+    result, seen, frames_per_s = replay_recording(moving.result.path, tmp_path)
+    assert result.complete and seen[-1] == len(sync)
     again = read(result.path, topics.SYNC_SAMPLE)
     assert len(again) == len(sync)
-    columns = [
-        "takktile_seq",
-        "robot_seq",
-        "stamp_ns",
-        "robot_age_ns",
-        "robot_skew_ns",
-        *[f"tcp_pose_{i}" for i in range(6)],
-        *[f"tcp_speed_{i}" for i in range(6)],
-        *[f"pressure_zeroed_kpa_{i}" for i in range(6)],
-    ]
-    assert again.select(columns).equals(sync.select(columns))
-    assert len(frames) / elapsed > 1000  # far faster than real time (the benchmark has figures)
+    assert again.select(REPLAYED_COLUMNS).equals(sync.select(REPLAYED_COLUMNS))
+    assert frames_per_s > 1000  # far faster than real time (the benchmark has figures)
     assert math.isclose(result.timing.effective_rate_hz, moving.result.timing.effective_rate_hz, rel_tol=1e-9)
+
+
+def test_replay_ticks_give_the_sync_samples_of_one_tick_per_period(sim_rig: SimRig, tmp_path: Path) -> None:
+    """Real robot data with stalls (frames that waited, timed out or were held): a replay ticking
+    once a second decides every frame as one ticking every 10 ms (`recorder.replaygrid`).
+
+    (A replay cannot promise the live loop's own decisions for frames whose bracket arrived just
+    around `max_wait_ns`: those depend on the live ticks' phase and lateness, which a trial does
+    not record.)
+    """
+    sim_rig.faults.reset()
+    session = make_session(sim_rig, tmp_path, "stall")
+    session.start()
+    time.sleep(0.3)
+    for seconds in (0.036, 0.04, 0.044, 0.12):  # all shorter than the stale timeout: the link stays up
+        sim_rig.faults.stall(seconds)
+        time.sleep(0.3)
+    recorded = session.stop()
+    assert recorded.complete and recorded.timing.reconnects["robot"] == 0
+    replays = []
+    for tick_ns in (10 * MS, None):
+        out = tmp_path / f"replayed-{tick_ns}"
+        out.mkdir()
+        replays.append(
+            read(replay_recording(recorded.path, out, tick_ns=tick_ns)[0].path, topics.SYNC_SAMPLE)
+        )
+    fine, coarse = replays
+    assert len(fine.filter(pl.col("robot_skew_ns") > 30 * MS)) >= 3  # frames that gave up waiting
+    assert coarse.select(REPLAYED_COLUMNS).equals(fine.select(REPLAYED_COLUMNS))
