@@ -44,6 +44,7 @@ from recorder.errors import DeviceTimeoutError, RecorderConfigError, RecorderErr
 from recorder.force import ForceSource, force_source
 from recorder.handlers import HandlerConfig, IntervalGapDetector, StreamHandler, StreamStats
 from recorder.rigfile import RigConfig
+from recorder.runtime import RealtimeSettings
 from recorder.sources import FrameLike, ReplaySource, RobotSample, Source, TakkTileDevice, TakkTileInfo
 from recorder.sync import SyncBatch, SyncConfig, SyncLoop, SyncResult
 from recorder.trialsink import TrialSink
@@ -74,9 +75,10 @@ class RecorderConfig:
     settle_s: float | None = None  # at stop, time for the last frames' robot brackets (max_wait)
     configuration: Mapping[str, Any] = field(default_factory=dict)  # stored in `software`
     git_revision: str = ""  # of the software recording (the CLI knows it)
-    # CPython hands the GIL over every 5 ms by default: too coarse for stamping 100-500 Hz
-    # streams from several threads. Applied while recording (process-wide), then restored.
+    # Process-wide while recording, then restored (see recorder.runtime): a finer GIL switch
+    # interval than CPython's 5 ms, and the collector kept off the objects that existed at start.
     switch_interval_s: float | None = 0.0005
+    freeze_gc: bool = True
 
     def __post_init__(self) -> None:
         if self.first_data_timeout_s <= 0:
@@ -182,7 +184,9 @@ class RecordingSession:
         self._rates = _RateMeter()
         self._subscribers: list[queue.Queue[SyncResult]] = []
         self.subscriber_drops = 0
-        self._saved_switch_interval = sys.getswitchinterval()
+        self._realtime = RealtimeSettings(
+            switch_interval_s=config.switch_interval_s, freeze_gc=config.freeze_gc
+        )
         self.unit: int | None = None
 
     # -- properties ------------------------------------------------------------------------
@@ -216,7 +220,7 @@ class RecordingSession:
         if self._state != "new":
             raise RecorderError("a RecordingSession records one trial; create a new one")
         self._state = "starting"
-        self._set_switch_interval()
+        self._realtime.apply()
         try:
             _warm_up()  # heavy first-use work now, not while the readers stamp data
             self._connect()
@@ -226,22 +230,13 @@ class RecordingSession:
         except BaseException:
             self._state = "failed"
             self._teardown_devices()
-            self._restore_switch_interval()
+            self._realtime.restore()
             raise
         assert self._loop is not None
         self._started_ns = self.clock.now_ns()
         self._state = "recording"
         self._thread = threading.Thread(target=self._main, name="sync-loop", daemon=True)
         self._thread.start()
-
-    def _set_switch_interval(self) -> None:
-        interval = self.config.switch_interval_s
-        self._saved_switch_interval = sys.getswitchinterval()
-        if interval is not None:
-            sys.setswitchinterval(interval)
-
-    def _restore_switch_interval(self) -> None:
-        sys.setswitchinterval(self._saved_switch_interval)
 
     def _connect(self) -> None:
         takktile = self._takktile_spec() if callable(self._takktile_spec) else self._takktile_spec
@@ -455,7 +450,7 @@ class RecordingSession:
             self._error = self._error or exc
             path = writer.partial
         self._teardown_devices()
-        self._restore_switch_interval()
+        self._realtime.restore()
         counts = dict(self._sink.counts) if self._sink is not None else {}
         self._result = RecordingResult(path=path, complete=complete, timing=timing, messages=counts)
         self._state = "aborted" if self._abort.is_set() else ("failed" if self.failed else "finished")
