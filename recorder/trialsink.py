@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -128,53 +129,13 @@ class TrialSink:
         self._write_many(topics.TAKKTILE_PRESSURE, encode.TAKKTILE_PRESSURE, rows, receive)
 
     def on_sync(self, result: SyncResult) -> None:
-        r = result.robot
-        data = encode.sync_sample(
-            wall_ns=self.writer.wall_ns(result.stamp_ns),
-            seq=result.seq,
-            takktile_seq=result.takktile_seq,
-            robot_seq=r.seq,
-            stamp_ns=result.stamp_ns,
-            sync_mode=SYNC_MODE_CODES[result.mode],
-            robot_valid=r.valid,
-            robot_age_ns=r.age_ns,
-            robot_skew_ns=r.skew_ns,
-            arrays=(
-                result.pressure_kpa,
-                result.pressure_zeroed_kpa,
-                result.pressure_zeroed_counts,
-                result.temperature_c,
-                r.tcp_pose,
-                r.tcp_speed,
-                r.tcp_force,
-            ),
-        )
+        data = encode.sync_sample(wall_ns=self.writer.wall_ns(result.stamp_ns), **_sync_fields(result))
         self._write(topics.SYNC_SAMPLE, encode.SYNC_SAMPLE, data, result.stamp_ns)
         if self._on_sync is not None:
             self._on_sync(result)
 
     def on_sync_batch(self, batch: SyncBatch) -> None:
-        r = batch.robot
-        rows = encode.sync_sample_rows(
-            wall_ns=batch.stamp_ns + self._wall_offset_ns(),
-            seq=batch.seq,
-            takktile_seq=batch.takktile_seq,
-            robot_seq=r.seq,
-            stamp_ns=batch.stamp_ns,
-            sync_mode=SYNC_MODE_CODES[batch.mode],
-            robot_valid=r.valid,
-            robot_age_ns=r.age_ns,
-            robot_skew_ns=r.skew_ns,
-            arrays=(
-                batch.pressure_kpa,
-                batch.pressure_zeroed_kpa,
-                batch.pressure_zeroed_counts,
-                batch.temperature_c,
-                r.tcp_pose,
-                r.tcp_speed,
-                r.tcp_force,
-            ),
-        )
+        rows = encode.sync_sample_rows(wall_ns=batch.stamp_ns + self._wall_offset_ns(), **_sync_fields(batch))
         self._write_many(topics.SYNC_SAMPLE, encode.SYNC_SAMPLE, rows, batch.stamp_ns)
         if self._on_sync_batch is not None:
             self._on_sync_batch(batch)
@@ -199,6 +160,30 @@ class TrialSink:
         self.writer.write_cdr(topic, typename, data, stamp_ns)
         with self._lock:
             self.counts[topic] += 1
+
+
+def _sync_fields(x: SyncResult | SyncBatch) -> dict[str, Any]:
+    """The SyncSample fields but the stamp, of one result or (as columns) of a batch."""
+    r = x.robot
+    return {
+        "seq": x.seq,
+        "takktile_seq": x.takktile_seq,
+        "robot_seq": r.seq,
+        "stamp_ns": x.stamp_ns,
+        "sync_mode": SYNC_MODE_CODES[x.mode],
+        "robot_valid": r.valid,
+        "robot_age_ns": r.age_ns,
+        "robot_skew_ns": r.skew_ns,
+        "arrays": (
+            x.pressure_kpa,
+            x.pressure_zeroed_kpa,
+            x.pressure_zeroed_counts,
+            x.temperature_c,
+            r.tcp_pose,
+            r.tcp_speed,
+            r.tcp_force,
+        ),
+    }
 
 
 def diagnostic_array(writer: TrialWriter, stamp_ns: int, entries: Sequence[DiagnosticEntry]) -> object:
