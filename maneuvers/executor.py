@@ -36,6 +36,7 @@ from maneuvers.force import ContactPhase, ForceConfig, ForceController
 from maneuvers.paths import Phase, Profile
 from maneuvers.safety import SafetyEnvelope, SafetyLimits, ViolationKind
 from maneuvers.surfaces import SurfaceModel
+from recorder.runtime import RealtimeSettings
 
 _log = logging.getLogger(__name__)
 
@@ -61,6 +62,7 @@ class ExecutorConfig:
     hold_height: bool = False  # baseline for benchmarks: no regulation during the profile
     pace_by_controller: bool = True  # start each cycle when the controller's next state arrives
     poll_s: float = 0.0002  # how often to look for it
+    freeze_gc: bool = True  # no full collector passes while running (see recorder.runtime)
     force: ForceConfig = field(default_factory=ForceConfig)
     safety: SafetyLimits = field(default_factory=SafetyLimits)
 
@@ -522,6 +524,8 @@ class ManeuverExecutor:
         start: Vector6 = tuple(start_pose) if start_pose is not None else first.tcp_pose  # type: ignore[assignment]
         self.precheck(profile, start)
         contact: ArmState | None = None
+        realtime = RealtimeSettings(switch_interval_s=None, freeze_gc=self.config.freeze_gc)
+        realtime.apply()
         try:
             self._check(first)
             self._move(start, Phase.APPROACH)
@@ -535,6 +539,8 @@ class ManeuverExecutor:
         except BaseException:
             self._halt()  # Ctrl-C, or the cycle callback failed: never leave the arm moving
             raise
+        finally:
+            realtime.restore()
         state = self._read()
         self._emit(state, Phase.IDLE, _ZERO)
         return self._result(Outcome.COMPLETED, "The maneuver completed.", start, contact)

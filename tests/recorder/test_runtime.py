@@ -32,3 +32,16 @@ def test_nothing_changes_when_disabled_or_never_applied() -> None:
     assert sys.getswitchinterval() == before and gc.get_freeze_count() == 0
     settings.restore()
     assert sys.getswitchinterval() == before
+
+
+def test_nested_users_restore_only_when_the_last_one_ends() -> None:
+    before = sys.getswitchinterval()
+    outer = RealtimeSettings(switch_interval_s=0.001, freeze_gc=True)
+    inner = RealtimeSettings(switch_interval_s=0.0005, freeze_gc=True)
+    outer.apply()
+    inner.apply()
+    assert sys.getswitchinterval() == 0.0005  # the finest asked for
+    inner.restore()
+    assert gc.get_freeze_count() > 0 and sys.getswitchinterval() == 0.0005  # outer still running
+    outer.restore()
+    assert gc.get_freeze_count() == 0 and sys.getswitchinterval() == before
