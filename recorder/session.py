@@ -640,11 +640,17 @@ class RecordingSession:
             return tk.exhausted and rb.exhausted and loop.counters.ticks > 0
 
         try:
-            loop.run(done, stride=loop.config.replay_stride)
+            loop.run(done, stride=loop.config.replay_stride, last_data_ns=_last_receive_ns(sources))
         except BaseException as exc:
             self._error = exc
         self._finish(loop)
         return self._outcome()
+
+
+def _last_receive_ns(sources: Sequence[object]) -> int | None:
+    """The last sample's receive time over replay sources (None when they hold none)."""
+    ends = [t for src in sources if isinstance(src, ReplaySource) if (t := src.last_receive_ns()) is not None]
+    return max(ends) if ends else None
 
 
 def _warm_up() -> None:

@@ -142,6 +142,10 @@ class ReplaySource(Source[T_co], Protocol):
         """Every remaining sample received at or before `until_ns`, in order (what `read` would give)."""
         ...
 
+    def last_receive_ns(self) -> int | None:
+        """`receive_ns` of the last sample; None when there is none."""
+        ...
+
 
 @runtime_checkable
 class TakkTileDevice(Source[FrameLike], Protocol):
@@ -190,6 +194,9 @@ class ListReplaySource(ReplaySource[S]):
         if self._next >= len(self._samples):
             return None
         return self._samples[self._next].receive_ns
+
+    def last_receive_ns(self) -> int | None:
+        return self._samples[-1].receive_ns if self._samples else None
 
     def read_until(self, until_ns: int) -> list[S]:
         start = self._next

@@ -211,27 +211,34 @@ class SyncLoop:
         self._t0_ns = self.clock.now_ns() if t0_ns is None else t0_ns
         self._k = 0
 
-    def run(self, should_stop: Callable[[], bool], *, stride: int = 1) -> None:
+    def run(
+        self, should_stop: Callable[[], bool], *, stride: int = 1, last_data_ns: int | None = None
+    ) -> None:
         """Tick on the schedule until `should_stop()` (checked before each tick); resumable.
 
-        `stride` > 1 ticks on every stride-th deadline only (a replay on a virtual clock).
+        `stride` > 1 ticks on every stride-th deadline only (a replay on a virtual clock); with
+        `last_data_ns` (the last sample's receive time) it also ticks at the first deadline at or
+        after it, where a loop ticking every period would have seen the end of the data.
         """
         if stride < 1:
             raise ValueError(f"stride must be >= 1, got {stride}")
         if self._t0_ns is None:
             self.start()
+        assert self._t0_ns is not None
+        end_k = None if last_data_ns is None else max(0, -((self._t0_ns - last_data_ns) // self.period_ns))
         while not should_stop():
-            self.step(stride)
+            self.step(stride, end_k=end_k)
 
-    def step(self, stride: int = 1) -> None:
-        """Sleep to the next deadline and run one tick (the next deadline is `stride` later)."""
+    def step(self, stride: int = 1, *, end_k: int | None = None) -> None:
+        """Sleep to the next deadline and run one tick (the next deadline is `stride` later, but
+        not past deadline `end_k`)."""
         self._stride = stride
         deadline = self.deadline_ns(self._k)
         self.clock.sleep_until(deadline)
         wake = self.clock.now_ns()
         self.tick(deadline_ns=deadline, wake_ns=wake)
         end = self.clock.now_ns()
-        self._k += stride
+        self._k = min(self._k + stride, end_k) if end_k is not None and self._k < end_k else self._k + stride
         if end > self.deadline_ns(self._k):  # overran: skip the deadlines already passed
             assert self._t0_ns is not None
             k_next = (end - self._t0_ns) // self.period_ns + 1

@@ -434,6 +434,7 @@ def _write_trial(
         progress=advance,
     )
     robot_source = BagRobot(robot_samples(robot), url=rig.robot_url, frequency_hz=robot_rate)
+    robot_start = robot_source.peek_receive_ns()  # the clock starts at the first sample of either
     config = RecorderConfig(
         out_dir=Path(options.out_dir),
         trial=trial,
@@ -444,7 +445,7 @@ def _write_trial(
         config,
         takktile=takktile,
         robot=robot_source,
-        clock=VirtualClock(t_first),
+        clock=VirtualClock(min(t_first, robot_start if robot_start is not None else t_first)),
         writer=writer,
         rig_info=rig,
         software=software,

@@ -73,6 +73,13 @@ def test_import_matches_the_bag_values_and_times(tmp_path: Path, container: str,
     assert trial.maneuver == "imported"
     assert rig is not None and rig.alive_map[0] == 0b111111 and rig.frame_rate_hz == 100.0
     assert timing is not None and timing.samples == rec.tactile_ns.size
+    # the replay ends where the data ends (not at its next 1 s tick), and is never "late"
+    first, last = (
+        min(rec.tactile_ns[0], rec.robot_receive_ns[0]),
+        max(rec.tactile_ns[-1], rec.robot_receive_ns[-1]),
+    )
+    span_s = (last - first) / 1e9
+    assert span_s <= timing.duration_s <= span_s + 0.011 and timing.late_ticks == 0
     assert set(counts) >= {
         topics.TAKKTILE_RAW,
         topics.TAKKTILE_PRESSURE,
