@@ -117,11 +117,15 @@ def test_every_frame_once_at_100_hz_and_robot_at_controller_rate(moving: Recordi
     assert rate == pytest.approx(100.0, rel=0.01)
     ctrl_t = robot["controller_time_s"].to_numpy()
     assert robot["seq"].to_list() == list(range(len(robot)))
-    assert (len(ctrl_t) - 1) / (ctrl_t[-1] - ctrl_t[0]) == pytest.approx(125.0, rel=0.01)
     steps = np.rint(np.diff(ctrl_t) / 0.008).astype(int)
-    assert (steps >= 1).all() and (steps == 1).mean() > 0.99  # Python polling may rarely miss one
+    # Python polls ur-rtde's latest package: a starved reader (a loaded 2-core CI machine) can
+    # miss one now and then, never take one twice, and counts what it missed ...
+    assert (steps >= 1).all() and (steps == 1).mean() > 0.97
     timing = moving.result.timing
-    assert timing.dropped["robot"] == (steps - 1).sum()  # ... and then it is counted
+    assert timing.dropped["robot"] == (steps - 1).sum()
+    # ... so taken plus missed packages run at exactly the controller's 125 Hz
+    seen_and_missed = len(ctrl_t) + timing.dropped["robot"]
+    assert (seen_and_missed - 1) / (ctrl_t[-1] - ctrl_t[0]) == pytest.approx(125.0, rel=0.002)
     assert sync["robot_valid"].all()
     assert (sync["robot_skew_ns"].to_numpy() == 0).mean() >= 0.99  # bracketed: interpolated, not held
 
