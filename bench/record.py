@@ -36,11 +36,10 @@ from bench._report import report
 from recorder.clock import VirtualClock
 from recorder.rigfile import RigConfig
 from recorder.session import RecorderConfig, RecordingResult, RecordingSession
-from recorder.sources import Compensated, FrameLike, ListReplaySource, RobotSample, TakkTileInfo
 from recorder.sync import SyncConfig
-from recorder.takktile_frames import FrameDecoder, TakkTileCalibrator
+from recorder.trialreplay import recorded_sources
 from schemas import topics
-from schemas.metadata import Calibration, TrialInfo
+from schemas.metadata import TrialInfo
 from schemas.trial import TrialReader
 from sim.controller.controller import Generation
 from sim.launcher import SimRig, SimRigConfig
@@ -123,81 +122,18 @@ def record(
     return result, sum(per_thread.values()), (proc1 - proc0) / span, per_thread
 
 
-class ReplayedTakkTile(ListReplaySource[Any]):
-    def __init__(self, frames: list[Any], calibration: Calibration, alive_map: tuple[int, ...]) -> None:
-        super().__init__("takktile", frames)
-        self._calibration = calibration
-        self._calibrator = TakkTileCalibrator.from_metadata(calibration)
-        self._alive_map = alive_map
-
-    def info(self) -> TakkTileInfo:
-        return TakkTileInfo(url="replay", alive_map=self._alive_map, frame_rate_hz=100.0)
-
-    def calibration(self) -> Calibration:
-        return self._calibration
-
-    def compensate(self, frame: FrameLike) -> Compensated:
-        p = self._calibrator.calibrate(frame)  # type: ignore[arg-type]
-        return Compensated(
-            pressure_kpa=p.pressure_kpa,
-            pressure_zeroed_kpa=p.pressure_zeroed_kpa,
-            temperature_c=p.temperature_c,
-            pressure_zeroed_counts=p.pressure_zeroed_counts,
-        )
-
-
 def replay(path: Path, out: Path, mode: str) -> tuple[RecordingResult, float]:
     """Replay a recording with another sync mode; (result, sync samples per second)."""
-    with TrialReader(path) as reader:
-        raw, robot = reader.frame(topics.TAKKTILE_RAW), reader.frame(topics.ROBOT_STATE)
-        calibration, rig = reader.calibration, reader.rig
-    assert calibration is not None and rig is not None
-    n = len(calibration.barometers)
-    decoder = FrameDecoder(n)
-    p = raw.select([f"pressure_adc_{i}" for i in range(n)]).to_numpy()
-    t = raw.select([f"temperature_adc_{i}" for i in range(n)]).to_numpy()
-    frames = [decoder.from_counts(int(r), p[k], t[k]) for k, r in enumerate(raw["receive_ns"].to_list())]
-    cols = {
-        name: robot.select([f"{name}_{i}" for i in range(6)]).to_numpy()
-        for name in ("tcp_pose", "tcp_speed", "tcp_force")
-    }
-    samples = [
-        RobotSample(
-            controller_time_s=c,
-            receive_ns=r,
-            sample_ns=s,
-            tcp_pose=_six(cols["tcp_pose"][k]),
-            tcp_speed=_six(cols["tcp_speed"][k]),
-            tcp_force=_six(cols["tcp_force"][k]),
-        )
-        for k, (c, r, s) in enumerate(
-            zip(
-                robot["controller_time_s"].to_list(),
-                robot["receive_ns"].to_list(),
-                robot["sample_ns"].to_list(),
-                strict=True,
-            )
-        )
-    ]
+    takktile, robot = recorded_sources(path)
     config = RecorderConfig(
         out_dir=out,
         trial=TrialInfo(trial_id=f"replay-{mode}"),
         sync=SyncConfig(mode=mode),  # type: ignore[arg-type]
     )
-    session = RecordingSession(
-        config,
-        takktile=ReplayedTakkTile(frames, calibration, rig.alive_map),
-        robot=ListReplaySource("robot", samples),
-        clock=VirtualClock(),
-    )
+    session = RecordingSession(config, takktile=takktile, robot=robot, clock=VirtualClock())
     started = time.perf_counter()
     result = session.replay()
-    return result, len(frames) / (time.perf_counter() - started)
-
-
-def _six(row: Any) -> tuple[float, float, float, float, float, float]:
-    v = [float(x) for x in row]
-    return (v[0], v[1], v[2], v[3], v[4], v[5])
+    return result, result.timing.samples / (time.perf_counter() - started)
 
 
 def window_medians(stamps: np.ndarray, values: np.ndarray, q: float) -> float:

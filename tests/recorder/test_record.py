@@ -16,15 +16,13 @@ import rtde_control
 from rich.console import Console
 from scipy.spatial.transform import Rotation, Slerp
 
-from recorder.clock import VirtualClock
 from recorder.errors import DeviceNotFoundError
 from recorder.rigfile import RigConfig
 from recorder.session import RecorderConfig, RecordingResult, RecordingSession
-from recorder.sources import Compensated, FrameLike, ListReplaySource, RobotSample, TakkTileInfo
 from recorder.sync import SyncConfig
-from recorder.takktile_frames import FrameDecoder, TakkTileCalibrator
+from recorder.trialreplay import replay_trial
 from schemas import topics
-from schemas.metadata import Calibration, TrialInfo
+from schemas.metadata import TrialInfo
 from schemas.trial import TrialReader
 from schemas.types import message_class
 from sim.feed import FeedClient, WorldSample
@@ -250,36 +248,6 @@ def test_start_fails_cleanly_without_a_board(sim_rig: SimRig, tmp_path: Path) ->
 
 
 # -- replay -----------------------------------------------------------------------------------
-class ReplayedTakkTile(ListReplaySource[Any]):
-    """A recorded trial's frames as a TakkTileDevice (what the bag importer builds)."""
-
-    def __init__(self, frames: list[Any], calibration: Calibration, alive_map: tuple[int, ...]) -> None:
-        super().__init__("takktile", frames)
-        self._calibration = calibration
-        self._calibrator = TakkTileCalibrator.from_metadata(calibration)
-        self._alive_map = alive_map
-
-    def info(self) -> TakkTileInfo:
-        return TakkTileInfo(url="replay", alive_map=self._alive_map, frame_rate_hz=100.0)
-
-    def calibration(self) -> Calibration:
-        return self._calibration
-
-    def compensate(self, frame: FrameLike) -> Compensated:
-        p = self._calibrator.calibrate(frame)  # type: ignore[arg-type]
-        return Compensated(
-            pressure_kpa=p.pressure_kpa,
-            pressure_zeroed_kpa=p.pressure_zeroed_kpa,
-            temperature_c=p.temperature_c,
-            pressure_zeroed_counts=p.pressure_zeroed_counts,
-        )
-
-
-def six(row: dict[str, Any], name: str) -> tuple[float, float, float, float, float, float]:
-    v = [float(row[f"{name}_{i}"]) for i in range(6)]
-    return (v[0], v[1], v[2], v[3], v[4], v[5])
-
-
 REPLAYED_COLUMNS = [
     "takktile_seq",
     "robot_seq",
@@ -295,57 +263,21 @@ REPLAYED_COLUMNS = [
 
 def replay_recording(
     path: Path, out_dir: Path, *, tick_ns: int | None = None
-) -> tuple[RecordingResult, list[int], float]:
-    """Replay a recorded trial's raw streams (frames, robot samples) through a new session.
+) -> tuple[RecordingResult, float]:
+    """`replay_trial`, and its frames per second (reading the trial included).
 
     `tick_ns`: the replay's tick (default `SyncConfig.replay_tick_ns`; 10 ms = every deadline).
     """
-    raw, robot = read(path, topics.TAKKTILE_RAW), read(path, topics.ROBOT_STATE)
-    with TrialReader(path) as reader:
-        calibration, rig = reader.calibration, reader.rig
-    assert calibration is not None and rig is not None
-    decoder = FrameDecoder(len(calibration.barometers))
-    n = len(calibration.barometers)
-    frames = [
-        decoder.from_counts(
-            int(row["receive_ns"]),
-            [row[f"pressure_adc_{i}"] for i in range(n)],
-            [row[f"temperature_adc_{i}"] for i in range(n)],
-        )
-        for row in raw.iter_rows(named=True)
-    ]
-    samples = [
-        RobotSample(
-            controller_time_s=row["controller_time_s"],
-            receive_ns=row["receive_ns"],
-            sample_ns=row["sample_ns"],
-            tcp_pose=six(row, "tcp_pose"),
-            tcp_speed=six(row, "tcp_speed"),
-            tcp_force=six(row, "tcp_force"),
-        )
-        for row in robot.iter_rows(named=True)
-    ]
-    config = RecorderConfig(
-        out_dir=out_dir,
-        trial=TrialInfo(trial_id="replayed", source="imported"),
-        sync=None if tick_ns is None else SyncConfig(replay_tick_ns=tick_ns),
-    )
-    seen: list[int] = []
-    session = RecordingSession(
-        config,
-        takktile=ReplayedTakkTile(frames, calibration, rig.alive_map),
-        robot=ListReplaySource("robot", samples),
-        clock=VirtualClock(),
-    )
+    sync = None if tick_ns is None else SyncConfig(replay_tick_ns=tick_ns)
     started = time.perf_counter()
-    result = session.replay(progress=seen.append)
-    return result, seen, len(frames) / (time.perf_counter() - started)
+    result = replay_trial(path, out_dir, trial_id="replayed", sync=sync)
+    return result, result.timing.samples / (time.perf_counter() - started)
 
 
 def test_replay_reproduces_the_recorded_sync_stream(moving: Recording, tmp_path: Path) -> None:
     sync = read(moving.result.path, topics.SYNC_SAMPLE)
-    result, seen, frames_per_s = replay_recording(moving.result.path, tmp_path)
-    assert result.complete and seen[-1] == len(sync)
+    result, frames_per_s = replay_recording(moving.result.path, tmp_path)
+    assert result.complete and result.timing.samples == len(sync)
     again = read(result.path, topics.SYNC_SAMPLE)
     assert len(again) == len(sync)
     assert again.select(REPLAYED_COLUMNS).equals(sync.select(REPLAYED_COLUMNS))

@@ -1,0 +1,104 @@
+"""Re-synchronise a recorded trial: its raw streams replayed through a new `RecordingSession`.
+
+`/takktile/raw` (with the trial's calibration) and `/robot/state` become replay sources, so a
+trial can be synchronised again with another sync mode or loop configuration, or checked to come
+out the same. (The bag importer builds its sources the same way, from a bag.)
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from recorder.clock import VirtualClock
+from recorder.errors import RecorderConfigError
+from recorder.interp import Vector6
+from recorder.session import RecorderConfig, RecordingResult, RecordingSession
+from recorder.sources import Compensated, FrameLike, ListReplaySource, RobotSample, TakkTileInfo
+from recorder.sync import SyncConfig
+from recorder.takktile_frames import FrameDecoder, RawFrame, TakkTileCalibrator
+from schemas import topics
+from schemas.metadata import Calibration, TrialInfo
+from schemas.trial import TrialReader
+
+
+class RecordedTakkTile(ListReplaySource[RawFrame]):
+    """A recorded trial's frames as a TakkTile device, compensated with the trial's calibration."""
+
+    def __init__(self, frames: list[RawFrame], calibration: Calibration, alive_map: tuple[int, ...]) -> None:
+        super().__init__("takktile", frames)
+        self._calibration = calibration
+        self._calibrator = TakkTileCalibrator.from_metadata(calibration)
+        self._alive_map = alive_map
+
+    def info(self) -> TakkTileInfo:
+        return TakkTileInfo(url="replay", alive_map=self._alive_map, frame_rate_hz=100.0)
+
+    def calibration(self) -> Calibration:
+        return self._calibration
+
+    def compensate(self, frame: FrameLike) -> Compensated:
+        if not isinstance(frame, RawFrame):
+            raise TypeError(f"expected a RawFrame, got {type(frame).__name__}")
+        p = self._calibrator.calibrate(frame)
+        return Compensated(
+            pressure_kpa=p.pressure_kpa,
+            pressure_zeroed_kpa=p.pressure_zeroed_kpa,
+            temperature_c=p.temperature_c,
+            pressure_zeroed_counts=p.pressure_zeroed_counts,
+        )
+
+
+def recorded_sources(path: Path) -> tuple[RecordedTakkTile, ListReplaySource[RobotSample]]:
+    """The trial's frames and robot samples as replay sources."""
+    with TrialReader(path) as reader:
+        calibration, rig = reader.calibration, reader.rig
+        if calibration is None or rig is None or not calibration.barometers:
+            raise RecorderConfigError(f"{path}: no calibration or rig record; only recorded trials replay")
+        raw, robot = reader.frame(topics.TAKKTILE_RAW), reader.frame(topics.ROBOT_STATE)
+    n = len(calibration.barometers)
+    decoder = FrameDecoder(n)
+    padc = raw.select([f"pressure_adc_{i}" for i in range(n)]).to_numpy()
+    tadc = raw.select([f"temperature_adc_{i}" for i in range(n)]).to_numpy()
+    frames = [
+        decoder.from_counts(int(r), padc[k], tadc[k]) for k, r in enumerate(raw["receive_ns"].to_list())
+    ]
+    pose, speed, force = (
+        _vectors(robot.select([f"{name}_{i}" for i in range(6)]).to_numpy())
+        for name in ("tcp_pose", "tcp_speed", "tcp_force")
+    )
+    samples = [
+        RobotSample(
+            controller_time_s=c,
+            receive_ns=r,
+            sample_ns=s,
+            tcp_pose=pose[k],
+            tcp_speed=speed[k],
+            tcp_force=force[k],
+        )
+        for k, (c, r, s) in enumerate(
+            zip(
+                robot["controller_time_s"].to_list(),
+                robot["receive_ns"].to_list(),
+                robot["sample_ns"].to_list(),
+                strict=True,
+            )
+        )
+    ]
+    return RecordedTakkTile(frames, calibration, rig.alive_map), ListReplaySource("robot", samples)
+
+
+def replay_trial(
+    path: Path, out_dir: Path, *, trial_id: str, sync: SyncConfig | None = None
+) -> RecordingResult:
+    """Replay `path`'s raw streams into OUT_DIR/<trial_id>.mcap (sync: the loop's configuration)."""
+    takktile, robot = recorded_sources(path)
+    config = RecorderConfig(out_dir=out_dir, trial=TrialInfo(trial_id=trial_id, source="imported"), sync=sync)
+    session = RecordingSession(config, takktile=takktile, robot=robot, clock=VirtualClock())
+    return session.replay()
+
+
+def _vectors(rows: npt.NDArray[np.float64]) -> list[Vector6]:
+    return [(a, b, c, d, e, f) for a, b, c, d, e, f in rows.tolist()]
