@@ -145,7 +145,11 @@ def test_rtde_drop_and_stall_mid_record(
     gaps, reconnects = printed_counters(out, "robot")
     assert reconnects == timing.reconnects["robot"] == 1
     assert gaps == timing.gaps["robot"] >= 2  # the reconnection's and the stall's
-    assert printed_counters(out, "takktile") == (0, 0)
+    # The board is never lost. ur-rtde's reconnect holds the GIL for tens of ms (its constructor
+    # is native code), and frames that arrive that late can show as one interval gap on a
+    # loaded machine.
+    tk_gaps, tk_reconnects = printed_counters(out, "takktile")
+    assert tk_reconnects == timing.reconnects["takktile"] == 0 and tk_gaps <= 1
     kinds = events(tmp_path / "lost.mcap", "robot")
     assert {"lost", "reconnected", "gap"} <= set(kinds), kinds
     steps = np.diff(cols["controller_time_s"])
