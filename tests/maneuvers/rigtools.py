@@ -3,18 +3,19 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 
 import numpy as np
 from numpy.typing import NDArray
 
-from maneuvers.arm import UrArm, base_to_sensor
+from maneuvers.arm import ArmState, UrArm, base_to_sensor
 from maneuvers.executor import CycleRecord, ExecutionResult, ExecutorConfig, ManeuverExecutor
 from maneuvers.force import ForceConfig
 from maneuvers.paths import AsteriskSpec, Pauses, Phase, Profile, Segment, asterisk
 from maneuvers.safety import SafetyLimits
 from maneuvers.surfaces import surface_model
+from sim.launcher import SimRig
 
 START = (0.40, -0.30, 0.205, math.pi, 0.0, 0.0)  # 5 mm above the simulated surfaces' top
 RADII = {"planar": None, "sphere": 0.0381, "cylinder-x": 0.0508, "cylinder-y": 0.0508}
@@ -81,3 +82,39 @@ def cruise(seg: Segment, records: list[CycleRecord], lag_s: float = 0.02) -> lis
 
 def sensor_velocity(record: CycleRecord) -> NDArray[np.float64]:
     return base_to_sensor(record.state.tcp_speed, record.state.tcp_pose)[:3]
+
+
+class StopDuringStroke:
+    """The real arm, plus the rig's protective stop raised on the n-th stroke command."""
+
+    def __init__(self, arm: UrArm, rig: SimRig, n: int) -> None:
+        self.arm, self.rig, self.n = arm, rig, n
+        self.stroke_commands = 0
+
+    def read(self) -> ArmState:
+        return self.arm.read()
+
+    def speed(self, twist: Sequence[float], accel_mps2: float) -> bool:
+        if abs(twist[0]) > 0.01:
+            self.stroke_commands += 1
+            if self.stroke_commands == self.n:
+                self.rig.faults.protective_stop()
+        return self.arm.speed(twist, accel_mps2)
+
+    def stop(self, decel_mps2: float) -> bool:
+        return self.arm.stop(decel_mps2)
+
+    def move(self, pose: Sequence[float], speed_mps: float, accel_mps2: float) -> bool:
+        return self.arm.move(pose, speed_mps, accel_mps2)
+
+    def stop_move(self, decel_mps2: float) -> None:
+        self.arm.stop_move(decel_mps2)
+
+    def zero_force_sensor(self) -> bool:
+        return self.arm.zero_force_sensor()
+
+    def halt(self) -> bool:
+        return self.arm.halt()
+
+    def close(self) -> None:
+        self.arm.close()

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
-from maneuvers.arm import ArmState, UrArm
+from maneuvers.arm import UrArm
 from maneuvers.campaign import CampaignConfig, CampaignRunner, ConnectedArm, RigEndpoints, check_outputs
 from maneuvers.errors import ManeuverError
 from maneuvers.paths import Phase
@@ -20,7 +20,7 @@ from schemas.trial import TrialReader
 from sim.launcher import SimRig
 from slipkit.devices import open_robot, open_takktile
 from tests.conftest import SimRigPool
-from tests.maneuvers.rigtools import START
+from tests.maneuvers.rigtools import START, StopDuringStroke
 
 pytestmark = pytest.mark.slow
 
@@ -45,46 +45,11 @@ def _plan(out: Path) -> Plan:
     })  # fmt: skip
 
 
-class StopInStroke:
-    """The real arm; the rig raises a protective stop at the n-th stroke command."""
-
-    def __init__(self, arm: UrArm, rig: SimRig, n: int) -> None:
-        self.arm, self.rig, self.n, self.count = arm, rig, n, 0
-
-    def read(self) -> ArmState:
-        return self.arm.read()
-
-    def speed(self, twist: Sequence[float], accel_mps2: float) -> bool:
-        if abs(twist[0]) > 0.01:
-            self.count += 1
-            if self.count == self.n:
-                self.rig.faults.protective_stop()
-        return self.arm.speed(twist, accel_mps2)
-
-    def stop(self, decel_mps2: float) -> bool:
-        return self.arm.stop(decel_mps2)
-
-    def move(self, pose: Sequence[float], speed_mps: float, accel_mps2: float) -> bool:
-        return self.arm.move(pose, speed_mps, accel_mps2)
-
-    def stop_move(self, decel_mps2: float) -> None:
-        self.arm.stop_move(decel_mps2)
-
-    def zero_force_sensor(self) -> bool:
-        return self.arm.zero_force_sensor()
-
-    def halt(self) -> bool:
-        return self.arm.halt()
-
-    def close(self) -> None:
-        self.arm.close()
-
-
 def _provider(rig: SimRig, *, stop_at: int | None = None) -> Any:
     def open_arm() -> ConnectedArm:
         arm = UrArm(rig.robot_host)
         arm.connect()
-        return arm if stop_at is None else StopInStroke(arm, rig, stop_at)
+        return arm if stop_at is None else StopDuringStroke(arm, rig, stop_at)
 
     @contextlib.contextmanager
     def provide(surface: SurfaceSpec) -> Iterator[RigEndpoints]:

@@ -4,22 +4,20 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
 
 import numpy as np
 import pytest
 
-from maneuvers.arm import ArmState, UrArm
 from maneuvers.executor import CycleRecord, ExecutorConfig, ManeuverExecutor, Outcome
 from maneuvers.force import ForceConfig
 from maneuvers.paths import AsteriskSpec, Phase, StaticSpec, asterisk, static_hold
-from sim.launcher import SimRig
 from tests.conftest import SimRigPool
 from tests.maneuvers.rigtools import (
     CONFIG,
     SAFETY,
     SHORT,
     START,
+    StopDuringStroke,
     cruise,
     moving_average,
     run,
@@ -95,39 +93,6 @@ def test_force_limit_stops_and_retracts_within_one_cycle(sim_rig_pool: SimRigPoo
     lifted = records[-1].state.tcp_pose[2] - records[breach].state.tcp_pose[2]
     assert lifted >= config.force.retract_distance_m - 0.001
     assert abs(records[-1].measured_force_n) < 0.5
-
-
-class StopDuringStroke:
-    """The real arm, plus the rig's protective stop raised on the n-th stroke command."""
-
-    def __init__(self, arm: UrArm, rig: SimRig, n: int) -> None:
-        self.arm, self.rig, self.n = arm, rig, n
-        self.stroke_commands = 0
-
-    def read(self) -> ArmState:
-        return self.arm.read()
-
-    def speed(self, twist: Sequence[float], accel_mps2: float) -> bool:
-        if abs(twist[0]) > 0.01:
-            self.stroke_commands += 1
-            if self.stroke_commands == self.n:
-                self.rig.faults.protective_stop()
-        return self.arm.speed(twist, accel_mps2)
-
-    def stop(self, decel_mps2: float) -> bool:
-        return self.arm.stop(decel_mps2)
-
-    def move(self, pose: Sequence[float], speed_mps: float, accel_mps2: float) -> bool:
-        return self.arm.move(pose, speed_mps, accel_mps2)
-
-    def stop_move(self, decel_mps2: float) -> None:
-        self.arm.stop_move(decel_mps2)
-
-    def zero_force_sensor(self) -> bool:
-        return self.arm.zero_force_sensor()
-
-    def halt(self) -> bool:
-        return self.arm.halt()
 
 
 def test_protective_stop_ends_the_maneuver(sim_rig_pool: SimRigPool) -> None:
