@@ -18,6 +18,7 @@ fields came from one package. Known pitfalls it handles (see the ur-rtde referen
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 import socket
@@ -31,6 +32,7 @@ from recorder.interp import Vector6
 from recorder.sources import RobotSample
 
 log = logging.getLogger(__name__)
+RATE_STEPS = 5  # package steps looked at to find the controller's rate
 
 #: The custom output recipe: exactly what a RobotSample holds.
 RECIPE: tuple[str, ...] = ("timestamp", "actual_TCP_pose", "actual_TCP_speed", "actual_TCP_force")
@@ -250,13 +252,15 @@ class RobotReceiver:
         return iface
 
     def _measure_rate(self) -> float:
-        """Wait for two fresh packages; their step gives the controller's output rate."""
+        """The controller's output rate from the smallest step over a few fresh packages (a
+        poller that misses one package would otherwise see half the rate)."""
         if self.config.frequency_hz > 0:
             rate = self.config.frequency_hz
         else:
-            first = self._wait_new_timestamp(None)
-            second = self._wait_new_timestamp(first)
-            rate = snap_rate_hz(second - first)
+            stamps = [self._wait_new_timestamp(None)]
+            for _ in range(RATE_STEPS):
+                stamps.append(self._wait_new_timestamp(stamps[-1]))
+            rate = snap_rate_hz(min(b - a for a, b in itertools.pairwise(stamps)))
         self._last_timestamp = -1.0
         return rate
 

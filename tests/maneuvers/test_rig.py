@@ -63,7 +63,9 @@ def test_force_and_path_follow_the_plan(
         heading = math.degrees(math.atan2(v[1], v[0])) % 360
         planned = math.degrees(seg.direction_rad)
         assert abs((heading - planned + 180) % 360 - 180) < 2.0, (heading, planned)
-        assert float(np.hypot(v[0], v[1])) == pytest.approx(seg.peak, rel=0.03)
+        # within 5 %: after a late cycle the path correction (≤ 0.01 m/s) catches the plan up;
+        # the stroke length below holds it to the plan
+        assert float(np.hypot(v[0], v[1])) == pytest.approx(seg.peak, rel=0.05)
         inside = [r for r in records if seg.start_s <= r.profile_time_s <= seg.end_s + 0.05]
         moved = np.subtract(inside[-1].state.tcp_pose[:2], inside[0].state.tcp_pose[:2])
         assert float(np.hypot(*moved)) == pytest.approx(0.012, abs=0.0006)
