@@ -14,6 +14,7 @@ from typing import Any
 from labeller.annotate import CURVATURES
 from labeller.config import SPLITS, ExportConfig
 from labeller.label import SLIP_TYPES
+from labeller.validity import INVALID_FIELDS, describe
 
 CARD_FORMAT = "slipkit-dataset"
 CARD_VERSION = 1
@@ -42,6 +43,8 @@ class TrialEntry:
     slip_samples: int
     windows_valid: tuple[int, int]  # (no slip, slip)
     windows_kept: tuple[int, int]
+    frame_rate_hz: float = 0.0  # of the source samples
+    invalid: Mapping[str, int] | None = None  # invalid samples per field and "total"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -99,10 +102,30 @@ def _speed_key(speed: str) -> tuple[int, float, str]:
     return 2, 0.0, speed
 
 
+def _invalid(trial: TrialEntry) -> dict[str, int]:
+    given = trial.invalid or {}
+    return {name: int(given.get(name, 0)) for name in (*INVALID_FIELDS, "total")}
+
+
+def _rates(config: ExportConfig, trials: Sequence[TrialEntry]) -> dict[str, Any]:
+    """The frame rate and the invalid samples of the dataset (card keys)."""
+    rates = sorted(t.frame_rate_hz for t in trials)
+    rate = (
+        config.resample_hz if config.resample_hz is not None else (rates[len(rates) // 2] if rates else 0.0)
+    )
+    invalid = {name: sum(_invalid(t)[name] for t in trials) for name in (*INVALID_FIELDS, "total")}
+    return {
+        "frame_rate_hz": round(rate, 3),
+        "window_s": round(config.window.length / rate, 6) if rate else 0.0,
+        "resampled": config.resample_hz is not None,
+        "invalid_samples": invalid,
+    }
+
+
 def build_card(inputs: CardInputs) -> dict[str, Any]:
     """The card.json content."""
     trials = sorted(inputs.trials, key=lambda t: t.trial_id)
-    return {
+    return _rates(inputs.config, trials) | {
         "format": CARD_FORMAT,
         "format_version": CARD_VERSION,
         "slipkit_version": slipkit_version(),
@@ -120,6 +143,8 @@ def build_card(inputs: CardInputs) -> dict[str, Any]:
                 "samples": t.samples,
                 "labelled": t.labelled,
                 "slip_samples": t.slip_samples,
+                "frame_rate_hz": round(t.frame_rate_hz, 3),
+                "invalid_samples": _invalid(t),
                 "windows_before_balance": dict(zip(CLASSES, t.windows_valid, strict=True)),
                 "windows": dict(zip(CLASSES, t.windows_kept, strict=True)),
                 "conditions": t.conditions,
@@ -142,6 +167,24 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> list[s
     return lines
 
 
+def _readme_rates(card: Mapping[str, Any]) -> list[str]:
+    rate = card["frame_rate_hz"]
+    how = (
+        "every trial resampled onto it (linear; slerp for the orientation; nearest for counters and flags)"
+        if card["resampled"]
+        else "every trial's own (median stamp step)"
+    )
+    rates = sorted({t["frame_rate_hz"] for t in card["trials"]})
+    source = f"; source rates {', '.join(f'{r:g}' for r in rates)} Hz" if card["resampled"] else ""
+    invalid = card["invalid_samples"]
+    return [
+        f"- frame rate {rate:g} Hz, {how}{source}: a window lasts {card['window_s']:g} s;",
+        f"- invalid samples (a non-finite pressure, pose, speed or force): {invalid['total']}"
+        + (f", {describe(invalid)}" if invalid["total"] else "")
+        + "; they are never labelled and no window contains one.",
+    ]
+
+
 def render_readme(card: Mapping[str, Any]) -> str:
     """README.md of the dataset, from its card."""
     cfg = card["config"]
@@ -160,7 +203,9 @@ def render_readme(card: Mapping[str, Any]) -> str:
         f"{label['invalid_speed_mps']} m/s and the normal force is at least "
         f"{label['contact_force_n']} N;",
         f"- windows of {window['length']} samples labelled by their last sample, never crossing a "
-        f"trial boundary or a gap (> {window['gap_factor']} x the frame period, or a frame-counter jump).",
+        f"trial boundary, a gap (> {window['gap_factor']} x the frame period, or a frame-counter jump) "
+        "or an invalid sample;",
+        *_readme_rates(card),
         "",
         f"Balance: `{cfg['balance']}`; split {cfg['split']} grouped by trial, stratified by "
         f"curvature x maneuver; holdout: {', '.join(cfg['holdout']) or 'none'}; seed {cfg['seed']}.",

@@ -63,9 +63,10 @@ class LabelConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class WindowConfig:
-    """Windows of `length` samples labelled by their last sample, cut at recording gaps.
+    """Windows of `length` samples labelled by their last sample, cut at gaps and invalid samples.
 
-    A gap is a stamp difference above gap_factor x the nominal frame period, or a takktile_seq jump.
+    A gap is a stamp difference above gap_factor x the trial's frame period (its median stamp step),
+    or a takktile_seq jump; an invalid sample is one with a non-finite value (labeller.validity).
     """
 
     length: int = 100
@@ -136,8 +137,12 @@ class ExportConfig:
     formats: tuple[Format, ...] = (Format.PARQUET, Format.NPY)
     strict: bool = False
     npy_kpa: bool = False
+    resample_hz: float | None = None  # resample every trial onto this frame rate first
+    include_aborted: bool = False  # also read the aborted/ and rejected/ folders of input directories
     windows_per_batch: int = 4096
     threads: int = 2  # trials labelled concurrently; never changes the output
+
+    MAX_RESAMPLE_HZ: ClassVar[float] = 1000.0  # ten times the TakkTile's fastest frame rate
 
     def __post_init__(self) -> None:
         if len(self.split) != 3 or any(not (math.isfinite(f) and f >= 0) for f in self.split):
@@ -154,6 +159,12 @@ class ExportConfig:
             raise LabelConfigError(f"threads must be within 1..64, got {self.threads}.")
         if self.windows_per_batch < 1:
             raise LabelConfigError(f"windows_per_batch must be >= 1, got {self.windows_per_batch}.")
+        if self.resample_hz is not None and not (
+            math.isfinite(self.resample_hz) and 0 < self.resample_hz <= self.MAX_RESAMPLE_HZ
+        ):
+            raise LabelConfigError(
+                f"resample_hz must be a rate in (0, {self.MAX_RESAMPLE_HZ:g}] Hz, got {self.resample_hz!r}."
+            )
         keys = [h.key for h in self.holdout]
         if len(set(keys)) != len(keys):
             raise LabelConfigError("each holdout key may be given once (list values with commas).")
@@ -170,4 +181,6 @@ class ExportConfig:
             "formats": [str(f) for f in self.formats],
             "strict": self.strict,
             "npy_kpa": self.npy_kpa,
+            "resample_hz": self.resample_hz,
+            "include_aborted": self.include_aborted,
         }

@@ -19,5 +19,13 @@ class UnusableTrialError(LabellerError, ValueError):
     """A trial cannot go into a dataset: partial, corrupt, without /sync/sample or metadata."""
 
 
+class MixedRateError(LabellerError, ValueError):
+    """The trials of one export have different frame rates (and no common rate was asked for)."""
+
+
+class InvalidSamplesError(LabellerError, ValueError):
+    """Strict mode refuses trials with invalid (non-finite) samples."""
+
+
 class DatasetExistsError(LabellerError, FileExistsError):
     """Refusing to write a dataset into a directory that already holds files."""

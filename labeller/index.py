@@ -10,14 +10,17 @@ import logging
 from collections import deque
 from collections.abc import Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
+
+import numpy as np
 
 from labeller import export_parquet
 from labeller.annotate import TrialConditions
 from labeller.config import ExportConfig
 from labeller.errors import FrameError, UnusableTrialError
+from labeller.label import STATUSES
 from labeller.samples import label_trial
 from labeller.sources import load_trial, sha256_file
 
@@ -49,6 +52,10 @@ class TrialIndex:
     slip_samples: int
     windows: tuple[int, int]  # valid windows: (no slip, slip)
     staged: Path
+    frame_rate_hz: float = 0.0  # of the source samples (before any resampling)
+    invalid: dict[str, int] = field(default_factory=dict)  # invalid samples per field and "total"
+    statuses: dict[str, int] = field(default_factory=dict)  # samples per label status
+    longest_segment: int = 0  # rows in the longest stretch without a gap or invalid sample
     split: str = ""
     kept: tuple[int, int] = (0, 0)  # windows selected by the balancing: (no slip, slip)
 
@@ -64,12 +71,15 @@ def index_trial(path: Path, staged: Path, config: ExportConfig) -> TrialIndex:
             maneuver=loaded.maneuver,
             label=config.label,
             window=config.window,
+            resample_hz=config.resample_hz,
         )
     except FrameError as exc:
         raise UnusableTrialError(f"{path.name}: {exc}") from exc
     export_parquet.write_table(labelled.frame, staged)
     frame = labelled.frame
     slip = int(labelled.window_labels.sum())
+    codes = frame.get_column("status").to_physical().to_numpy()
+    statuses = np.bincount(codes, minlength=len(STATUSES))
     return TrialIndex(
         file=path.name,
         sha256=sha256_file(path),
@@ -80,6 +90,10 @@ def index_trial(path: Path, staged: Path, config: ExportConfig) -> TrialIndex:
         slip_samples=int(frame.get_column("slip").sum()),
         windows=(len(labelled.window_ends) - slip, slip),
         staged=staged,
+        frame_rate_hz=labelled.frame_rate_hz,
+        invalid=labelled.invalid,
+        statuses={s: int(n) for s, n in zip(STATUSES, statuses.tolist(), strict=True)},
+        longest_segment=labelled.longest_segment,
     )
 
 

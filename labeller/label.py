@@ -1,11 +1,14 @@
 """The slip label of every sample, from the fingertip-frame velocity (pure, no I/O).
 
-A sample is labelled when the robot state is valid and finite, the fingertip moves slower than
-`invalid_speed_mps` and presses with at least `contact_force_n`; its label is slip if the tangential
-speed exceeds `slip_speed_mps` or |omega about the normal| exceeds `slip_omega_radps` (strictly).
+A sample is labelled when its values are finite (see labeller.validity), the robot state is valid,
+the fingertip moves slower than `invalid_speed_mps` and presses with at least `contact_force_n`; its
+label is slip if the tangential speed exceeds `slip_speed_mps` or |omega about the normal| exceeds
+`slip_omega_radps` (strictly).
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -14,9 +17,11 @@ import polars as pl
 from labeller.config import LabelConfig
 from labeller.frames import column, require_columns, vector
 from labeller.kinematics import sensor_kinematics
+from labeller.validity import pressure_invalid
 
-#: Why a sample is (not) labelled, in order of precedence.
-STATUSES = ("ok", "robot_invalid", "non_finite", "too_fast", "no_contact")
+#: Why a sample is (not) labelled, in order of precedence: "non_finite" (an invalid sample, which
+#: also cuts the windows) wins over every other reason, so its count is the invalid samples'.
+STATUSES = ("ok", "non_finite", "robot_invalid", "too_fast", "no_contact")
 STATUS_DTYPE = pl.Enum(STATUSES)
 #: The kind of slip of a labelled sample.
 SLIP_TYPES = ("none", "translation", "rotation", "both")
@@ -55,8 +60,8 @@ def _status(
     # Assign from the lowest precedence up so the strongest reason wins.
     status[~contact] = STATUSES.index("no_contact")
     status[too_fast] = STATUSES.index("too_fast")
-    status[~finite] = STATUSES.index("non_finite")
     status[~robot_valid] = STATUSES.index("robot_invalid")
+    status[~finite] = STATUSES.index("non_finite")
     return status
 
 
@@ -72,11 +77,16 @@ def slip_type_codes(
 
 
 def label_samples(
-    samples: pl.DataFrame, *, sensor_to_tcp: tuple[float, ...], config: LabelConfig
+    samples: pl.DataFrame,
+    *,
+    sensor_to_tcp: tuple[float, ...],
+    config: LabelConfig,
+    pressure_channels: Sequence[int] | None = None,
 ) -> pl.DataFrame:
     """`samples` (a /sync/sample frame) with the LABEL_COLUMNS appended.
 
-    `slip` and `slip_type` are null where the sample is not labelled (see `status`).
+    `slip` and `slip_type` are null where the sample is not labelled (see `status`). Pressures are
+    checked for finiteness on `pressure_channels` (see validity.live_channels; None: unchecked).
     """
     require_columns(samples, REQUIRED_COLUMNS)
     pose, speed, force = (vector(samples, f) for f in ("tcp_pose", "tcp_speed", "tcp_force"))
@@ -87,6 +97,10 @@ def label_samples(
     robot_valid = column(samples, "robot_valid", np.bool_).astype(np.bool_)
     finite = np.isfinite(kin.velocity_mps).all(axis=1) & np.isfinite(omega_z)
     finite &= np.isfinite(normal_force)
+    for values in (pose, speed, force):  # all six components, not only those the label uses
+        finite &= np.isfinite(values).all(axis=1)
+    if pressure_channels is not None:
+        finite &= ~pressure_invalid(samples, pressure_channels)
     with np.errstate(invalid="ignore"):
         too_fast = tangential >= config.invalid_speed_mps
         contact = normal_force >= config.contact_force_n

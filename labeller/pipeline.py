@@ -24,15 +24,24 @@ from labeller import export_parquet
 from labeller.balance import allocate
 from labeller.card import CardInputs, build_card, card_json, render_readme
 from labeller.config import SPLITS, ExportConfig, Format
-from labeller.errors import DatasetExistsError, LabelConfigError, LabellerError, UnusableTrialError
+from labeller.errors import (
+    DatasetExistsError,
+    InvalidSamplesError,
+    LabelConfigError,
+    LabellerError,
+    UnusableTrialError,
+)
 from labeller.index import ProgressHook, TrialIndex, index_trials
-from labeller.sources import discover
+from labeller.rates import check_rates
+from labeller.sources import SET_ASIDE_DIRS, find_trials
 from labeller.split import SplitItem, assign_splits
+from labeller.validity import describe
 from labeller.writers import FILE_NOTES, DatasetWriters, trial_entries
 
 log = logging.getLogger(__name__)
 
 STAGING = ".staging"
+_LISTED = 5  # trials named in an error about many
 
 
 @dataclass(frozen=True)
@@ -43,6 +52,7 @@ class ExportResult:
     card: dict[str, Any]
     skipped: tuple[tuple[str, str], ...]
     seconds: dict[str, float]  # wall time per phase (not written into the dataset)
+    set_aside: tuple[Path, ...] = ()  # trials left out: in aborted/ or rejected/ of an input directory
 
 
 def _check_output(output: Path) -> None:
@@ -50,6 +60,64 @@ def _check_output(output: Path) -> None:
         raise DatasetExistsError(
             f"{output} already exists and is not an empty directory; choose a new dataset "
             "directory or remove the old one."
+        )
+
+
+def _listing(reasons: Sequence[str]) -> str:
+    shown = "; ".join(reasons[:_LISTED])
+    return shown + (f"; and {len(reasons) - _LISTED} more" if len(reasons) > _LISTED else "")
+
+
+def _no_window_reason(item: TrialIndex) -> str:
+    """Why no window fits in one trial, in the terms a user can act on."""
+    name = f"trial {item.trial_id} ({item.file})"
+    total = item.invalid.get("total", 0)
+    if item.samples and total == item.samples:
+        return f"all {item.samples} samples of {name} are invalid: {describe(item.invalid)}"
+    if item.labelled == 0:
+        why = ", ".join(f"{s.replace('_', ' ')} {n}" for s, n in item.statuses.items() if n and s != "ok")
+        return f"none of the {item.samples} samples of {name} is labelled ({why})"
+    invalid = f" ({total} samples are invalid: {describe(item.invalid)})" if total else ""
+    return (
+        f"the longest stretch of {name} without a gap or an invalid sample is "
+        f"{item.longest_segment} samples{invalid}"
+    )
+
+
+def _check_indexed(
+    indexed: list[TrialIndex], skipped: list[tuple[str, str]], paths: list[Path], config: ExportConfig
+) -> None:
+    """Refuse what pass one found unusable: skipped trials or invalid samples in strict mode,
+    nothing usable, mixed frame rates, no window anywhere."""
+    if skipped and config.strict:
+        listing = " ".join(reason for _, reason in skipped)
+        raise UnusableTrialError(
+            f"{len(skipped)} of {len(paths)} trials are unusable and strict mode is on: {listing}"
+        )
+    if not indexed:
+        listing = " ".join(reason for _, reason in skipped)
+        raise UnusableTrialError(f"none of the {len(paths)} trials is usable: {listing}")
+    if config.resample_hz is None:
+        check_rates([(i.file, i.frame_rate_hz) for i in indexed], config.window.length)
+    invalid = [i for i in indexed if i.invalid.get("total", 0)]
+    if invalid and config.strict:
+        reasons = [
+            f"{i.file}: {i.invalid['total']} of {i.samples} samples, {describe(i.invalid)}" for i in invalid
+        ]
+        raise InvalidSamplesError(
+            f"{len(invalid)} of {len(indexed)} trials have invalid samples and strict mode is on: "
+            f"{_listing(reasons)}"
+        )
+    if not any(sum(i.windows) for i in indexed):
+        length = config.window.length
+        reasons = [_no_window_reason(i) for i in indexed]
+        longest = (
+            max(i.longest_segment for i in indexed if i.labelled) if any(i.labelled for i in indexed) else 0
+        )
+        hint = f"; choose a --window of at most {longest} samples" if 0 < longest < length else ""
+        raise LabelConfigError(
+            f"no valid window of {length} samples fits in any of the {len(indexed)} trials: "
+            f"{_listing(reasons)}{hint}."
         )
 
 
@@ -117,11 +185,20 @@ def export_dataset(
 ) -> ExportResult:
     """Export the trials found in `inputs` (files or directories) as a dataset in `output`."""
     config = config or ExportConfig()
-    paths = discover(inputs)
+    found = find_trials(inputs, include_set_aside=config.include_aborted)
+    paths = found.paths
     if not paths:
-        raise LabellerError(
-            f"no trial files (*.mcap) found in {', '.join(str(p) for p in inputs) or 'no input'}."
+        aside = (
+            f" ({len(found.set_aside)} set aside in {' or '.join(f'{d}/' for d in SET_ASIDE_DIRS)}; "
+            "name that folder or pass --include-aborted to export them)"
+            if found.set_aside
+            else ""
         )
+        raise LabellerError(
+            f"no trial files (*.mcap) found in {', '.join(str(p) for p in inputs) or 'no input'}{aside}."
+        )
+    if found.set_aside:
+        log.info("left out %d trials set aside in %s", len(found.set_aside), "/".join(SET_ASIDE_DIRS))
     _check_output(output)
     build = output.parent / f".{output.name}.exporting"
     if build.exists():
@@ -131,19 +208,7 @@ def export_dataset(
         started = time.perf_counter()
         indexed, skipped = index_trials(paths, build / STAGING, config, progress)
         seconds = {"label": time.perf_counter() - started}
-        if skipped and config.strict:
-            listing = " ".join(reason for _, reason in skipped)
-            raise UnusableTrialError(
-                f"{len(skipped)} of {len(paths)} trials are unusable and strict mode is on: {listing}"
-            )
-        if not indexed:
-            listing = " ".join(reason for _, reason in skipped)
-            raise UnusableTrialError(f"none of the {len(paths)} trials is usable: {listing}")
-        if not any(sum(i.windows) for i in indexed):
-            raise LabelConfigError(
-                f"no valid window of {config.window.length} samples fits in any of the "
-                f"{len(indexed)} trials; choose a shorter --window."
-            )
+        _check_indexed(indexed, skipped, paths, config)
         _assign(indexed, config)
         _balance(indexed, config)
         started = time.perf_counter()
@@ -168,4 +233,6 @@ def export_dataset(
     except BaseException:
         shutil.rmtree(build, ignore_errors=True)
         raise
-    return ExportResult(root=output, card=card, skipped=tuple(skipped), seconds=seconds)
+    return ExportResult(
+        root=output, card=card, skipped=tuple(skipped), seconds=seconds, set_aside=tuple(found.set_aside)
+    )

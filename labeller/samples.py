@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -11,7 +11,10 @@ import polars as pl
 from labeller.annotate import TrialConditions, annotate, attach_maneuver
 from labeller.config import LabelConfig, WindowConfig
 from labeller.frames import vector_columns
-from labeller.label import label_samples
+from labeller.label import STATUSES, label_samples
+from labeller.rates import frame_rate_hz
+from labeller.resample import resample
+from labeller.validity import INVALID_FIELDS, counts, cut_at_invalid, live_channels, non_finite
 from labeller.windows import segment_ids, segment_starts, window_ends
 from schemas.metadata import RigInfo, TrialInfo
 
@@ -68,6 +71,15 @@ class LabelledTrial:
     conditions: TrialConditions
     frame: pl.DataFrame  # SAMPLE_COLUMNS
     window_ends: npt.NDArray[np.int64]  # ascending rows
+    frame_rate_hz: float = 0.0  # of the source samples (median stamp step; see labeller.rates)
+    invalid: dict[str, int] = field(default_factory=dict)  # invalid samples per field, and "total"
+
+    @property
+    def longest_segment(self) -> int:
+        """Rows in the longest stretch without a gap or an invalid sample (0: none)."""
+        status = self.frame.get_column("status").to_physical().to_numpy()
+        segment = self.frame.get_column("segment").to_numpy()[status != STATUSES.index("non_finite")]
+        return int(np.bincount(segment).max()) if segment.shape[0] else 0
 
     @property
     def window_labels(self) -> npt.NDArray[np.int8]:
@@ -85,18 +97,37 @@ def label_trial(
     maneuver: pl.DataFrame | None = None,
     label: LabelConfig | None = None,
     window: WindowConfig | None = None,
+    resample_hz: float | None = None,
 ) -> LabelledTrial:
-    """Label, annotate and window one trial's /sync/sample frame."""
+    """Label, annotate and window one trial's /sync/sample frame (resampled first if asked)."""
     label = label or LabelConfig()
     window = window or WindowConfig()
     missing = [pl.lit(None, dtype=t).alias(c) for c, t in _OPTIONAL.items() if c not in samples.columns]
-    frame = label_samples(samples.with_columns(missing), sensor_to_tcp=rig.sensor_to_tcp, config=label)
+    samples = samples.with_columns(missing)
+    stamps = samples.get_column("stamp_ns").to_numpy().astype(np.int64)
+    rate = frame_rate_hz(stamps, rig.frame_rate_hz, str(trial.trial_id))
+    seq_col = samples.get_column("takktile_seq")
+    seq = None if seq_col.null_count() else seq_col.to_numpy().astype(np.int64)
+    starts = segment_starts(stamps, seq, 1e9 / rate, window.gap_factor)
+    if resample_hz is not None:
+        # The breaks of the source carry over; counters are no longer consecutive afterwards.
+        resampled = resample(samples, starts, resample_hz)
+        samples, starts = resampled.frame, resampled.starts
+    channels = live_channels(rig)
+    frame = label_samples(samples, sensor_to_tcp=rig.sensor_to_tcp, config=label, pressure_channels=channels)
     conditions = TrialConditions.from_trial(trial)
     frame = attach_maneuver(annotate(frame, conditions, label), maneuver)
-    stamps = frame.get_column("stamp_ns").to_numpy().astype(np.int64)
-    seq_col = frame.get_column("takktile_seq")
-    seq = None if seq_col.null_count() else seq_col.to_numpy().astype(np.int64)
-    starts = segment_starts(stamps, seq, 1e9 / rig.frame_rate_hz, window.gap_factor)
+    invalid_rows = frame.get_column("status").to_physical().to_numpy() == STATUSES.index("non_finite")
+    invalid = dict.fromkeys((*INVALID_FIELDS, "total"), 0)
+    if invalid_rows.any():  # which fields, for the card and the messages (rare, so only then)
+        invalid = counts(non_finite(samples, channels)) | {"total": int(invalid_rows.sum())}
+    starts = cut_at_invalid(starts, invalid_rows)
     frame = frame.with_columns(pl.Series("segment", segment_ids(starts)))
     ends = window_ends(frame.get_column("labelled").to_numpy(), starts, window.length)
-    return LabelledTrial(conditions=conditions, frame=frame.select(SAMPLE_COLUMNS), window_ends=ends)
+    return LabelledTrial(
+        conditions=conditions,
+        frame=frame.select(SAMPLE_COLUMNS),
+        window_ends=ends,
+        frame_rate_hz=rate,
+        invalid=invalid,
+    )

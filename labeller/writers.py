@@ -213,6 +213,8 @@ def trials_frame(members: list[TrialIndex]) -> pl.DataFrame:
         "samples": pl.UInt32,
         "labelled": pl.UInt32,
         "slip_samples": pl.UInt32,
+        "invalid_samples": pl.UInt32,
+        "frame_rate_hz": pl.Float64,
         "windows_valid": pl.UInt32,
         "windows": pl.UInt32,
         "windows_slip": pl.UInt32,
@@ -233,6 +235,8 @@ def trials_frame(members: list[TrialIndex]) -> pl.DataFrame:
             "samples": i.samples,
             "labelled": i.labelled,
             "slip_samples": i.slip_samples,
+            "invalid_samples": i.invalid.get("total", 0),
+            "frame_rate_hz": round(i.frame_rate_hz, 3),
             "windows_valid": sum(i.windows),
             "windows": sum(i.kept),
             "windows_slip": i.kept[1],
@@ -278,6 +282,8 @@ def trial_entries(indexed: list[TrialIndex]) -> list[TrialEntry]:
             slip_samples=i.slip_samples,
             windows_valid=i.windows,
             windows_kept=i.kept,
+            frame_rate_hz=i.frame_rate_hz,
+            invalid=i.invalid,
         )
         for i in indexed
     ]

@@ -20,6 +20,7 @@ from labeller.config import LabelConfig
 from labeller.errors import LabellerError
 from labeller.frames import vector
 from labeller.label import label_samples
+from labeller.records import record_problem
 from schemas.errors import TrialError
 from schemas.metadata import Calibration, RigInfo, SoftwareInfo, TimingReport, TrialInfo
 from schemas.topics import MANEUVER_STATE, SYNC_SAMPLE
@@ -95,24 +96,33 @@ def read_trial(path: Path | str, *, frames: bool = True) -> TrialData:
         raise TrialInputError(f"{path}: no such file; give the path of a trial (.mcap) file.")
     try:
         with TrialReader(path) as reader:
-            if not frames:
-                return TrialData(trial=reader.trial, sync=pl.DataFrame(), rig=reader.rig, path=path)
-            if SYNC_SAMPLE not in reader.channels:
-                topics = ", ".join(sorted(reader.channels)) or "none"
-                raise TrialInputError(f"{path}: no {SYNC_SAMPLE} stream to view (topics: {topics}).")
-            maneuver = reader.frame(MANEUVER_STATE) if MANEUVER_STATE in reader.channels else None
-            return TrialData(
-                trial=reader.trial,
-                sync=reader.frame(SYNC_SAMPLE),
-                maneuver=maneuver,
-                rig=reader.rig,
-                calibration=reader.calibration,
-                software=reader.software,
-                timing=reader.timing,
-                path=path,
-            )
+            data = _read(reader, path, frames)
     except TrialError as exc:
         raise TrialInputError(f"{str(exc).rstrip('.')}; slipkit view needs a trial file.") from exc
+    for record in (data.trial, data.rig):
+        # A value of the wrong type (a dict as trial_id) would fail deep inside rerun.
+        if record is not None and (problem := record_problem(record)) is not None:
+            raise TrialInputError(f"{path}: malformed metadata: {problem}.")
+    return data
+
+
+def _read(reader: TrialReader, path: Path, frames: bool) -> TrialData:
+    if not frames:
+        return TrialData(trial=reader.trial, sync=pl.DataFrame(), rig=reader.rig, path=path)
+    if SYNC_SAMPLE not in reader.channels:
+        topics = ", ".join(sorted(reader.channels)) or "none"
+        raise TrialInputError(f"{path}: no {SYNC_SAMPLE} stream to view (topics: {topics}).")
+    maneuver = reader.frame(MANEUVER_STATE) if MANEUVER_STATE in reader.channels else None
+    return TrialData(
+        trial=reader.trial,
+        sync=reader.frame(SYNC_SAMPLE),
+        maneuver=maneuver,
+        rig=reader.rig,
+        calibration=reader.calibration,
+        software=reader.software,
+        timing=reader.timing,
+        path=path,
+    )
 
 
 def check_trials(paths: list[Path]) -> None:

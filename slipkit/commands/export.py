@@ -20,7 +20,14 @@ from rich.table import Table
 
 from labeller.config import Balance, ExportConfig, Format, Holdout, WindowConfig
 from labeller.pipeline import ExportResult, export_dataset
-from slipkit.commands.label_options import ContactForce, InvalidSpeed, SlipOmega, SlipSpeed, label_config
+from slipkit.commands.label_options import (
+    ContactForce,
+    IncludeAborted,
+    InvalidSpeed,
+    SlipOmega,
+    SlipSpeed,
+    label_config,
+)
 from slipkit.errors import CliError
 
 _FORMAT_ALIASES = {"npz": Format.NPY}
@@ -98,13 +105,25 @@ def render(result: ExportResult, console: Console) -> None:
             f"{stats['fraction_of_trials']:.3f}",
         )
     console.print(table)
+    card = result.card
+    how = " (resampled)" if card["resampled"] else ""
+    invalid = card["invalid_samples"]["total"]
+    console.print(
+        f"frame rate {card['frame_rate_hz']:g} Hz{how}: a window of {card['config']['window']['length']} "
+        f"samples lasts {card['window_s']:g} s; invalid samples left out of every window: {invalid}",
+        soft_wrap=True,
+    )
 
 
 def register(app: typer.Typer) -> None:
     @app.command("export")
     def export(
         inputs: Annotated[
-            list[Path], typer.Argument(help="Trial files (.mcap) or directories searched recursively.")
+            list[Path],
+            typer.Argument(
+                help="Trial files (.mcap) or directories searched recursively (but for their "
+                "aborted/ and rejected/ folders; see --include-aborted)."
+            ),
         ],
         output: Annotated[
             Path, typer.Option("--output", "-o", help="Dataset directory to create (must be new or empty).")
@@ -141,8 +160,8 @@ def register(app: typer.Typer) -> None:
         strict: Annotated[
             bool,
             typer.Option(
-                help="Fail (exit 1) if any trial is partial, corrupt or incomplete, "
-                "instead of listing and skipping it."
+                help="Fail (exit 1) if any trial is partial, corrupt or incomplete, or has invalid "
+                "(non-finite) samples, instead of skipping the trial or leaving the samples out."
             ),
         ] = False,
         slip_speed: SlipSpeed = 0.003,
@@ -152,6 +171,17 @@ def register(app: typer.Typer) -> None:
         npy_kpa: Annotated[
             bool, typer.Option("--npy-kpa", help="Also write pressure_kpa.npy (zeroed kPa windows).")
         ] = False,
+        resample_hz: Annotated[
+            float | None,
+            typer.Option(
+                "--resample-hz",
+                metavar="RATE",
+                help="Resample every trial onto a uniform RATE [Hz] grid before labelling (linear; "
+                "nearest for counters and flags; never across a gap), so trials recorded at "
+                "different frame rates can be exported together (they are refused otherwise).",
+            ),
+        ] = None,
+        include_aborted: IncludeAborted = False,
     ) -> None:
         """Export trials as a balanced, leak-free dataset with a dataset card (README.md, card.json).
 
@@ -167,10 +197,19 @@ def register(app: typer.Typer) -> None:
             formats=parse_formats(formats),
             strict=strict,
             npy_kpa=npy_kpa,
+            resample_hz=resample_hz,
+            include_aborted=include_aborted,
         )
         status = Console(stderr=True, highlight=False)
         with RichProgress(status) as progress:
             result = export_dataset(inputs, output, config, progress)
+        if result.set_aside:
+            status.print(
+                f"left out {len(result.set_aside)} trials in aborted/ or rejected/ folders "
+                "(--include-aborted reads them)",
+                markup=False,
+                soft_wrap=True,
+            )
         for name, reason in result.skipped:
             status.print(f"skipped {name}: {reason}", markup=False, soft_wrap=True)
         render(result, Console(highlight=False))

@@ -10,11 +10,20 @@ from rich.console import Console
 from rich.table import Table
 
 from labeller.config import WindowConfig
-from labeller.errors import UnusableTrialError
+from labeller.errors import FrameError, UnusableTrialError
+from labeller.rates import rate_text
 from labeller.samples import LabelledTrial, label_trial
-from labeller.sources import load_trial
+from labeller.sources import SET_ASIDE_DIRS, find_trials, load_trial
 from labeller.summary import has_strokes, slip_segments, stroke_table, summarize
-from slipkit.commands.label_options import ContactForce, InvalidSpeed, SlipOmega, SlipSpeed, label_config
+from labeller.validity import INVALID_FIELDS
+from slipkit.commands.label_options import (
+    ContactForce,
+    IncludeAborted,
+    InvalidSpeed,
+    SlipOmega,
+    SlipSpeed,
+    label_config,
+)
 from slipkit.errors import CliError
 
 
@@ -23,10 +32,15 @@ def _counts_table(labelled: LabelledTrial) -> Table:
     table = Table(show_edge=False, show_header=False)
     table.add_column("what")
     table.add_column("value", justify="right")
+    table.add_row("frame rate", rate_text(labelled.frame_rate_hz))
     table.add_row("samples", str(s.samples))
     table.add_row("labelled", str(s.labelled))
     for status, count in s.excluded.items():
         table.add_row(f"excluded: {status.replace('_', ' ')}", str(count))
+    if s.excluded.get("non_finite"):  # which values made samples invalid (a sample may have several)
+        for name in INVALID_FIELDS:
+            if labelled.invalid.get(name):
+                table.add_row(f"  non-finite {name}", str(labelled.invalid[name]))
     table.add_row("slip", f"{s.slip} ({s.slip_fraction:.1%} of labelled)")
     for kind, count in s.slip_types.items():
         table.add_row(f"  type {kind}", str(count))
@@ -77,7 +91,13 @@ def _fmt(value: object) -> str:
 def register(app: typer.Typer) -> None:
     @app.command("label")
     def label(
-        trials: Annotated[list[Path], typer.Argument(help="Trial files (.mcap).")],
+        trials: Annotated[
+            list[Path],
+            typer.Argument(
+                help="Trial files (.mcap) or directories searched recursively (but for their "
+                "aborted/ and rejected/ folders; see --include-aborted)."
+            ),
+        ],
         *,
         slip_speed: SlipSpeed = 0.003,
         slip_omega: SlipOmega = 0.2,
@@ -85,6 +105,7 @@ def register(app: typer.Typer) -> None:
         contact_force: ContactForce = 0.5,
         window: Annotated[int, typer.Option(help="Window length in samples, for the window count.")] = 100,
         limit: Annotated[int, typer.Option(help="Show at most this many strokes or slip segments.")] = 20,
+        include_aborted: IncludeAborted = False,
     ) -> None:
         """Print each trial's label summary: counts, slip fraction, per stroke (when the trial has
         /maneuver/state) or else per contiguous slip segment."""
@@ -93,22 +114,33 @@ def register(app: typer.Typer) -> None:
         config = label_config(slip_speed, slip_omega, invalid_speed, contact_force)
         console = Console(highlight=False, width=None if Console().is_terminal else 160)
         status = Console(stderr=True, highlight=False)
+        window_config = WindowConfig(length=window)
+        found = find_trials(trials, include_set_aside=include_aborted)
+        if found.set_aside:
+            status.print(
+                f"left out {len(found.set_aside)} trials in "
+                f"{' or '.join(f'{d}/' for d in SET_ASIDE_DIRS)} folders (--include-aborted reads them)",
+                markup=False,
+            )
+        if not found.paths:
+            raise CliError(f"no trial files (*.mcap) found in {', '.join(str(p) for p in trials)}.")
         failed: list[str] = []
-        for path in trials:
+        for path in found.paths:
             try:
                 loaded = load_trial(path)
-            except UnusableTrialError as exc:
-                status.print(f"skipped: {exc}", markup=False)
+                labelled = label_trial(
+                    loaded.samples,
+                    trial=loaded.trial,
+                    rig=loaded.rig,
+                    maneuver=loaded.maneuver,
+                    label=config,
+                    window=window_config,
+                )
+            except (UnusableTrialError, FrameError) as exc:
+                reason = str(exc) if isinstance(exc, UnusableTrialError) else f"{path.name}: {exc}"
+                status.print(f"skipped: {reason}", markup=False, soft_wrap=True)
                 failed.append(path.name)
                 continue
-            labelled = label_trial(
-                loaded.samples,
-                trial=loaded.trial,
-                rig=loaded.rig,
-                maneuver=loaded.maneuver,
-                label=config,
-                window=WindowConfig(length=window),
-            )
             c = labelled.conditions
             console.print(
                 f"[bold]{path}[/bold]  trial {c.trial_id}: {c.maneuver} on {c.curvature}, {c.speed_bin}",
@@ -120,6 +152,6 @@ def register(app: typer.Typer) -> None:
             console.print(table)
         if failed:
             raise CliError(
-                f"{len(failed)} of {len(trials)} trials could not be labelled: {', '.join(failed)}",
+                f"{len(failed)} of {len(found.paths)} trials could not be labelled: {', '.join(failed)}",
                 exit_code=1,
             )

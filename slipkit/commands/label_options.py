@@ -14,6 +14,15 @@ InvalidSpeed = Annotated[
     float, typer.Option(help="Samples at or above this tangential speed are invalid [m/s].")
 ]
 ContactForce = Annotated[float, typer.Option(help="Samples below this normal force are out of contact [N].")]
+IncludeAborted = Annotated[
+    bool,
+    typer.Option(
+        "--include-aborted",
+        help="Also read the aborted/ and rejected/ folders of the directories given (where "
+        "`slipkit run` sets interrupted and refused trials aside); naming such a folder or file "
+        "reads it anyway.",
+    ),
+]
 
 
 def label_config(

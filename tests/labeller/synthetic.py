@@ -10,7 +10,7 @@ environment pushes the fingertip up, so the base-frame force is +force_n along z
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -78,15 +78,16 @@ def build(
     seq_jumps_after: Sequence[int] = (),
     invalid_rows: Sequence[int] = (),
     seed: int = 0,
+    period_ns: int = PERIOD_NS,
 ) -> Recording:
     """The arrays of a trial made of `phases`; gaps of 5 periods after the given rows."""
     n = sum(p.samples for p in phases)
     twist = np.concatenate([np.tile((p.vx_mps, p.vy_mps, p.omega_radps), (p.samples, 1)) for p in phases])
     force = np.concatenate([np.full(p.samples, p.force_n) for p in phases])
     stroke = np.concatenate([np.full(p.samples, p.stroke) for p in phases])
-    step = np.full(n, PERIOD_NS, dtype=np.int64)
+    step = np.full(n, period_ns, dtype=np.int64)
     step[0] = 1_000_000_000
-    step[np.asarray(gaps_after, dtype=np.int64) + 1] = 5 * PERIOD_NS
+    step[np.asarray(gaps_after, dtype=np.int64) + 1] = 5 * period_ns
     seq_step = np.ones(n, dtype=np.int64)
     seq_step[0] = 0
     seq_step[np.asarray(seq_jumps_after, dtype=np.int64) + 1] = 3
@@ -125,6 +126,9 @@ class TrialSpec:
     with_maneuver: bool = False
     sensor_to_tcp: tuple[float, ...] = field(default=(0.0,) * 6)
     seed: int = 0
+    period_ns: int = PERIOD_NS  # the frame period of the stamps (and of rig.frame_rate_hz)
+    # Changes the /sync/sample field arrays in place before encoding (e.g. NaN pressures).
+    edit: Callable[[dict[str, npt.NDArray[np.generic]]], None] | None = None
 
 
 def trial_info(spec: TrialSpec) -> TrialInfo:
@@ -215,9 +219,12 @@ def write_trial(folder: Path, spec: TrialSpec) -> Path:
         seq_jumps_after=spec.seq_jumps_after,
         invalid_rows=spec.invalid_rows,
         seed=spec.seed,
+        period_ns=spec.period_ns,
     )
     path = folder / f"{spec.trial_id}.mcap"
-    rig = RigInfo(alive_map=(63,) + (0,) * 7, sensor_to_tcp=spec.sensor_to_tcp, frame_rate_hz=100.0)
+    rig = RigInfo(
+        alive_map=(63,) + (0,) * 7, sensor_to_tcp=spec.sensor_to_tcp, frame_rate_hz=1e9 / spec.period_ns
+    )
     streams = [(SYNC_SAMPLE, SYNC_TYPE, 0, _sync_fields)]
     if spec.with_maneuver:
         streams.append((MANEUVER_STATE, STATE_TYPE, STATE_LEAD_NS, _state_fields))
@@ -229,7 +236,10 @@ def write_trial(folder: Path, spec: TrialSpec) -> Path:
                 stamps - stamps[0]
             )
             template = message_class(typename)(**_template_kwargs(typename, w))
-            encoded.append((topic, typename, stamps, encode_rows(typename, template, fields(rec, wall))))
+            values = fields(rec, wall)
+            if spec.edit is not None and topic == SYNC_SAMPLE:
+                spec.edit(values)
+            encoded.append((topic, typename, stamps, encode_rows(typename, template, values)))
         for k in range(rec.stamp_ns.shape[0]):
             for topic, typename, stamps, rows in encoded:
                 w.write_cdr(topic, typename, rows[k], int(stamps[k]))
