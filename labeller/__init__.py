@@ -37,25 +37,41 @@ from labeller.config import (
 from labeller.errors import (
     DatasetExistsError,
     FrameError,
+    InvalidSamplesError,
     LabelConfigError,
     LabellerError,
+    MixedRateError,
     UnusableTrialError,
 )
 from labeller.index import ProgressHook, TrialIndex
 from labeller.kinematics import SensorKinematics, rotvec_to_matrix, sensor_kinematics
 from labeller.label import SLIP_TYPES, STATUSES, label_samples, slip_type_codes
 from labeller.pipeline import ExportResult, export_dataset
+from labeller.rates import check_rates, measured_rate_hz
+from labeller.records import record_problem
+from labeller.resample import Resampled, resample
 from labeller.samples import SAMPLE_COLUMNS, LabelledTrial, label_trial
-from labeller.sources import LoadedTrial, discover, load_trial, sha256_file
+from labeller.sources import (
+    SET_ASIDE_DIRS,
+    Found,
+    LoadedTrial,
+    discover,
+    find_trials,
+    load_trial,
+    sha256_file,
+)
 from labeller.split import SplitItem, assign_splits
 from labeller.summary import LabelSummary, slip_segments, stroke_table, summarize
+from labeller.validity import INVALID_FIELDS, live_channels, non_finite
 from labeller.windows import gather, segment_ids, segment_starts, window_ends
 
 __all__ = [
     "AUGMENTATIONS",
     "CHANNEL_MAPS",
     "IMAGE_LAYOUT",
+    "INVALID_FIELDS",
     "SAMPLE_COLUMNS",
+    "SET_ASIDE_DIRS",
     "SLIP_TYPES",
     "SPLITS",
     "STATUSES",
@@ -65,15 +81,19 @@ __all__ = [
     "ExportConfig",
     "ExportResult",
     "Format",
+    "Found",
     "FrameError",
     "Holdout",
+    "InvalidSamplesError",
     "LabelConfig",
     "LabelConfigError",
     "LabelSummary",
     "LabelledTrial",
     "LabellerError",
     "LoadedTrial",
+    "MixedRateError",
     "ProgressHook",
+    "Resampled",
     "SensorKinematics",
     "SplitItem",
     "TrialConditions",
@@ -85,17 +105,24 @@ __all__ = [
     "assign_splits",
     "attach_maneuver",
     "balance",
+    "check_rates",
     "direction_class",
     "direction_class_map",
     "direction_kind_codes",
     "discover",
     "export_dataset",
+    "find_trials",
     "flip_x",
     "flip_y",
     "gather",
     "label_samples",
     "label_trial",
+    "live_channels",
     "load_trial",
+    "measured_rate_hz",
+    "non_finite",
+    "record_problem",
+    "resample",
     "rotate_180",
     "rotvec_to_matrix",
     "segment_ids",

@@ -17,7 +17,7 @@ from labeller.label import SLIP_TYPES
 from labeller.validity import INVALID_FIELDS, describe
 
 CARD_FORMAT = "slipkit-dataset"
-CARD_VERSION = 1
+CARD_VERSION = 2  # 2: frame rate, window duration and invalid samples; status "non_finite" first
 CLASSES = ("no_slip", "slip")
 
 

@@ -3,7 +3,8 @@
 An invalid sample is never labelled, and no window contains one: the trial is cut there as at a
 gap. Dead barometers record NaN by design (recorder.channels), so only the channels the rig's
 unit has a live barometer on are checked; a pressure field a trial did not record at all (every
-value null) is not checked either.
+value null, or a kPa field NaN throughout, as a bag imported without calibration has) is not
+checked either. The zeroed counts, which every export format's windows hold, always are.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ Mask = npt.NDArray[np.bool_]
 #: The fields whose non-finite values make a sample invalid, in the order they are reported.
 INVALID_FIELDS = ("pressure", "pose", "speed", "force")
 PRESSURE_FIELDS = ("pressure_zeroed_counts", "pressure_zeroed_kpa", "pressure_kpa")
+EXPORTED_PRESSURE = "pressure_zeroed_counts"  # what every format's windows hold: always checked
 CHANNELS = 6
 
 
@@ -40,9 +42,12 @@ def pressure_invalid(samples: pl.DataFrame, channels: Sequence[int]) -> Mask:
         if not columns or any(c not in samples.columns for c in columns):
             continue
         if all(samples.get_column(c).null_count() == samples.height for c in columns):
-            continue  # the field is not in this trial (an older or imported file)
+            continue  # the field is not in this trial (an older or foreign file)
         values = samples.select(pl.col(c).cast(pl.Float64) for c in columns).to_numpy()
-        bad |= ~np.isfinite(values).all(axis=1)  # a null (missing value) becomes NaN here
+        finite = np.isfinite(values)  # a null (missing value) becomes NaN here
+        if name != EXPORTED_PRESSURE and not finite.any():
+            continue  # kPa never computed (a bag imported without calibration): not recorded
+        bad |= ~finite.all(axis=1)
     return bad
 
 

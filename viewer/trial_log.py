@@ -21,6 +21,7 @@ from labeller.errors import LabellerError
 from labeller.frames import vector
 from labeller.label import label_samples
 from labeller.records import record_problem
+from labeller.validity import live_channels
 from schemas.errors import TrialError
 from schemas.metadata import Calibration, RigInfo, SoftwareInfo, TimingReport, TrialInfo
 from schemas.topics import MANEUVER_STATE, SYNC_SAMPLE
@@ -135,7 +136,10 @@ def label_frame(data: TrialData, config: LabelConfig) -> pl.DataFrame:
     """The /sync/sample frame with the labeller's fingertip-frame motion and slip label."""
     sensor_to_tcp = data.rig.sensor_to_tcp if data.rig is not None else (0.0,) * 6
     try:
-        return label_samples(data.sync, sensor_to_tcp=sensor_to_tcp, config=config)
+        channels = live_channels(data.rig) if data.rig is not None else None
+        return label_samples(
+            data.sync, sensor_to_tcp=sensor_to_tcp, config=config, pressure_channels=channels
+        )
     except LabellerError as exc:
         where = data.path or data.trial.trial_id
         raise TrialInputError(f"cannot label the samples of {where}: {exc}") from exc

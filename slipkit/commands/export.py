@@ -110,7 +110,7 @@ def render(result: ExportResult, console: Console) -> None:
     invalid = card["invalid_samples"]["total"]
     console.print(
         f"frame rate {card['frame_rate_hz']:g} Hz{how}: a window of {card['config']['window']['length']} "
-        f"samples lasts {card['window_s']:g} s; invalid samples left out of every window: {invalid}",
+        f"samples lasts {card['window_s']:g} s; invalid samples (never inside a window): {invalid}",
         soft_wrap=True,
     )
 

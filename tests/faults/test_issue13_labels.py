@@ -270,6 +270,27 @@ def test_item10_dead_barometers_are_not_invalid(inputs: dict[str, Path]) -> None
     assert label_trial(samples, trial=loaded.trial, rig=alive).invalid["pressure"] == SAMPLES
 
 
+def test_item10_a_kpa_field_never_computed_is_not_invalid(inputs: dict[str, Path]) -> None:
+    # a bag imported without calibration: zeroed counts, but kPa NaN throughout (recorder.bagimport)
+    loaded = load_trial(inputs["good"])
+    kpa = [f"{f}_{c}" for f in ("pressure_kpa", "pressure_zeroed_kpa") for c in range(6)]
+    samples = loaded.samples.with_columns(pl.lit(math.nan).alias(c) for c in kpa)
+    assert label_trial(samples, trial=loaded.trial, rig=loaded.rig).invalid["total"] == 0
+    some = samples.with_columns(
+        pl.when(pl.col("stamp_ns") == pl.col("stamp_ns").max())
+        .then(math.nan)
+        .otherwise(pl.col("pressure_zeroed_counts_0"))
+        .alias("pressure_zeroed_counts_0")
+    )
+    assert label_trial(some, trial=loaded.trial, rig=loaded.rig).invalid == {
+        "pressure": 1,
+        "pose": 0,
+        "speed": 0,
+        "force": 0,
+        "total": 1,
+    }
+
+
 # -- item 11: one frame rate per dataset ---------------------------------------------------------------
 
 
