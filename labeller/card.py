@@ -14,6 +14,7 @@ from typing import Any
 from labeller.annotate import CURVATURES
 from labeller.config import SPLITS, ExportConfig
 from labeller.label import SLIP_TYPES
+from labeller.rates import RATE_TOLERANCE
 from labeller.validity import INVALID_FIELDS, describe
 
 CARD_FORMAT = "slipkit-dataset"
@@ -172,7 +173,7 @@ def _readme_rates(card: Mapping[str, Any]) -> list[str]:
     how = (
         "every trial resampled onto it (linear; slerp for the orientation; nearest for counters and flags)"
         if card["resampled"]
-        else "every trial's own (median stamp step)"
+        else f"each trial's median stamp step, the same in every trial (within {RATE_TOLERANCE:.0%})"
     )
     rates = sorted({t["frame_rate_hz"] for t in card["trials"]})
     source = f"; source rates {', '.join(f'{r:g}' for r in rates)} Hz" if card["resampled"] else ""
