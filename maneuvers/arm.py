@@ -6,7 +6,13 @@ force on the tool in the base frame, so pressing on a surface below gives +Fz, a
 is the component of the force against the sensor's z axis.
 
 A lost control connection is fatal for the trial: ur-rtde's own reconnect of the control
-interface has crashed the process (reference ur-rtde.md §4.5), so nothing here ever calls it.
+interface has crashed the process (reference ur-rtde.md §4.5), so nothing here ever calls it,
+and the CLI drives the arm from a child process it supervises (`maneuvers.arm_link`).
+
+The controller's RTDE watchdog is armed on every `prepare()`: the control program stops when no
+command or kick has reached the controller for 1/`watchdog_hz` s, whatever happened to this
+process. Reads kick it, so a client that keeps reading keeps it fed; blocking commands are kept
+shorter than its timeout (a stop decelerates at least fast enough to finish within half of it).
 """
 
 from __future__ import annotations
@@ -108,6 +114,11 @@ class Arm(Protocol):
         """The latest state."""
         ...
 
+    def read_new(self, previous_controller_s: float | None, until_ns: int, poll_s: float) -> ArmState:
+        """The first state whose controller time differs from `previous_controller_s`, looking
+        every `poll_s`; the latest one at `until_ns` (monotonic) if none came."""
+        ...
+
     def speed(self, twist: Sequence[float], accel_mps2: float) -> bool:
         """Start or update a base-frame TCP velocity (speedL)."""
         ...
@@ -132,6 +143,29 @@ class Arm(Protocol):
         """Stop the arm without the control link (it may be gone): True if the robot confirmed."""
         ...
 
+    def prepare(self) -> None:
+        """Ready for a maneuver: the control program running and the watchdog armed."""
+        ...
+
+
+def dashboard_stop(host: str, timeout_s: float) -> bool:
+    """Stop the running program through the dashboard server (port 29999): True if the
+    controller answered ``Stopped``. Needs neither the RTDE link nor ur-rtde."""
+    try:
+        with socket.create_connection((host, DASHBOARD_PORT), timeout=timeout_s) as sock:
+            reader = sock.makefile("r", encoding="utf-8", newline="\n")
+            reader.readline()  # the welcome line
+            sock.sendall(b"stop\n")
+            reply = reader.readline().strip()
+    except OSError as exc:
+        _log.error("stopping the arm through the dashboard at %s failed: %s", host, exc)
+        return False
+    if reply != "Stopped":
+        _log.error("the dashboard at %s answered %r to stop", host, reply)
+        return False
+    _log.warning("stopped the program on %s through the dashboard server", host)
+    return True
+
 
 def _vector6(values: Sequence[float]) -> Vector6:
     v = [float(x) for x in values]
@@ -140,15 +174,42 @@ def _vector6(values: Sequence[float]) -> Vector6:
     return (v[0], v[1], v[2], v[3], v[4], v[5])
 
 
+#: The controller stops the program 1/f s after our last write. 4 Hz: the 0.25 s the envelope
+#: allows without fresh state (`SafetyLimits.stale_after_s`); shorter trips on the 100 ms stalls
+#: a loaded 2-core machine gives a Python process, and ends good trials. It is the last line: a
+#: dead process on either side of the arm link is noticed at once (maneuvers.arm_link).
+DEFAULT_WATCHDOG_HZ = 4.0
+MAX_STOP_DECEL_MPS2 = 10.0  # ur-rtde's own default for speedStop / stopL
+_RUNTIME_PLAYING = 2
+_START_TIMEOUT_S = 5.0
+
+
+def stop_decel_mps2(requested_mps2: float, speed_mps: float, within_s: float) -> float:
+    """The deceleration that brings `speed_mps` to rest within `within_s`, never gentler than
+    requested, never above ur-rtde's default: a blocking stop must not outlast the watchdog."""
+    return min(MAX_STOP_DECEL_MPS2, max(requested_mps2, speed_mps / within_s))
+
+
 class UrArm:
     """A UR arm through ur-rtde 1.6.5. The constructor does no I/O; `connect()` does."""
 
-    def __init__(self, host: str, *, frequency_hz: float = 125.0, halt_timeout_s: float = 1.0) -> None:
+    def __init__(
+        self,
+        host: str,
+        *,
+        frequency_hz: float = 125.0,
+        halt_timeout_s: float = 1.0,
+        watchdog_hz: float | None = DEFAULT_WATCHDOG_HZ,
+    ) -> None:
+        if watchdog_hz is not None and not (math.isfinite(watchdog_hz) and 1.0 <= watchdog_hz <= 500.0):
+            raise ArmConnectionError(f"watchdog_hz must be within 1..500 Hz, got {watchdog_hz!r}.")
         self.host = host
         self.frequency_hz = frequency_hz
         self.halt_timeout_s = halt_timeout_s
+        self.watchdog_hz = watchdog_hz
         self._control: Any = None
         self._receive: Any = None
+        self._last_write_ns = 0
 
     def connect(self) -> None:
         """Open the receive and control interfaces (uploads the control script)."""
@@ -164,6 +225,50 @@ class UrArm:
                 "is powered, in remote control, and reachable."
             ) from exc
         _log.info("connected to the UR controller at %s", self.host)
+        self.prepare()
+
+    def prepare(self) -> None:
+        """Restart the control program if it stopped (the watchdog stops it whenever this client
+        goes quiet, e.g. between trials), then arm the watchdog."""
+        control, receive = self._require()
+        try:
+            if int(receive.getRuntimeState()) != _RUNTIME_PLAYING and not self._safety_stopped(receive):
+                _log.info("the control program is not running: uploading it again")
+                control.reuploadScript()
+                deadline = time.monotonic() + _START_TIMEOUT_S
+                # The control interface's own state stream must see it too: its commands check it.
+                while not control.isProgramRunning():
+                    if time.monotonic() > deadline:
+                        raise ArmConnectionError(
+                            f"The control program on {self.host} did not start within "
+                            f"{_START_TIMEOUT_S:.0f} s; check the teach pendant."
+                        )
+                    time.sleep(0.005)
+            if self.watchdog_hz is not None and not control.setWatchdog(self.watchdog_hz):
+                raise ArmConnectionError(f"The controller at {self.host} refused to arm the RTDE watchdog.")
+        except RuntimeError as exc:
+            raise ArmConnectionError(f"Preparing the arm at {self.host} failed: {exc}.") from exc
+        self._wrote()
+
+    @staticmethod
+    def _safety_stopped(receive: Any) -> bool:
+        # Protective or emergency stop: the program is paused on purpose; never restart it.
+        return bool(int(receive.getSafetyStatusBits()) & ((1 << 2) | (1 << 7)))
+
+    def _wrote(self) -> None:
+        self._last_write_ns = time.monotonic_ns()
+
+    def _kick_due(self) -> bool:
+        if self.watchdog_hz is None:
+            return False
+        return time.monotonic_ns() - self._last_write_ns > 0.25e9 / self.watchdog_hz
+
+    def kick(self) -> None:
+        """Feed the controller's watchdog if a quarter of its timeout has passed since our last write."""
+        control, _ = self._require()
+        if self._kick_due() and control.isConnected():
+            control.kickWatchdog()
+            self._wrote()
 
     def __enter__(self) -> Self:
         self.connect()
@@ -185,6 +290,8 @@ class UrArm:
     def read(self) -> ArmState:
         control, receive = self._require()
         connected = bool(control.isConnected()) and bool(receive.isConnected())
+        if connected:
+            self.kick()
         return ArmState(
             stamp_ns=time.monotonic_ns(),
             controller_time_s=float(receive.getTimestamp()),
@@ -196,43 +303,50 @@ class UrArm:
             program_running=connected and int(receive.getRuntimeState()) == 2,
         )
 
+    def read_new(self, previous_controller_s: float | None, until_ns: int, poll_s: float) -> ArmState:
+        while True:
+            state = self.read()
+            if state.controller_time_s != previous_controller_s or state.stamp_ns >= until_ns:
+                return state
+            time.sleep(poll_s)
+
     def speed(self, twist: Sequence[float], accel_mps2: float) -> bool:
         control, _ = self._require()
+        self._wrote()
         return bool(control.speedL([float(v) for v in twist], accel_mps2, 0.0))
 
+    def _decel(self, receive: Any, decel_mps2: float) -> float:
+        if self.watchdog_hz is None:
+            return decel_mps2
+        speed = float(np.linalg.norm(np.asarray(receive.getActualTCPSpeed()[:3], dtype=np.float64)))
+        return stop_decel_mps2(decel_mps2, speed, 0.5 / self.watchdog_hz)
+
     def stop(self, decel_mps2: float) -> bool:
-        control, _ = self._require()
-        return bool(control.speedStop(decel_mps2))
+        control, receive = self._require()
+        decel = self._decel(receive, decel_mps2)
+        self._wrote()
+        return bool(control.speedStop(decel))
 
     def move(self, pose: Sequence[float], speed_mps: float, accel_mps2: float) -> bool:
         control, _ = self._require()
+        self._wrote()
         return bool(control.moveL([float(v) for v in pose], speed_mps, accel_mps2, True))
 
     def stop_move(self, decel_mps2: float) -> None:
-        control, _ = self._require()
-        control.stopL(decel_mps2, False)
+        control, receive = self._require()
+        decel = self._decel(receive, decel_mps2)
+        self._wrote()
+        control.stopL(decel, False)
 
     def zero_force_sensor(self) -> bool:
         control, _ = self._require()
+        self._wrote()
         return bool(control.zeroFtSensor())
 
     def halt(self) -> bool:
         """Stop the program through the dashboard server (port 29999), a connection of its own:
         after a lost RTDE link the controller would otherwise keep the last speedL forever."""
-        try:
-            with socket.create_connection((self.host, DASHBOARD_PORT), timeout=self.halt_timeout_s) as sock:
-                reader = sock.makefile("r", encoding="utf-8", newline="\n")
-                reader.readline()  # the welcome line
-                sock.sendall(b"stop\n")
-                reply = reader.readline().strip()
-        except OSError as exc:
-            _log.error("stopping the arm through the dashboard at %s failed: %s", self.host, exc)
-            return False
-        if reply != "Stopped":
-            _log.error("the dashboard at %s answered %r to stop", self.host, reply)
-            return False
-        _log.warning("stopped the program on %s through the dashboard server", self.host)
-        return True
+        return dashboard_stop(self.host, self.halt_timeout_s)
 
     def close(self) -> None:
         """Stop the control script and close both interfaces (idempotent)."""

@@ -217,16 +217,14 @@ class ManeuverExecutor:
             self._sleep(delay)
         if not cfg.pace_by_controller:
             return
-        give_up_ns = self._deadline_ns + period_ns
         previous = self._last_controller_s
-        while True:
-            state = self._read_arm()
-            if state.controller_time_s != previous or self._clock_ns() >= give_up_ns:
-                self._fresh = state
-                if state.controller_time_s != previous:
-                    self._deadline_ns = state.stamp_ns  # lock onto the controller's phase
-                return
-            self._sleep(cfg.poll_s)
+        try:
+            state = self.arm.read_new(previous, self._deadline_ns + period_ns, cfg.poll_s)
+        except (RuntimeError, ConnectionError) as exc:
+            raise _AbortError(Outcome.CONNECTION_LOST, f"Reading the arm failed: {exc}.", None) from exc
+        self._fresh = state
+        if state.controller_time_s != previous:
+            self._deadline_ns = state.stamp_ns  # lock onto the controller's phase
 
     def _read_arm(self) -> ArmState:
         try:
@@ -291,11 +289,21 @@ class ManeuverExecutor:
             raise _AbortError(_OUTCOME_OF[violation.kind], violation.message, state)
         try:
             accepted = self.arm.speed(base.tolist(), self.config.speed_accel_mps2)
-        except RuntimeError as exc:
+        except (RuntimeError, ConnectionError) as exc:
             raise _AbortError(Outcome.CONNECTION_LOST, f"speedL failed: {exc}.", state) from exc
         if not accepted:
             self._refused(state, "speedL")
         return base
+
+    def _stop(self, state: ArmState, *, move: bool = False) -> None:
+        """speedStop (stopL for a move); a failure means the control link is gone."""
+        try:
+            if move:
+                self.arm.stop_move(self.config.stop_decel_mps2)
+            else:
+                self.arm.stop(self.config.stop_decel_mps2)
+        except (RuntimeError, ConnectionError) as exc:
+            raise _AbortError(Outcome.CONNECTION_LOST, f"Stopping the arm failed: {exc}.", state) from exc
 
     def _refused(self, state: ArmState, command: str) -> None:
         after = self._read()
@@ -316,7 +324,7 @@ class ManeuverExecutor:
             return state
         try:
             accepted = self.arm.move(pose, cfg.move_speed_mps, cfg.move_accel_mps2)
-        except RuntimeError as exc:
+        except (RuntimeError, ConnectionError) as exc:
             raise _AbortError(Outcome.CONNECTION_LOST, f"moveL failed: {exc}.", state) from exc
         if not accepted:
             self._refused(state, "moveL")
@@ -328,7 +336,7 @@ class ManeuverExecutor:
             if self._arrived(state, pose):
                 return state
             if (self._clock_ns() - start_ns) * 1e-9 > cfg.move_timeout_s:
-                self.arm.stop_move(cfg.stop_decel_mps2)
+                self._stop(state, move=True)
                 raise _AbortError(
                     Outcome.REFUSED,
                     f"The arm did not reach the {phase.name.lower()} target within {cfg.move_timeout_s} s.",
@@ -352,7 +360,7 @@ class ManeuverExecutor:
             self._wait()
         try:
             accepted = self.arm.zero_force_sensor()
-        except RuntimeError as exc:
+        except (RuntimeError, ConnectionError) as exc:
             raise _AbortError(Outcome.CONNECTION_LOST, f"zeroFtSensor failed: {exc}.", None) from exc
         if not accepted:
             self._refused(self._read(), "zeroFtSensor")
@@ -466,7 +474,7 @@ class ManeuverExecutor:
         cfg = self.config
         state = self._read()
         self._check(state, force=False)
-        self.arm.stop(cfg.stop_decel_mps2)
+        self._stop(state)
         self._emit(state, Phase.RETRACT, _ZERO)
         self._wait()
         lifted = offset_along_normal(state.tcp_pose, -cfg.force.retract_distance_m)
@@ -491,7 +499,7 @@ class ManeuverExecutor:
             force = normal_force_n(state.tcp_pose, state.tcp_force)
             done = lifted >= cfg.force.retract_distance_m and force < cfg.force.contact_threshold_n
             if done or (self._clock_ns() - start_ns) * 1e-9 > limit_s:
-                self.arm.stop(cfg.stop_decel_mps2)
+                self._stop(state)
                 self._emit(state, Phase.RETRACT, _ZERO)
                 return f"retracted {lifted * 1e3:.1f} mm"
             sent = self._send(state, up)
@@ -527,6 +535,7 @@ class ManeuverExecutor:
         realtime = RealtimeSettings(switch_interval_s=None, freeze_gc=self.config.freeze_gc)
         realtime.apply()
         try:
+            self._prepare()
             self._check(first)
             self._move(start, Phase.APPROACH)
             if self.config.zero_force_sensor:
@@ -544,6 +553,13 @@ class ManeuverExecutor:
         state = self._read()
         self._emit(state, Phase.IDLE, _ZERO)
         return self._result(Outcome.COMPLETED, "The maneuver completed.", start, contact)
+
+    def _prepare(self) -> None:
+        """The control program running and the controller's watchdog armed, before any motion."""
+        try:
+            self.arm.prepare()
+        except (RuntimeError, ConnectionError) as exc:
+            raise _AbortError(Outcome.CONNECTION_LOST, f"Preparing the arm failed: {exc}", None) from exc
 
     def _halt(self) -> None:
         """Stop the arm whatever state the link is in: speedStop, else the independent path."""
@@ -569,7 +585,7 @@ class ManeuverExecutor:
                 self.arm.stop(self.config.stop_decel_mps2)
                 if abort.outcome is Outcome.NO_CONTACT:
                     self._move(start, Phase.RETRACT)
-            except (_AbortError, RuntimeError) as second:
+            except (_AbortError, RuntimeError, ConnectionError) as second:
                 message += f" Stopping failed: {second}"
         elif abort.outcome is Outcome.PROTECTIVE_STOP:
             message += " Clear the stop on the teach pendant before going on."

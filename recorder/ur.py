@@ -338,8 +338,17 @@ class RobotReceiver:
         )
 
     def reconnect(self) -> None:
-        """Redo the RTDE handshake; rebuild the interface if that fails."""
+        """Redo the RTDE handshake; rebuild the interface if that fails.
+
+        Not while ur-rtde still calls the link connected: its receive thread is then alive and
+        blocked on a stalled stream, and `reconnect()` or `disconnect()` would close the socket
+        under it (SIGSEGV, seen on a 0.6 s stall). The stream either resumes (nothing to redo)
+        or ur-rtde gives up by itself after 2.5 s without data, and the handshake is safe then.
+        """
         iface = self._iface
+        if iface is not None and iface.isConnected():
+            self._await_resume(iface)
+            return
         ok = False
         if iface is not None:
             try:
@@ -355,6 +364,17 @@ class RobotReceiver:
         self._last_new_ns = 0
         self._last_sample_ns = None
         self._last_timestamp = -1.0
+
+    def _await_resume(self, iface: RtdeReceive) -> None:
+        """Watch a stalled but connected stream for up to `stale_timeout_s` (polling finely, so
+        no more packages are lost than the stall took)."""
+        deadline = self._now_ns() + int(self.config.stale_timeout_s * 1e9)
+        while float(iface.getTimestamp()) == self._last_timestamp:
+            if not iface.isConnected() or self._now_ns() >= deadline:
+                raise DeviceLostError(f"RTDE data from {self.config.host} is still stalled")
+            time.sleep(self.config.poll_interval_s)
+        log.info("RTDE data from %s resumed", self.config.host)
+        self._last_new_ns = 0
 
     def _drop_interface(self) -> None:
         iface, self._iface = self._iface, None

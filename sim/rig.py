@@ -181,6 +181,8 @@ class Rig:
             "program_bytes": len(c.script.program),
             "register_offset": c.script.offset,
             "motion_mode": c.motion.mode,
+            "watchdog_hz": 1.0 / c.script.watchdog.timeout_s if c.script.watchdog else None,
+            "watchdog_trips": c.script.watchdog_trips,
             "rtde_connections": len(self.rtde.live()),
             "dashboard_connections": len(self.dashboard.live()),
             "feed_clients": self.feed.client_count,

@@ -160,12 +160,18 @@ class Reactor:
             self._selector.unregister(conn.sock)
 
     def serve_until(self, deadline_ns: int) -> None:
-        """Serve socket events until the monotonic deadline (returns at or just after it)."""
+        """Serve socket events until the monotonic deadline (returns at or just after it).
+
+        A deadline already past still gets one pass over the ready sockets: a real controller
+        reads its inputs every cycle, and a starved emulator that stepped without reading
+        would see clients fall silent that did send (the RTDE watchdog would trip on them)."""
+        first = True
         while True:
             remaining_s = (deadline_ns - time.monotonic_ns()) / 1e9
-            if remaining_s <= 0:
+            if remaining_s <= 0 and not first:
                 return
-            for key, events in self._selector.select(remaining_s):
+            first = False
+            for key, events in self._selector.select(max(remaining_s, 0.0)):
                 target = key.data
                 if isinstance(target, Listener):
                     target.accept(self)

@@ -5,12 +5,19 @@ offset, starts "playing" and then, every controller cycle, does what the script'
 read ``input_int_register_0`` (the command), execute it, and answer through
 ``output_int_register_0`` (1 ready, 2 done), ``_1`` (integer results) and ``_2`` (async progress).
 A synchronous move keeps the loop busy until it finishes, as the script's blocking call does.
+
+The RTDE watchdog (``setWatchdog``, command 35) is the controller's, not the script's: once set,
+``rtde_set_watchdog("input_int_register_<offset>", f, "stop")`` stops the program when no data
+package has written that register for 1/f s, whatever happened to the client (UR script manual,
+``rtde_set_watchdog``: "All watchdogs are removed on program stop"). Without it a vanished client
+leaves the last speedL running: inputs keep their last values (RTDE guide).
 """
 
 from __future__ import annotations
 
 import logging
 import re
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -54,6 +61,29 @@ class AsyncProgress:
         return word
 
 
+class RtdeWatchdog:
+    """``rtde_set_watchdog(variable, min_frequency, "stop")``: trips after 1/f s without a write.
+
+    Quiet time is host time since the server applied the last write: a real controller never
+    falls behind, but this process can be starved on a loaded machine and then steps its missed
+    cycles in a burst; counting those cycles would trip on a client that did send in time.
+    """
+
+    def __init__(self, variable: str, min_frequency_hz: float, writes: int, now_ns: int) -> None:
+        self.variable = variable
+        self.timeout_s = 1.0 / min_frequency_hz
+        self._writes = writes
+        self._last_write_ns = now_ns
+
+    def tripped(self, writes: int, now_ns: int) -> bool:
+        """Has the variable been quiet for longer than the timeout?"""
+        if writes != self._writes:
+            self._writes = writes
+            self._last_write_ns = now_ns
+            return False
+        return (now_ns - self._last_write_ns) * 1e-9 > self.timeout_s
+
+
 class ScriptRuntime:
     """The running ``rtde_control`` program's register protocol."""
 
@@ -63,8 +93,10 @@ class ScriptRuntime:
         motion: MotionModel,
         *,
         zero_ft: Callable[[], None],
+        clock_ns: Callable[[], int] = time.monotonic_ns,
     ) -> None:
         self.state = state
+        self._clock_ns = clock_ns
         self.motion = motion
         self._zero_ft = zero_ft
         self.offset = 0
@@ -75,6 +107,8 @@ class ScriptRuntime:
         self._busy: Callable[[], bool] | None = None
         self._progress = AsyncProgress()
         self._async_running = False
+        self.watchdog: RtdeWatchdog | None = None
+        self.watchdog_trips = 0
 
     # -- program lifecycle ----------------------------------------------------------------
 
@@ -99,6 +133,7 @@ class ScriptRuntime:
         self._executing = False
         self._busy = None
         self._async_running = False
+        self.watchdog = None  # all watchdogs are removed on program stop
 
     def _start(self) -> None:
         self._start_in_s = None
@@ -154,6 +189,8 @@ class ScriptRuntime:
             return
         if self.state.runtime_state != RuntimeState.PLAYING:
             return
+        if self._watchdog_tripped():
+            return
         self._update_async()
         if self._busy is not None:
             # A blocking call (synchronous move or stop) holds the script's main loop.
@@ -171,6 +208,27 @@ class ScriptRuntime:
             self._write_int(0, READY)
         elif not self._executing:
             self._execute(cmd)
+
+    def _watchdog_tripped(self) -> bool:
+        dog = self.watchdog
+        if dog is None or not dog.tripped(self.state.input_writes.get(dog.variable, 0), self._clock_ns()):
+            return False
+        _log.warning(
+            "RTDE watchdog: no write to %s for %.3f s, stopping the program", dog.variable, dog.timeout_s
+        )
+        self.watchdog_trips += 1
+        self.stop_program()
+        return True
+
+    def _set_watchdog(self) -> None:
+        frequency_hz = float(self._in_doubles(0, 1)[0])
+        variable = f"input_int_register_{self.offset}"
+        if not frequency_hz > 0:
+            _log.warning("setWatchdog(%r) ignored: the minimum frequency must be positive", frequency_hz)
+            return
+        writes = self.state.input_writes.get(variable, 0)
+        self.watchdog = RtdeWatchdog(variable, frequency_hz, writes, self._clock_ns())
+        _log.info("RTDE watchdog on %s at %.1f Hz (action: stop)", variable, frequency_hz)
 
     def _finish_command(self) -> None:
         self._write_int(0, DONE)
@@ -225,6 +283,8 @@ class ScriptRuntime:
             return
         elif cmd == Cmd.ZERO_FT_SENSOR:
             self._zero_ft()
+        elif cmd == Cmd.SET_WATCHDOG:
+            self._set_watchdog()
         elif cmd == Cmd.IS_STEADY:
             self._write_int(1, int(m.steady and m.mode == "idle"))
         elif cmd == Cmd.GET_TCP_OFFSET:

@@ -97,6 +97,8 @@ class ControllerState:
     out_double: list[float] = field(default_factory=lambda: [0.0] * _REGISTERS)
     out_bits: list[bool] = field(default_factory=lambda: [False] * _BIT_REGISTERS)
     _pending_masks: dict[str, int] = field(default_factory=dict)
+    #: How many data packages have written each input field: the RTDE watchdog watches these.
+    input_writes: dict[str, int] = field(default_factory=dict)
 
     @property
     def safety_mode(self) -> SafetyMode:
@@ -119,6 +121,7 @@ class ControllerState:
 
     def apply_input(self, name: str, value: Any) -> None:
         """Apply one input field of a client's data package (masks apply to their values)."""
+        self.input_writes[name] = self.input_writes.get(name, 0) + 1
         reg = parse_register(name)
         if reg is not None:
             registers: dict[str, list[Any]] = {

@@ -14,7 +14,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from maneuvers.arm import UrArm
+from maneuvers.arm_link import ArmLink, ArmLinkConfig
 from maneuvers.campaign import (
     ABORTED_DIR,
     CampaignConfig,
@@ -41,7 +41,8 @@ _err = Console(stderr=True, highlight=False)
 
 
 def _connected_arm(host: str, rate_hz: float) -> ConnectedArm:
-    arm = UrArm(host, frequency_hz=rate_hz)
+    # ur-rtde runs in a child process: its crash on a lost link cannot take the stopping down.
+    arm = ArmLink(ArmLinkConfig(host=host, frequency_hz=rate_hz))
     arm.connect()
     return arm
 

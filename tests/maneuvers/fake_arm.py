@@ -105,6 +105,13 @@ class FakeArm:
             connected=self.connected,
         )
 
+    def read_new(self, previous_controller_s: float | None, until_ns: int, poll_s: float) -> ArmState:
+        while True:
+            state = self.read()
+            if state.controller_time_s != previous_controller_s or self.clock.now() >= until_ns:
+                return state
+            self.clock.sleep(poll_s)
+
     def speed(self, twist: Sequence[float], accel_mps2: float) -> bool:
         self.commands.append(("speed", tuple(twist)))
         if self.refuse or self.safety_bits & 0b100 or not self.connected:
@@ -130,6 +137,9 @@ class FakeArm:
         self.commands.append(("zero", ()))
         self.zero_ref_n = self.force_n + self.offset_n
         return True
+
+    def prepare(self) -> None:
+        self.commands.append(("prepare", ()))
 
     def halt(self) -> bool:
         self.commands.append(("halt", ()))

@@ -94,6 +94,9 @@ class StopDuringStroke:
     def read(self) -> ArmState:
         return self.arm.read()
 
+    def read_new(self, previous_controller_s: float | None, until_ns: int, poll_s: float) -> ArmState:
+        return self.arm.read_new(previous_controller_s, until_ns, poll_s)
+
     def speed(self, twist: Sequence[float], accel_mps2: float) -> bool:
         if abs(twist[0]) > 0.01:
             self.stroke_commands += 1
@@ -115,6 +118,9 @@ class StopDuringStroke:
 
     def halt(self) -> bool:
         return self.arm.halt()
+
+    def prepare(self) -> None:
+        self.arm.prepare()
 
     def close(self) -> None:
         self.arm.close()

@@ -121,3 +121,49 @@ def test_drop_is_detected_and_reconnect_resumes(make_sim_rig: Callable[..., SimR
         after = read_n(receiver, 10)
     assert len(before) == len(after) == 10
     assert after[0].controller_time_s > before[-1].controller_time_s
+
+
+class StalledInterface:
+    """An `RtdeReceive` whose stream has stopped while ur-rtde still calls it connected."""
+
+    def __init__(self) -> None:
+        self.connected = True
+        self.timestamp = 1.0
+        self.calls: list[str] = []
+
+    def isConnected(self) -> bool:  # noqa: N802
+        return self.connected
+
+    def reconnect(self) -> bool:
+        self.calls.append("reconnect")
+        self.connected = True
+        return True
+
+    def disconnect(self) -> None:
+        self.calls.append("disconnect")
+
+    def getTimestamp(self) -> float:  # noqa: N802
+        return self.timestamp
+
+    def getActualTCPPose(self) -> list[float]:  # noqa: N802
+        return [0.0] * 6
+
+    getActualTCPSpeed = getActualTCPForce = getActualTCPPose  # noqa: N815
+
+
+def test_a_stalled_link_is_never_reconnected_under_its_live_receive_thread() -> None:
+    """reconnect() or disconnect() on a connected ur-rtde interface closes the socket under its
+    receive thread (SIGSEGV on a 0.6 s stall): wait for the stream, or for ur-rtde to give up."""
+    iface = StalledInterface()
+    receiver = RobotReceiver(RobotConfig(host="h", stale_timeout_s=0.02), factory=lambda *_: iface)
+    receiver._iface = iface  # connected earlier; connect() would probe a real port
+    receiver._last_timestamp = 1.0
+    with pytest.raises(DeviceLostError, match="still stalled"):
+        receiver.reconnect()
+    assert iface.calls == []
+    iface.timestamp = 1.008  # the stream resumed: nothing to redo
+    receiver.reconnect()
+    assert iface.calls == []
+    iface.connected = False  # ur-rtde gave up (2.5 s without data): its thread is gone
+    receiver.reconnect()
+    assert iface.calls == ["reconnect"]
