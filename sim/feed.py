@@ -106,15 +106,18 @@ def decode(packet: bytes) -> WorldSample:
 
 
 class _FeedConnection(Connection):
-    def on_data(self, data: bytes) -> None:
-        """Consumers send nothing; anything received is ignored."""
+    """Consumers send nothing; anything received is ignored (`Connection.consume`)."""
 
 
 class FeedServer:
     """The rig side: publishes a packet per step to every connected consumer."""
 
-    def __init__(self, reactor: Reactor, host: str, port: int = FEED_PORT) -> None:
-        self._listener: Listener = reactor.listen(host, port, _FeedConnection, "feed")
+    def __init__(
+        self, reactor: Reactor, host: str, port: int = FEED_PORT, *, max_connections: int = 32
+    ) -> None:
+        self._listener: Listener = reactor.listen(
+            host, port, _FeedConnection, "feed", max_connections=max_connections
+        )
         self._seq = 0
 
     @property

@@ -31,10 +31,11 @@ from types import FrameType
 
 from sim.controller.controller import Controller, ControllerConfig, Generation
 from sim.controller.dashboard import DashboardConnection, DashboardContext
-from sim.controller.faults import FAULT_PORT, FaultConnection, Handler
+from sim.controller.faults import FAULT_PORT, MAX_STALL_S, FaultConnection, Handler
 from sim.controller.reactor import Reactor
 from sim.controller.rtde_server import InputOwners, RtdeConnection, RtdeContext
 from sim.controller.script_port import ScriptConnection
+from sim.controller.script_runtime import parse_register_offset
 from sim.errors import SimConfigError
 from sim.feed import FEED_PORT, FeedServer
 from sim.world import SURFACES, World, WorldConfig
@@ -53,6 +54,10 @@ _HOUSEKEEPING_NS = 250_000_000
 _PR_SET_PDEATHSIG = 1
 _PR_SET_TIMERSLACK = 29
 _TIMER_SLACK_NS = 1000
+#: Register offsets ur-rtde's script can carry (0, or 24 with upper-range registers).
+_REGISTER_OFFSETS = (0, 24)
+#: Connections each port serves at once (a reconnecting client closes its old ones).
+_MAX_CONNECTIONS = {"rtde": 32, "dashboard": 32, "script": 16, "feed": 32, "faults": 16}
 
 
 def require_loopback(host: str) -> str:
@@ -108,26 +113,48 @@ class Rig:
         self.late_cycles = 0
         # How late each cycle started after its deadline (ns), for the benchmark.
         self.lateness_ns: deque[int] = deque(maxlen=_LATENESS_WINDOW)
+        self.lateness_peak_ns = 0  # the latest a cycle started, since start or reset-stats
         self.reactor = Reactor()
         self._bind()
 
     def _bind(self) -> None:
-        c, host = self.controller, self.config.host
+        c, host, cap = self.controller, self.config.host, _MAX_CONNECTIONS
         rtde_ctx = RtdeContext(c.state, c.version, c.rate_hz, InputOwners())
         dash_ctx = DashboardContext(c.state, c.version, c.script.stop_program, c.clear_protective_stop)
-        self.rtde = self.reactor.listen(host, RTDE_PORT, lambda s, r: RtdeConnection(s, r, rtde_ctx), "rtde")
+        self.rtde = self.reactor.listen(
+            host, RTDE_PORT, lambda s, r: RtdeConnection(s, r, rtde_ctx), "rtde", max_connections=cap["rtde"]
+        )
         self.dashboard = self.reactor.listen(
-            host, DASHBOARD_PORT, lambda s, r: DashboardConnection(s, r, dash_ctx), "dashboard"
+            host,
+            DASHBOARD_PORT,
+            lambda s, r: DashboardConnection(s, r, dash_ctx),
+            "dashboard",
+            max_connections=cap["dashboard"],
         )
         for port in SCRIPT_PORTS:
             self.reactor.listen(
-                host, port, lambda s, r: ScriptConnection(s, r, self._on_program), f"script{port}"
+                host,
+                port,
+                lambda s, r: ScriptConnection(s, r, self._on_program),
+                f"script{port}",
+                max_connections=cap["script"],
             )
-        self.feed = FeedServer(self.reactor, host, FEED_PORT)
+        self.feed = FeedServer(self.reactor, host, FEED_PORT, max_connections=cap["feed"])
         handlers = self._fault_handlers()
-        self.reactor.listen(host, FAULT_PORT, lambda s, r: FaultConnection(s, r, handlers), "faults")
+        self.reactor.listen(
+            host,
+            FAULT_PORT,
+            lambda s, r: FaultConnection(s, r, handlers),
+            "faults",
+            max_connections=cap["faults"],
+        )
 
     def _on_program(self, program: str) -> None:
+        offset = parse_register_offset(program)
+        if offset not in _REGISTER_OFFSETS:
+            # The runtime indexes its registers from this offset: refuse it at the port.
+            _log.warning("script port: program with register offset %d refused", offset)
+            return
         self.controller.script.load(program)
         if self.config.capture_script is not None:
             self.config.capture_script.write_text(program)
@@ -142,7 +169,11 @@ class Rig:
             return f"dropped {len(conns)}"
 
         def stall(args: list[str]) -> str:
+            if len(args) != 1:
+                raise ValueError("usage: stall SECONDS")
             seconds = float(args[0])
+            if not (math.isfinite(seconds) and 0 <= seconds <= MAX_STALL_S):
+                raise ValueError(f"a stall takes 0 to {MAX_STALL_S:g} seconds (got {args[0][:32]})")
             self.stall_until_ns = time.monotonic_ns() + int(seconds * 1e9)
             return f"stalled {seconds}"
 
@@ -158,12 +189,18 @@ class Rig:
             self.controller.reset()
             return "reset"
 
+        def reset_stats(_args: list[str]) -> str:
+            self.overruns = self.late_cycles = self.lateness_peak_ns = 0
+            self.lateness_ns.clear()
+            return "stats reset"
+
         return {
             "drop": drop,
             "stall": stall,
             "protective-stop": pstop,
             "clear": clear,
             "reset": reset,
+            "reset-stats": reset_stats,
             "status": lambda _a: json.dumps(self.status()),
             "ping": lambda _a: "pong",
         }
@@ -187,6 +224,11 @@ class Rig:
             "overruns": self.overruns,
             "late_cycles": self.late_cycles,
             "lateness_us": _percentiles_us(self.lateness_ns),
+            "lateness_peak_us": self.lateness_peak_ns / 1000.0,
+            "connections": {lis.name: len(lis.connections) for lis in self.reactor.listeners},
+            "queued_bytes": {lis.name: lis.queued_bytes() for lis in self.reactor.listeners},
+            "refused_connections": sum(lis.refused for lis in self.reactor.listeners),
+            "internal_errors": self.reactor.internal_errors,
         }
 
     # -- loop -----------------------------------------------------------------------------
@@ -202,6 +244,8 @@ class Rig:
             deadline = t0 + cycle * period_ns
             self.reactor.serve_until(deadline)
             now = time.monotonic_ns()
+            # The peak is taken before any catch-up: how late the controller really was.
+            self.lateness_peak_ns = max(self.lateness_peak_ns, now - deadline)
             behind = (now - deadline) // period_ns
             if behind > 0:
                 self.late_cycles += 1
@@ -230,7 +274,7 @@ class Rig:
         if stamp_ns >= self.stall_until_ns:
             state = self.controller.state
             for conn in self.rtde.live():
-                conn.stream(state)  # type: ignore[attr-defined]
+                self.reactor.guard(conn, conn.stream, state)  # type: ignore[attr-defined]
         self.feed.publish(stamp_ns, self.world.state, self.controller.state.timestamp_s)
 
     def close(self) -> None:

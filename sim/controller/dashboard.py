@@ -2,7 +2,8 @@
 
 Answers what ur-rtde 1.6.5 asks (`PolyscopeVersion`, `get serial number`, `is in remote control`,
 `stop` → exactly ``Stopped``) plus the common status queries. Every new connection gets the
-welcome line; reconnecting clients open new connections, all of them are served.
+welcome line; reconnecting clients open new connections, all of them are served. A line longer
+than `MAX_LINE_BYTES` (no command is near it) closes the connection.
 """
 
 from __future__ import annotations
@@ -11,12 +12,13 @@ import socket
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from sim.controller.reactor import Connection, Reactor
+from sim.controller.reactor import LineConnection, Reactor
 from sim.controller.rtde_fields import ControllerVersion
 from sim.controller.state import ControllerState, RuntimeState
 
 WELCOME = "Connected: Universal Robots Dashboard Server"
 SERIAL_NUMBER = "20185500042"
+MAX_LINE_BYTES = 4096
 
 
 @dataclass
@@ -78,23 +80,20 @@ def answer(ctx: DashboardContext, line: str) -> str:
     return f"could not understand: '{command}'"
 
 
-class DashboardConnection(Connection):
+class DashboardConnection(LineConnection):
     """One dashboard client."""
+
+    max_line_bytes = MAX_LINE_BYTES
 
     def __init__(self, sock: socket.socket, reactor: Reactor, ctx: DashboardContext) -> None:
         super().__init__(sock, reactor)
         self.ctx = ctx
-        self._buffer = b""
         self.send((WELCOME + "\n").encode())
 
-    def on_data(self, data: bytes) -> None:
-        self._buffer += data
-        while b"\n" in self._buffer:
-            raw, self._buffer = self._buffer.split(b"\n", 1)
-            line = raw.decode("utf-8", "replace")
-            if not line.strip():
-                continue
-            self.send((answer(self.ctx, line) + "\n").encode())
-            if line.strip().lower() == "quit":
-                self.close()
-                return
+    def on_line(self, raw: bytes) -> None:
+        line = raw.decode("utf-8", "replace")
+        if not line.strip():
+            return
+        self.send((answer(self.ctx, line) + "\n").encode())
+        if line.strip().lower() == "quit":
+            self.close()

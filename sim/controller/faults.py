@@ -4,12 +4,17 @@ Send one command per line; each gets one reply line, ``ok ...`` or ``error <mess
 
 =========================  ================================================================
 ``drop``                   close every RTDE (30004) connection now
-``stall SECONDS``          send no RTDE data packages for SECONDS (the simulation runs on)
+``stall SECONDS``          send no RTDE data packages for SECONDS (the simulation runs on);
+                           0 <= SECONDS <= `MAX_STALL_S`
 ``protective-stop``        raise a protective stop (``safety_status_bits`` bit 2): motion
                            brakes, the program pauses, ur-rtde commands return False
 ``clear``                  clear the protective stop (as ``unlock protective stop``)
 ``reset``                  arm back home at rest, safety cleared, F/T zero reference dropped
-``status``                 one JSON object: runtime state, programs received, cycle, ...
+``status``                 one JSON object: runtime state, programs received, cycle, cycle
+                           lateness (``lateness_us``: p50/p99/max of the recent cycles;
+                           ``lateness_peak_us``: the worst since start or ``reset-stats``),
+                           connections and bytes buffered per port, ...
+``reset-stats``            lateness peak, late cycles and overruns back to zero
 ``ping``                   ``ok pong``
 =========================  ================================================================
 
@@ -23,37 +28,39 @@ import socket
 from collections.abc import Callable
 from typing import Any
 
-from sim.controller.reactor import Connection, Reactor
+from sim.controller.reactor import LineConnection, Reactor
 from sim.errors import SimConnectionError
 
 FAULT_PORT = 30211
+#: The longest stall the channel accepts (s): ur-rtde gives up on a silent robot after 2.5 s.
+MAX_STALL_S = 60.0
 
 Handler = Callable[[list[str]], str]
 
 
-class FaultConnection(Connection):
-    """One fault-channel client; `handlers` maps a command word to its handler."""
+class FaultConnection(LineConnection):
+    """One fault-channel client; `handlers` maps a command word to its handler.
+
+    A handler refuses bad arguments by raising ValueError (or IndexError/OverflowError): the
+    client gets ``error <message>``.
+    """
 
     def __init__(self, sock: socket.socket, reactor: Reactor, handlers: dict[str, Handler]) -> None:
         super().__init__(sock, reactor)
         self.handlers = handlers
-        self._buffer = b""
 
-    def on_data(self, data: bytes) -> None:
-        self._buffer += data
-        while b"\n" in self._buffer:
-            raw, self._buffer = self._buffer.split(b"\n", 1)
-            words = raw.decode("utf-8", "replace").split()
-            if words:
-                self.send((self._answer(words) + "\n").encode())
+    def on_line(self, raw: bytes) -> None:
+        words = raw.decode("utf-8", "replace").split()
+        if words:
+            self.send((self._answer(words) + "\n").encode())
 
     def _answer(self, words: list[str]) -> str:
         handler = self.handlers.get(words[0].lower())
         if handler is None:
-            return f"error unknown fault command {words[0]!r}; known: {' '.join(self.handlers)}"
+            return f"error unknown fault command {words[0][:64]!r}; known: {' '.join(self.handlers)}"
         try:
             return "ok " + handler(words[1:])
-        except (ValueError, IndexError) as exc:
+        except (ValueError, IndexError, OverflowError) as exc:
             return f"error {exc}"
 
 
@@ -99,6 +106,9 @@ class FaultClient:
 
     def reset(self) -> None:
         self.command("reset")
+
+    def reset_stats(self) -> None:
+        self.command("reset-stats")
 
     def status(self) -> dict[str, Any]:
         result: dict[str, Any] = json.loads(self.command("status"))

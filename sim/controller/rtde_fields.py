@@ -189,7 +189,8 @@ VERSION_GATES: Final[dict[str, tuple[tuple[int, ...] | None, tuple[int, ...] | N
     "collision_detection_ratio": (None, (5, 14, 0)),
 }
 
-_REGISTER = re.compile(r"^(input|output)_(int|double|bit)_register_(\d+)$")
+# At most 3 digits (registers go to 127): a name of thousands of digits is no register.
+_REGISTER = re.compile(r"^(input|output)_(int|double|bit)_register_(\d{1,3})$")
 _REGISTER_TYPES: Final = {"int": RtdeType.INT32, "double": RtdeType.DOUBLE, "bit": RtdeType.BOOL}
 
 

@@ -4,13 +4,21 @@ Conformance points the ur-rtde 1.6.5 client depends on: input recipes are number
 connection; name lists may end with a comma; inputs apply even before START (the IO interface
 never sends START); no text messages are sent unprompted; an input another connection owns is
 answered ``IN_USE`` and an unknown or version-gated name ``NOT_FOUND``.
+
+Malformed packages (issue 13) never raise: a request the protocol answers gets its refusal
+(``V`` not accepted, ``O``/``I`` recipe id 0); a data package that does not fit its recipe, or a
+package size under the header's, closes that one connection with a warning. Name lists are
+bounded as the guide says (2048 bytes), input recipe ids fit their byte, and a connection parses
+in time slices (the reactor's), so a flood of small packages cannot make the cycle late.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import socket
 import struct
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from enum import IntEnum
@@ -30,6 +38,12 @@ from sim.controller.state import ControllerState
 _log = logging.getLogger(__name__)
 
 _HEADER = struct.Struct(">HB")
+#: "The variable-name list is limited to 2048 bytes" (guide, setup outputs / inputs).
+MAX_NAMES_BYTES = 2048
+_MAX_RECIPE_ID = 255  # recipe ids are a uint8
+_MAX_PACKAGE_BYTES = 65535  # the header's uint16 size
+#: A recipe's output every N cycles is capped at one an hour (a tiny frequency is still valid).
+_MAX_EVERY_S = 3600.0
 
 
 class PackageType(IntEnum):
@@ -106,25 +120,27 @@ class RtdeConnection(Connection):
         self.output: OutputRecipe | None = None
         self.inputs: dict[int, InputRecipe] = {}
         self.started = False
-        self._buffer = bytearray()
 
     # -- framing -------------------------------------------------------------------------
 
-    def on_data(self, data: bytes) -> None:
-        self._buffer += data
-        while len(self._buffer) >= _HEADER.size:
-            size, kind = _HEADER.unpack_from(self._buffer)
+    def consume(self, until_ns: int) -> bool:
+        inbox = self.inbox
+        while len(inbox) >= _HEADER.size:
+            size, kind = _HEADER.unpack_from(inbox)
             if size < _HEADER.size:
-                _log.warning("RTDE %s: bad package size %d, closing", self.peer, size)
+                self.warn("RTDE package size %d is under the header's, closing", size)
                 self.close()
-                return
-            if len(self._buffer) < size:
-                return
-            payload = bytes(self._buffer[_HEADER.size : size])
-            del self._buffer[:size]
+                return False
+            if len(inbox) < size:
+                return False
+            payload = bytes(inbox[_HEADER.size : size])
+            del inbox[:size]
             self._handle(kind, payload)
             if self.closed:
-                return
+                return False
+            if time.monotonic_ns() >= until_ns:
+                return len(inbox) >= _HEADER.size
+        return False
 
     def _reply(self, kind: PackageType, payload: bytes) -> None:
         self.send(_HEADER.pack(_HEADER.size + len(payload), kind) + payload)
@@ -146,12 +162,16 @@ class RtdeConnection(Connection):
         }.get(kind)  # type: ignore[call-overload]
         if handler is None:
             if kind != PackageType.TEXT_MESSAGE:
-                _log.warning("RTDE %s: unknown package type %d ignored", self.peer, kind)
+                self.warn("RTDE: unknown package type %d ignored", kind)
             return
         handler(payload)
 
     def _on_protocol_version(self, payload: bytes) -> None:
-        (requested,) = struct.unpack_from(">H", payload)
+        if len(payload) != 2:
+            self.warn("RTDE: protocol version request of %d bytes (not 2), not accepted", len(payload))
+            self._reply(PackageType.REQUEST_PROTOCOL_VERSION, struct.pack(">B", 0))
+            return
+        (requested,) = struct.unpack(">H", payload)
         accepted = requested in (1, 2)
         if accepted:
             self.protocol_version = requested
@@ -165,32 +185,66 @@ class RtdeConnection(Connection):
     def _on_setup_outputs(self, payload: bytes) -> None:
         frequency_hz = self.ctx.rate_hz
         if self.protocol_version >= 2:
+            if len(payload) < 8:
+                self.warn("RTDE: setup-outputs package without its frequency, recipe refused")
+                self._refuse(PackageType.CONTROL_PACKAGE_SETUP_OUTPUTS, [])
+                return
             (frequency_hz,) = struct.unpack_from(">d", payload)
             payload = payload[8:]
+        if len(payload) > MAX_NAMES_BYTES:
+            self.warn(
+                "RTDE: output names of %d bytes (limit %d), recipe refused", len(payload), MAX_NAMES_BYTES
+            )
+            self._refuse(PackageType.CONTROL_PACKAGE_SETUP_OUTPUTS, [])
+            return
         names = _names(payload)
         types = [output_type(n, self.ctx.version) for n in names]
         type_names = [t.name if t is not None else "NOT_FOUND" for t in types]
-        valid = bool(names) and all(t is not None for t in types) and frequency_hz > 0
-        recipe_id = 1 if valid else 0
-        if valid:
-            known = [t for t in types if t is not None]
-            getters = [output_getter(n, t.width) for n, t in zip(names, known, strict=True)]
-            packer = struct.Struct(">HBB" + recipe_struct(known).format[1:])
-            frequency_hz = min(frequency_hz, self.ctx.rate_hz)
-            self.output = OutputRecipe(
-                recipe_id=recipe_id,
-                frequency_hz=frequency_hz,
-                packer=packer,
-                read=recipe_reader(getters),
-                # The guide: output every floor(rate / frequency) controller cycles.
-                every_cycles=max(1, int(self.ctx.rate_hz / frequency_hz + 1e-9)),
-            )
-        else:
-            _log.warning("RTDE %s: invalid output recipe %s", self.peer, type_names)
-        body = struct.pack(">B", recipe_id) if self.protocol_version >= 2 else b""
+        valid = bool(names) and all(t is not None for t in types)
+        valid = valid and math.isfinite(frequency_hz) and frequency_hz > 0
+        recipe = (
+            self._output_recipe(names, [t for t in types if t is not None], frequency_hz) if valid else None
+        )
+        if recipe is None:
+            self.warn("RTDE: invalid output recipe %s at %r Hz", type_names[:8], frequency_hz)
+            self._refuse(PackageType.CONTROL_PACKAGE_SETUP_OUTPUTS, type_names)
+            return
+        self.output = recipe
+        body = struct.pack(">B", recipe.recipe_id) if self.protocol_version >= 2 else b""
         self._reply(PackageType.CONTROL_PACKAGE_SETUP_OUTPUTS, body + ",".join(type_names).encode())
 
+    def _output_recipe(
+        self, names: list[str], types: list[RtdeType], frequency_hz: float
+    ) -> OutputRecipe | None:
+        packer = struct.Struct(">HBB" + recipe_struct(types).format[1:])
+        if packer.size > _MAX_PACKAGE_BYTES:
+            return None
+        getters = [output_getter(n, t.width) for n, t in zip(names, types, strict=True)]
+        frequency_hz = min(frequency_hz, self.ctx.rate_hz)
+        # The guide: output every floor(rate / frequency) controller cycles.
+        every = min(self.ctx.rate_hz / frequency_hz + 1e-9, self.ctx.rate_hz * _MAX_EVERY_S)
+        return OutputRecipe(
+            recipe_id=1,
+            frequency_hz=frequency_hz,
+            packer=packer,
+            read=recipe_reader(getters),
+            every_cycles=max(1, int(every)),
+        )
+
+    def _refuse(self, kind: PackageType, type_names: list[str]) -> None:
+        """The answer to an invalid recipe: recipe id 0 and the types found (a protocol 1
+        setup-outputs reply has no recipe id)."""
+        no_id = kind == PackageType.CONTROL_PACKAGE_SETUP_OUTPUTS and self.protocol_version < 2
+        body = b"" if no_id else struct.pack(">B", 0)
+        self._reply(kind, body + ",".join(type_names).encode())
+
     def _on_setup_inputs(self, payload: bytes) -> None:
+        if len(payload) > MAX_NAMES_BYTES:
+            self.warn(
+                "RTDE: input names of %d bytes (limit %d), recipe refused", len(payload), MAX_NAMES_BYTES
+            )
+            self._refuse(PackageType.CONTROL_PACKAGE_SETUP_INPUTS, [])
+            return
         names = tuple(_names(payload))
         type_names: list[str] = []
         for name in names:
@@ -202,14 +256,18 @@ class RtdeConnection(Connection):
             else:
                 type_names.append(kind.name)
         valid = bool(names) and all(t not in ("NOT_FOUND", "IN_USE") for t in type_names)
-        recipe_id = 0
-        if valid:
-            recipe_id = len(self.inputs) + 1
-            types = tuple(RtdeType[t] for t in type_names)
-            self.inputs[recipe_id] = InputRecipe(names, types, recipe_struct(list(types)))
-            self.ctx.owners.claim(names, id(self))
-        else:
-            _log.warning("RTDE %s: invalid input recipe %s", self.peer, type_names)
+        if valid and len(self.inputs) >= _MAX_RECIPE_ID:
+            self.warn("RTDE: %d input recipes already, recipe refused", len(self.inputs))
+            valid = False
+        elif not valid:
+            self.warn("RTDE: invalid input recipe %s", type_names[:8])
+        if not valid:
+            self._refuse(PackageType.CONTROL_PACKAGE_SETUP_INPUTS, type_names)
+            return
+        recipe_id = len(self.inputs) + 1
+        types = tuple(RtdeType[t] for t in type_names)
+        self.inputs[recipe_id] = InputRecipe(names, types, recipe_struct(list(types)))
+        self.ctx.owners.claim(names, id(self))
         body = struct.pack(">B", recipe_id) + ",".join(type_names).encode()
         self._reply(PackageType.CONTROL_PACKAGE_SETUP_INPUTS, body)
 
@@ -222,9 +280,20 @@ class RtdeConnection(Connection):
         self._reply(PackageType.CONTROL_PACKAGE_PAUSE, struct.pack(">B", 1))
 
     def _on_data_package(self, payload: bytes) -> None:
-        recipe = self.inputs.get(payload[0]) if payload else None
+        if not payload:
+            self.warn("RTDE: data package without a recipe id, closing")
+            self.close()
+            return
+        recipe = self.inputs.get(payload[0])
         if recipe is None:
             _log.debug("RTDE %s: data for unknown input recipe ignored", self.peer)
+            return
+        if len(payload) != 1 + recipe.unpacker.size:
+            self.warn(
+                "RTDE: data package of %d bytes for input recipe %d (%d expected), closing",
+                len(payload), payload[0], 1 + recipe.unpacker.size,
+            )  # fmt: skip
+            self.close()
             return
         values = recipe.unpacker.unpack_from(payload, 1)
         index = 0
