@@ -113,6 +113,7 @@ class Rig:
         self.late_cycles = 0
         # How late each cycle started after its deadline (ns), for the benchmark.
         self.lateness_ns: deque[int] = deque(maxlen=_LATENESS_WINDOW)
+        self.programs_refused = 0
         self.lateness_peak_ns = 0  # the latest a cycle started, since start or reset-stats
         self.reactor = Reactor()
         self._bind()
@@ -150,10 +151,18 @@ class Rig:
         )
 
     def _on_program(self, program: str) -> None:
-        offset = parse_register_offset(program)
+        try:
+            offset = parse_register_offset(program)
+        except ValueError:  # thousands of digits: int() refuses them
+            offset = -1
         if offset not in _REGISTER_OFFSETS:
             # The runtime indexes its registers from this offset: refuse it at the port.
-            _log.warning("script port: program with register offset %d refused", offset)
+            self.programs_refused += 1
+            if self.programs_refused <= 5 or self.programs_refused % 1000 == 0:
+                _log.warning(
+                    "script port: a program whose register offset is not 0 or 24 refused (%d so far)",
+                    self.programs_refused,
+                )
             return
         self.controller.script.load(program)
         if self.config.capture_script is not None:
@@ -190,7 +199,7 @@ class Rig:
             return "reset"
 
         def reset_stats(_args: list[str]) -> str:
-            self.overruns = self.late_cycles = self.lateness_peak_ns = 0
+            self.overruns = self.late_cycles = self.lateness_peak_ns = self.reactor.step_peak_ns = 0
             self.lateness_ns.clear()
             return "stats reset"
 
@@ -215,6 +224,7 @@ class Rig:
             "runtime_state": int(c.state.runtime_state),
             "protective_stop": c.state.protective_stop,
             "programs_received": c.script.programs_received,
+            "programs_refused": self.programs_refused,
             "program_bytes": len(c.script.program),
             "register_offset": c.script.offset,
             "motion_mode": c.motion.mode,
@@ -225,6 +235,7 @@ class Rig:
             "late_cycles": self.late_cycles,
             "lateness_us": _percentiles_us(self.lateness_ns),
             "lateness_peak_us": self.lateness_peak_ns / 1000.0,
+            "serve_step_peak_us": self.reactor.step_peak_ns / 1000.0,
             "connections": {lis.name: len(lis.connections) for lis in self.reactor.listeners},
             "queued_bytes": {lis.name: lis.queued_bytes() for lis in self.reactor.listeners},
             "refused_connections": sum(lis.refused for lis in self.reactor.listeners),
@@ -242,7 +253,7 @@ class Rig:
         cycle = 0
         while not self.stop_requested:
             deadline = t0 + cycle * period_ns
-            self.reactor.serve_until(deadline)
+            self.reactor.serve_until(deadline, parse_budget_ns=period_ns // 2)
             now = time.monotonic_ns()
             # The peak is taken before any catch-up: how late the controller really was.
             self.lateness_peak_ns = max(self.lateness_peak_ns, now - deadline)

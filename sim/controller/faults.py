@@ -12,9 +12,11 @@ Send one command per line; each gets one reply line, ``ok ...`` or ``error <mess
 ``reset``                  arm back home at rest, safety cleared, F/T zero reference dropped
 ``status``                 one JSON object: runtime state, programs received, cycle, cycle
                            lateness (``lateness_us``: p50/p99/max of the recent cycles;
-                           ``lateness_peak_us``: the worst since start or ``reset-stats``),
-                           connections and bytes buffered per port, ...
-``reset-stats``            lateness peak, late cycles and overruns back to zero
+                           ``lateness_peak_us``: the worst since start or ``reset-stats``;
+                           ``serve_step_peak_us``: the most CPU time one client's step took,
+                           the part of lateness a client causes), connections and bytes
+                           buffered per port, ...
+``reset-stats``            the peaks, late cycles and overruns back to zero
 ``ping``                   ``ok pong``
 =========================  ================================================================
 

@@ -7,9 +7,10 @@ that does not drain its socket has droppable packets discarded once its backlog 
 
 Hostile clients (issue 13) cannot take the rig down or make it late:
 
-* input is parsed in time slices, round robin over the connections with complete items, and
-  never past the next cycle's deadline; a connection with unparsed items is not read from
-  (TCP pushes back on its sender), so each holds at most one recv and one partial item;
+* input is parsed in time slices, round robin over the connections with complete items, for
+  at most a budget of each cycle and never past its deadline; a connection with unparsed items
+  is not read from (TCP pushes back on its sender), so each holds at most one recv and one
+  partial item;
 * each protocol bounds its items (`Connection.consume`) and closes a connection whose item
   is too large; a client that reads none of its replies is closed once they pile up;
 * accept() errors, a client gone before it is served, too many connections (each listener has
@@ -221,7 +222,7 @@ class Listener:
         # TIME_WAIT; on Linux it still refuses a port another socket is listening on.
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self.sock.bind((host, port))
-        self.sock.listen(16)
+        self.sock.listen(64)
         self.sock.setblocking(False)
         self.connections: list[Connection] = []
 
@@ -292,6 +293,9 @@ class Reactor:
         self._parsing: deque[Connection] = deque()
         self._paused: list[tuple[int, Listener]] = []
         self.internal_errors = 0
+        #: The most CPU time one serving step (an accept batch, a read, a flush, a parse
+        #: slice) took: the most a client delays a cycle, whatever the machine's load.
+        self.step_peak_ns = 0
 
     def listen(
         self, host: str, port: int, factory: ConnectionFactory, name: str, *, max_connections: int = 64
@@ -347,43 +351,57 @@ class Reactor:
 
     # -- serving --------------------------------------------------------------------------
 
-    def serve_until(self, deadline_ns: int) -> None:
-        """Serve socket events until the monotonic deadline (returns at or just after it)."""
+    def serve_until(self, deadline_ns: int, *, parse_budget_ns: int | None = None) -> None:
+        """Serve socket events until the monotonic deadline (returns at or just after it),
+        parsing input for at most `parse_budget_ns` of it (None: all of it).
+
+        With the budget spent the reactor sleeps in select until the deadline: a flood then
+        costs the rig part of each cycle, not the whole CPU (a process that never sleeps is
+        the scheduler's last pick on a loaded machine), and TCP slows the sender down.
+        """
+        budget_ns = deadline_ns if parse_budget_ns is None else parse_budget_ns
         while True:
             now = time.monotonic_ns()
             if self._paused:
                 self._resume_listeners(now)
             if now >= deadline_ns:
                 return
-            timeout_s = 0.0 if self._parsing else (deadline_ns - now) / 1e9
+            parse = bool(self._parsing) and budget_ns > 0
+            timeout_s = 0.0 if parse else (deadline_ns - now) / 1e9
             for key, events in self._selector.select(timeout_s):
                 self._dispatch(key.data, events)
-            if self._parsing:
-                self._parse(deadline_ns)
+            if parse:
+                started = time.monotonic_ns()
+                self._parse(min(deadline_ns, started + budget_ns))
+                budget_ns -= time.monotonic_ns() - started
 
     def _dispatch(self, target: Listener | Connection, events: int) -> None:
+        started = time.thread_time_ns()
         if isinstance(target, Listener):
             try:
                 target.accept(self)
             except Exception:  # a bug in a connection's set-up: log it, keep listening
                 self.internal_errors += 1
                 _log.exception("%s: error accepting a client", target.name)
-            return
-        if events & selectors.EVENT_WRITE:
-            self.guard(target, target.flush)
-        if events & selectors.EVENT_READ and not target.closed:
-            self.guard(target, target.read)
+        else:
+            if events & selectors.EVENT_WRITE:
+                self.guard(target, target.flush)
+            if events & selectors.EVENT_READ and not target.closed:
+                self.guard(target, target.read)
+        self.step_peak_ns = max(self.step_peak_ns, time.thread_time_ns() - started)
 
-    def _parse(self, deadline_ns: int) -> None:
+    def _parse(self, until_ns: int) -> None:
         # Round robin: each connection parses for one slice, then goes to the back.
         for _ in range(len(self._parsing)):
             now = time.monotonic_ns()
-            if now >= deadline_ns:
+            if now >= until_ns:
                 return
             conn = self._parsing.popleft()
             if conn.closed:
                 continue
-            more = self.guard(conn, conn.consume, min(deadline_ns, now + _SLICE_NS))
+            started = time.thread_time_ns()
+            more = self.guard(conn, conn.consume, min(until_ns, now + _SLICE_NS))
+            self.step_peak_ns = max(self.step_peak_ns, time.thread_time_ns() - started)
             if more and not conn.closed:
                 self._parsing.append(conn)
             else:

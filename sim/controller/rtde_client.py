@@ -55,15 +55,24 @@ class RawRtdeClient:
 
     # -- framing -------------------------------------------------------------------------
 
-    def _send(self, kind: str, payload: bytes = b"") -> None:
-        assert self._sock is not None, "connect() first"
-        self._sock.sendall(_HEADER.pack(_HEADER.size + len(payload), ord(kind)) + payload)
+    def send_package(self, kind: str | int, payload: bytes = b"") -> None:
+        """Send one package (any type byte; the size is computed)."""
+        code = ord(kind) if isinstance(kind, str) else kind
+        self.send_raw(_HEADER.pack(_HEADER.size + len(payload), code) + payload)
 
-    def _read_package(self) -> tuple[str, bytes]:
+    def send_raw(self, data: bytes) -> None:
+        """Send bytes as they are (for malformed-input tests)."""
+        assert self._sock is not None, "connect() first"
+        self._sock.sendall(data)
+
+    def read_package(self) -> tuple[str, bytes]:
+        """The next package from the server: (type character, payload)."""
         assert self._sock is not None, "connect() first"
         while True:
             if len(self._buffer) >= _HEADER.size:
                 size, kind = _HEADER.unpack_from(self._buffer)
+                if size < _HEADER.size:
+                    raise SimConnectionError(f"RTDE server at {self.host} sent a package of size {size}.")
                 if len(self._buffer) >= size:
                     payload = bytes(self._buffer[_HEADER.size : size])
                     del self._buffer[:size]
@@ -75,16 +84,16 @@ class RawRtdeClient:
 
     def request(self, kind: str, payload: bytes = b"") -> bytes:
         """Send a request and return the payload of its reply (same package type)."""
-        self._send(kind, payload)
+        self.send_package(kind, payload)
         while True:
-            reply_kind, reply = self._read_package()
+            reply_kind, reply = self.read_package()
             if reply_kind == kind:
                 return reply
 
     # -- requests ------------------------------------------------------------------------
 
     def negotiate(self, version: int = 2) -> bool:
-        return bool(self.request("V", struct.pack(">H", version))[0])
+        return self.request("V", struct.pack(">H", version))[:1] == b"\x01"
 
     def controller_version(self) -> tuple[int, int, int, int]:
         major, minor, bugfix, build = struct.unpack(">IIII", self.request("v"))
@@ -93,7 +102,7 @@ class RawRtdeClient:
     def setup_outputs(self, names: list[str], frequency_hz: float) -> tuple[int, list[str]]:
         """Returns (recipe id, type names); the recipe is kept for `receive()` when valid."""
         reply = self.request("O", struct.pack(">d", frequency_hz) + ",".join(names).encode())
-        recipe_id, types = reply[0], reply[1:].decode().split(",")
+        recipe_id, types = _recipe_reply(reply)
         if recipe_id and all(t in RtdeType.__members__ for t in types):
             kinds = [RtdeType[t] for t in types]
             fmt = ">B" + "".join(k.value for k in kinds)
@@ -101,26 +110,27 @@ class RawRtdeClient:
         return recipe_id, types
 
     def setup_inputs(self, names: list[str]) -> tuple[int, list[str]]:
-        reply = self.request("I", ",".join(names).encode())
-        return reply[0], reply[1:].decode().split(",")
+        return _recipe_reply(self.request("I", ",".join(names).encode()))
 
     def send_inputs(self, recipe_id: int, fmt: str, *values: Any) -> None:
-        self._send("U", struct.pack(">B" + fmt, recipe_id, *values))
+        self.send_package("U", struct.pack(">B" + fmt, recipe_id, *values))
 
     def start(self) -> bool:
-        return bool(self.request("S")[0])
+        return self.request("S")[:1] == b"\x01"
 
     def pause(self) -> bool:
-        return bool(self.request("P")[0])
+        return self.request("P")[:1] == b"\x01"
 
     def receive(self) -> list[Any]:
         """The next data package's fields (vectors as tuples)."""
         assert self._output is not None, "setup_outputs() with a valid recipe first"
         recipe_id, unpacker, kinds = self._output
         while True:
-            kind, payload = self._read_package()
-            if kind == "U" and payload[0] == recipe_id:
+            kind, payload = self.read_package()
+            if kind == "U" and payload[:1] == bytes([recipe_id]):
                 break
+        if len(payload) != unpacker.size:
+            raise SimConnectionError(f"RTDE data package of {len(payload)} bytes, {unpacker.size} expected.")
         flat = unpacker.unpack(payload)[1:]
         values: list[Any] = []
         index = 0
@@ -129,3 +139,11 @@ class RawRtdeClient:
             values.append(flat[index] if width == 1 else tuple(flat[index : index + width]))
             index += width
         return values
+
+
+def _recipe_reply(reply: bytes) -> tuple[int, list[str]]:
+    """A setup reply's recipe id and type names."""
+    if not reply:
+        raise SimConnectionError("RTDE setup reply without a recipe id.")
+    text = reply[1:].decode("ascii", "replace")
+    return reply[0], text.split(",") if text else []

@@ -59,6 +59,18 @@ class PackageType(IntEnum):
     CONTROL_PACKAGE_PAUSE = 80  # P
 
 
+#: The request handlers (`RtdeConnection` methods) by package type.
+_HANDLERS: dict[int, str] = {
+    PackageType.REQUEST_PROTOCOL_VERSION: "_on_protocol_version",
+    PackageType.GET_URCONTROL_VERSION: "_on_get_version",
+    PackageType.CONTROL_PACKAGE_SETUP_OUTPUTS: "_on_setup_outputs",
+    PackageType.CONTROL_PACKAGE_SETUP_INPUTS: "_on_setup_inputs",
+    PackageType.CONTROL_PACKAGE_START: "_on_start",
+    PackageType.CONTROL_PACKAGE_PAUSE: "_on_pause",
+    PackageType.DATA_PACKAGE: "_on_data_package",
+}
+
+
 @dataclass
 class OutputRecipe:
     """The connection's one output recipe, packed with the header in one struct call."""
@@ -125,22 +137,26 @@ class RtdeConnection(Connection):
 
     def consume(self, until_ns: int) -> bool:
         inbox = self.inbox
-        while len(inbox) >= _HEADER.size:
-            size, kind = _HEADER.unpack_from(inbox)
-            if size < _HEADER.size:
-                self.warn("RTDE package size %d is under the header's, closing", size)
-                self.close()
-                return False
-            if len(inbox) < size:
-                return False
-            payload = bytes(inbox[_HEADER.size : size])
-            del inbox[:size]
-            self._handle(kind, payload)
-            if self.closed:
-                return False
-            if time.monotonic_ns() >= until_ns:
-                return len(inbox) >= _HEADER.size
-        return False
+        pos, end = 0, len(inbox)
+        try:
+            while end - pos >= _HEADER.size:
+                size, kind = _HEADER.unpack_from(inbox, pos)
+                if size < _HEADER.size:
+                    self.warn("RTDE package size %d is under the header's, closing", size)
+                    self.close()
+                    return False
+                if end - pos < size:
+                    return False
+                payload = bytes(inbox[pos + _HEADER.size : pos + size])
+                pos += size
+                self._handle(kind, payload)
+                if self.closed:
+                    return False
+                if time.monotonic_ns() >= until_ns:
+                    return end - pos >= _HEADER.size
+            return False
+        finally:
+            del inbox[:pos]  # once per call: cheaper than per package
 
     def _reply(self, kind: PackageType, payload: bytes) -> None:
         self.send(_HEADER.pack(_HEADER.size + len(payload), kind) + payload)
@@ -151,20 +167,11 @@ class RtdeConnection(Connection):
     # -- requests ------------------------------------------------------------------------
 
     def _handle(self, kind: int, payload: bytes) -> None:
-        handler = {
-            PackageType.REQUEST_PROTOCOL_VERSION: self._on_protocol_version,
-            PackageType.GET_URCONTROL_VERSION: self._on_get_version,
-            PackageType.CONTROL_PACKAGE_SETUP_OUTPUTS: self._on_setup_outputs,
-            PackageType.CONTROL_PACKAGE_SETUP_INPUTS: self._on_setup_inputs,
-            PackageType.CONTROL_PACKAGE_START: self._on_start,
-            PackageType.CONTROL_PACKAGE_PAUSE: self._on_pause,
-            PackageType.DATA_PACKAGE: self._on_data_package,
-        }.get(kind)  # type: ignore[call-overload]
-        if handler is None:
-            if kind != PackageType.TEXT_MESSAGE:
-                self.warn("RTDE: unknown package type %d ignored", kind)
-            return
-        handler(payload)
+        name = _HANDLERS.get(kind)
+        if name is not None:
+            getattr(self, name)(payload)
+        elif kind != PackageType.TEXT_MESSAGE:
+            self.warn("RTDE: unknown package type %d ignored", kind)
 
     def _on_protocol_version(self, payload: bytes) -> None:
         if len(payload) != 2:
