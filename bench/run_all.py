@@ -29,7 +29,10 @@ BENCHES: dict[str, list[str]] = {  # name -> flags for --quick
     "export": ["--hours", "0.25"],
     "view": ["--minutes", "2"],
     "import": ["--seconds", "120"],
+    "durability": ["--kills", "5", "--seconds", "10"],
 }
+#: Benchmarks that need longer than `--timeout` (20 recordings of 30 s, one after another).
+MIN_TIMEOUT_S: dict[str, float] = {"durability": 1800.0}
 
 
 def run_one(name: str, flags: list[str], timeout_s: float) -> tuple[list[dict[str, Any]], str, float]:
@@ -91,7 +94,8 @@ def main() -> int:
             table.add_row(name, "-", "not present", "")
             continue
         console.print(f"running bench.{name} …")
-        results, status, elapsed = run_one(name, quick_flags if args.quick else [], args.timeout)
+        timeout_s = max(args.timeout, MIN_TIMEOUT_S.get(name, 0.0))
+        results, status, elapsed = run_one(name, quick_flags if args.quick else [], timeout_s)
         if status != "ok":
             failures += 1
             table.add_row(name, "status", status, "")

@@ -7,6 +7,10 @@ from typing import Literal
 
 SyncMode = Literal["interpolate", "last"]
 SYNC_MODES: tuple[SyncMode, ...] = ("interpolate", "last")
+# A frame waiting for its robot bracket is not in the trial file yet: a killed recorder loses it
+# on top of the writer's flush interval, so the wait has a ceiling well inside the 0.5 s durability
+# budget (docs/trial-format.md).
+MAX_WAIT_CEILING_NS = 100_000_000
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -41,6 +45,11 @@ class SyncConfig:
         ):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.max_wait_ns > MAX_WAIT_CEILING_NS:
+            raise ValueError(
+                f"max_wait_ns must be <= {MAX_WAIT_CEILING_NS} (100 ms): a frame waiting longer would "
+                f"stay out of the file beyond the durability budget, got {self.max_wait_ns}"
+            )
 
     @property
     def period_ns(self) -> int:

@@ -1,9 +1,10 @@
 """TrialWriter: the one place that writes trial files (MCAP, profile ros2, ros2msg + cdr, zstd).
 
 Durability: data goes to `NAME.mcap.partial`, the open chunk is flushed at least every
-`flush_interval_s` (on the next write, and by a background timer when writes pause), and the file
-is renamed to `NAME.mcap` only after a clean finish. A killed writer loses at most one flush
-interval; `schemas.recover` turns the `.partial` into a valid, indexed file.
+`flush_interval_s` (on the next write, and by a background timer, woken at the moment the flush
+falls due, when writes pause), and the file is renamed to `NAME.mcap` only after a clean finish. A
+killed writer loses at most one flush interval of writes; `schemas.recover` turns the `.partial`
+into a valid, indexed file.
 """
 
 from __future__ import annotations
@@ -41,13 +42,19 @@ SCHEMA_ENCODING = "ros2msg"
 MESSAGE_ENCODING = "cdr"
 PARTIAL_SUFFIX = ".partial"
 LIBRARY = "slipkit"
+TIMER_MIN_WAIT_S = 0.001  # the flush timer never spins faster than this
 
 
 @dataclass(frozen=True, kw_only=True)
 class WriterConfig:
     """How a trial file is written."""
 
-    flush_interval_s: float = 0.5
+    # A killed recorder loses what is not flushed: up to one interval, plus what waits upstream
+    # (one sync-loop tick, at most `SyncConfig.max_wait_ns` for a robot bracket: ~50 ms) and any
+    # scheduling delay on a loaded machine. 0.2 s keeps the worst case well inside the 0.5 s
+    # promise (docs/trial-format.md, measured by bench/durability.py); the price, against 0.5 s:
+    # ~9 % larger files (smaller zstd chunks) and ~0.05 % of a core more write CPU.
+    flush_interval_s: float = 0.2
     chunk_size: int = 1024 * 1024
     compression: str = "zstd"  # "zstd", "lz4" or "none"
     fsync: bool = False  # fsync on every flush: only power loss needs it
@@ -345,18 +352,23 @@ class TrialWriter:
         self._dirty = False
 
     def _flush_timer(self) -> None:
-        period = self.config.flush_interval_s / 4
-        while not self._stop_timer.wait(period):
+        """Flush when writes pause. It sleeps until the next flush falls due (not a fixed poll,
+        whose period would add to the worst-case loss); once that moment has passed, the next
+        write flushes by itself, so a clean writer only needs a look once per interval."""
+        interval_s = self.config.flush_interval_s
+        wait_s = interval_s
+        while not self._stop_timer.wait(wait_s):
             with self._lock:
                 if self._writer is None or self._failed is not None:
                     return
-                if (
-                    self._dirty
-                    and self._monotonic_ns() - self._last_flush_ns >= self.config.flush_interval_s * 1e9
-                ):
+                now = self._monotonic_ns()
+                if self._dirty and now - self._last_flush_ns >= interval_s * 1e9:
                     try:
                         self._flush_locked()
                     except OSError as exc:
                         self._failed = exc
                         log.error("flushing %s failed: %s", self.partial, exc)
                         return
+                due_s = (self._last_flush_ns - now) / 1e9 + interval_s
+            # past due and clean: the next write flushes by itself, nothing to wake up for
+            wait_s = min(interval_s, max(TIMER_MIN_WAIT_S, due_s)) if due_s > 0 else interval_s
