@@ -53,6 +53,7 @@ class CardInputs:
     skipped: Sequence[tuple[str, str]]  # (file, reason)
     table: Mapping[tuple[str, str, str, str], int]  # (split, slip_type, speed_bin, curvature) -> kept
     files: Mapping[str, str]  # format -> layout description
+    damaged: Sequence[tuple[str, str]] = ()  # (file, damaged chunk whose messages were left out)
 
 
 def _split_stats(trials: Sequence[TrialEntry]) -> dict[str, Any]:
@@ -127,6 +128,7 @@ def build_card(inputs: CardInputs) -> dict[str, Any]:
             for t in trials
         ],
         "skipped": [{"file": f, "reason": r} for f, r in sorted(inputs.skipped)],
+        "damaged_chunks": [{"file": f, "chunk": c} for f, c in sorted(inputs.damaged)],
         "files": dict(sorted(inputs.files.items())),
     }
 
@@ -215,4 +217,7 @@ def render_readme(card: Mapping[str, Any]) -> str:
     if card["skipped"]:
         out += ["", "## Skipped trials", ""]
         out += [f"- {s['file']}: {s['reason']}" for s in card["skipped"]]
+    if card.get("damaged_chunks"):
+        out += ["", "## Damaged chunks left out (they fail their CRC)", ""]
+        out += [f"- {d['file']}: {d['chunk']}" for d in card["damaged_chunks"]]
     return "\n".join(out) + "\n"

@@ -51,11 +51,12 @@ class TrialIndex:
     staged: Path
     split: str = ""
     kept: tuple[int, int] = (0, 0)  # windows selected by the balancing: (no slip, slip)
+    damage: tuple[str, ...] = ()  # damaged chunks whose messages were left out
 
 
 def index_trial(path: Path, staged: Path, config: ExportConfig) -> TrialIndex:
     """Load, label and window one trial; write its samples table to `staged`."""
-    loaded = load_trial(path)
+    loaded = load_trial(path, skip_damaged=True)
     try:
         labelled = label_trial(
             loaded.samples,
@@ -80,6 +81,7 @@ def index_trial(path: Path, staged: Path, config: ExportConfig) -> TrialIndex:
         slip_samples=int(frame.get_column("slip").sum()),
         windows=(len(labelled.window_ends) - slip, slip),
         staged=staged,
+        damage=loaded.damage,
     )
 
 

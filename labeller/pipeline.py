@@ -136,6 +136,12 @@ def export_dataset(
             raise UnusableTrialError(
                 f"{len(skipped)} of {len(paths)} trials are unusable and strict mode is on: {listing}"
             )
+        damaged = [(i.file, line) for i in indexed for line in i.damage]
+        if damaged and config.strict:
+            listing = "; ".join(f"{file}: {line}" for file, line in damaged)
+            raise UnusableTrialError(
+                f"{len(damaged)} chunk(s) fail their CRC and strict mode is on: {listing}"
+            )
         if not indexed:
             listing = " ".join(reason for _, reason in skipped)
             raise UnusableTrialError(f"none of the {len(paths)} trials is usable: {listing}")
@@ -153,6 +159,7 @@ def export_dataset(
                 config=config,
                 trials=trial_entries(indexed),
                 skipped=skipped,
+                damaged=damaged,
                 table=table,
                 files={str(f): FILE_NOTES[f] for f in config.formats},
             )

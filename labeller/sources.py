@@ -7,6 +7,7 @@ UnusableTrialError with a reason a user can act on; the exporter lists them and 
 from __future__ import annotations
 
 import hashlib
+import logging
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -14,10 +15,12 @@ from pathlib import Path
 import polars as pl
 
 from labeller.errors import UnusableTrialError
-from schemas.errors import TrialError
-from schemas.metadata import RigInfo, TrialInfo
+from schemas.errors import MetadataError, TrialError
+from schemas.metadata import Calibration, RigInfo, TrialInfo
 from schemas.topics import MANEUVER_STATE, SYNC_SAMPLE
 from schemas.trial import PARTIAL_SUFFIX, TrialReader
+
+log = logging.getLogger(__name__)
 
 TRIAL_SUFFIX = ".mcap"
 _HASH_BLOCK = 1 << 20
@@ -32,6 +35,7 @@ class LoadedTrial:
     rig: RigInfo
     samples: pl.DataFrame
     maneuver: pl.DataFrame | None
+    damage: tuple[str, ...] = ()  # damaged chunks left out (with skip_damaged), one line each
 
 
 def is_trial_name(path: Path) -> bool:
@@ -68,20 +72,33 @@ def _reason(exc: BaseException, path: Path) -> str:
     return text.removeprefix(f"{path.name}: ")
 
 
-def load_trial(path: Path) -> LoadedTrial:
-    """Metadata, /sync/sample and (if recorded) /maneuver/state of a finished trial."""
+def _check_calibration(reader: TrialReader) -> None:
+    # not used by the labeller: an invalid record is worth a warning, not the trial
+    try:
+        reader.record(Calibration)
+    except MetadataError as exc:
+        log.warning("%s: ignoring its invalid calibration metadata: %s", reader.path.name, exc)
+
+
+def load_trial(path: Path, *, skip_damaged: bool = False) -> LoadedTrial:
+    """Metadata, /sync/sample and (if recorded) /maneuver/state of a finished trial.
+
+    A chunk failing its CRC makes the trial unusable, or with `skip_damaged` its messages are
+    left out and `damage` says so.
+    """
     if path.name.endswith(PARTIAL_SUFFIX):
         raise UnusableTrialError(
             f"{path.name} is an unfinished recording; run `slipkit recover` on it first."
         )
     try:
-        with TrialReader(path) as reader:
+        with TrialReader(path, skip_damaged=skip_damaged) as reader:
             if not reader.finished or reader.torn_tail:
                 raise UnusableTrialError(
                     f"{path.name} is incomplete (no index or a damaged tail); "
                     f"run `slipkit recover` on it first."
                 )
             trial, rig = reader.trial, reader.rig
+            _check_calibration(reader)
             if rig is None:
                 raise UnusableTrialError(
                     f"{path.name} has no 'rig' metadata, so its sensor frame and rate are unknown."
@@ -90,10 +107,13 @@ def load_trial(path: Path) -> LoadedTrial:
                 raise UnusableTrialError(f"{path.name} has no {SYNC_SAMPLE} stream to label.")
             samples = reader.frame(SYNC_SAMPLE)
             maneuver = reader.frame(MANEUVER_STATE) if MANEUVER_STATE in reader.channels else None
+            damaged = reader.damaged_chunks() if skip_damaged else []
+            origin = int(samples.get_column("log_time_ns").to_numpy().min()) if samples.height else 0
+            damage = tuple(d.describe(origin) for d in damaged)
     except UnusableTrialError:
         raise
     except (TrialError, OSError) as exc:
         raise UnusableTrialError(f"{path.name} cannot be read: {_reason(exc, path)}") from exc
     if samples.height == 0:
         raise UnusableTrialError(f"{path.name} has no {SYNC_SAMPLE} messages to label.")
-    return LoadedTrial(path=path, trial=trial, rig=rig, samples=samples, maneuver=maneuver)
+    return LoadedTrial(path=path, trial=trial, rig=rig, samples=samples, maneuver=maneuver, damage=damage)

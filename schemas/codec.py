@@ -136,11 +136,12 @@ class FixedLayout:
     length_checks: tuple[tuple[int, int], ...]
 
     @classmethod
-    def of(cls, typename: str, first: bytes) -> FixedLayout:
-        """The layout of `first`; raises NotFixedLayout when none applies."""
+    def of(cls, typename: str, first: bytes, store: Typestore | None = None) -> FixedLayout:
+        """The layout of `first` by the definitions in `store` (default: today's); raises
+        NotFixedLayout when none applies."""
         if first[:4] != CDR_LE_HEADER:
             raise NotFixedLayout("not little-endian CDR")
-        walker = _LayoutWalker(typestore(), first)
+        walker = _LayoutWalker(store or typestore(), first)
         end = walker.walk(typename, 0, "")
         if end + 4 > len(first):
             raise NotFixedLayout("message shorter than its layout")
@@ -204,9 +205,9 @@ def _polars_dtype(np_dtype: str) -> pl.DataType:
 class _GenericColumns:
     """Accumulates flattened message values column by column."""
 
-    def __init__(self, typename: str) -> None:
+    def __init__(self, typename: str, store: Typestore) -> None:
         self.typename = typename
-        self.store = typestore()
+        self.store = store
         self.values: dict[str, list[Any]] = {}
         self.kinds: dict[str, tuple[str, pl.DataType | None]] = {}
 
@@ -282,9 +283,12 @@ def _to_python(store: Typestore, kind: int, detail: Any, value: Any) -> Any:
     return [_to_python(store, elem_kind, elem, v) for v in value]
 
 
-def decode_generic(typename: str, messages: list[object]) -> dict[str, pl.Series]:
-    """Columns from deserialised messages (the per-message fallback)."""
-    columns = _GenericColumns(typename)
+def decode_generic(
+    typename: str, messages: list[object], store: Typestore | None = None
+) -> dict[str, pl.Series]:
+    """Columns from deserialised messages (the per-message fallback), by the definitions in
+    `store` (default: today's)."""
+    columns = _GenericColumns(typename, store or typestore())
     for message in messages:
         columns.add(message)
     return columns.columns()

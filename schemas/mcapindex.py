@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import struct
 import zlib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,6 +30,34 @@ class IndexReadError(Exception):
     """The indexes do not describe the file; read it linearly instead."""
 
 
+class ChunkDamagedError(IndexReadError):
+    """A chunk's data is damaged: its CRC fails, or it does not decompress or parse."""
+
+    def __init__(self, offset: int, reason: str) -> None:
+        super().__init__(f"the chunk at byte {offset} {reason}")
+        self.offset = offset
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class DamagedChunk:
+    """A chunk whose messages cannot be trusted, with what it held (when the indexes say)."""
+
+    offset: int
+    reason: str  # "fails its CRC", "does not decompress (...)", ...
+    start_ns: int = 0  # log times of its first and last message (0: unknown)
+    end_ns: int = 0
+    messages: tuple[tuple[str, int], ...] = ()  # (topic, messages in the chunk), when indexed
+
+    def describe(self, origin_ns: int = 0) -> str:
+        """One line: where the chunk is, why it is damaged, what it held."""
+        when = ""
+        if self.end_ns and origin_ns:
+            when = f" ({(self.start_ns - origin_ns) / 1e9:.2f}..{(self.end_ns - origin_ns) / 1e9:.2f} s)"
+        held = ", ".join(f"{n} {topic}" for topic, n in self.messages)
+        return f"the chunk at byte {self.offset}{when} {self.reason}" + (f"; it holds {held}" if held else "")
+
+
 @dataclass(frozen=True)
 class ChannelBytes:
     """Every message of a channel: log times and payloads of one common length."""
@@ -40,6 +68,10 @@ class ChannelBytes:
 
 class VariableLength(Exception):
     """The channel's messages differ in length."""
+
+
+#: Called with a damaged chunk instead of raising; it may raise itself (a strict reader).
+OnDamage = Callable[[ChunkDamagedError], None]
 
 
 def _decompress(compression: str, data: bytes, size: int) -> bytes:
@@ -54,17 +86,33 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
     raise IndexReadError(f"unsupported chunk compression {compression!r}")
 
 
-def chunk_payload(buf: memoryview, offset: int, verify_crc: bool = False) -> bytes:
-    """The decompressed records of the chunk record at `offset`."""
+def decode_chunk(offset: int, compression: str, data: bytes, uncompressed_size: int, crc: int) -> bytes:
+    """The records of a chunk, decompressed and checked against its CRC (0: none recorded)."""
     try:
-        return _chunk_payload(buf, offset, verify_crc)
-    except (struct.error, IndexError, ValueError, zstandard.ZstdError) as exc:
-        raise IndexReadError(f"unreadable chunk at offset {offset}: {exc}") from exc
+        records = _decompress(compression, data, uncompressed_size)
+    except (zstandard.ZstdError, ValueError, RuntimeError, MemoryError) as exc:
+        raise ChunkDamagedError(offset, f"does not decompress ({exc})") from exc
+    if len(records) != uncompressed_size:
+        raise ChunkDamagedError(
+            offset, f"decompresses to {len(records)} bytes, not the {uncompressed_size} it records"
+        )
+    if crc and zlib.crc32(records) != crc:
+        raise ChunkDamagedError(offset, "fails its CRC")
+    return records
 
 
-def _chunk_payload(buf: memoryview, offset: int, verify_crc: bool) -> bytes:
+def chunk_payload(buf: memoryview, offset: int, verify_crc: bool = False, *, at: int | None = None) -> bytes:
+    """The decompressed records of the chunk record at `offset` of `buf` (`at`: its file offset)."""
+    where = offset if at is None else at
+    try:
+        return _chunk_payload(buf, offset, verify_crc, where)
+    except (struct.error, IndexError, ValueError, UnicodeDecodeError) as exc:
+        raise IndexReadError(f"unreadable chunk at offset {where}: {exc}") from exc
+
+
+def _chunk_payload(buf: memoryview, offset: int, verify_crc: bool, where: int) -> bytes:
     if not 0 <= offset < len(buf) or buf[offset] != CHUNK_OPCODE:
-        raise IndexReadError(f"no chunk at offset {offset}")
+        raise IndexReadError(f"no chunk at offset {where}")
     pos = offset + 9 + 16  # opcode, length, start and end time
     uncompressed_size, crc = struct.unpack_from("<QI", buf, pos)
     pos += 12
@@ -73,14 +121,37 @@ def _chunk_payload(buf: memoryview, offset: int, verify_crc: bool) -> bytes:
     pos += 4 + name_len
     (records_len,) = struct.unpack_from("<Q", buf, pos)
     pos += 8
-    data = _decompress(compression, bytes(buf[pos : pos + records_len]), uncompressed_size)
-    if len(data) != uncompressed_size:
-        raise IndexReadError(
-            f"chunk at {offset} decompressed to {len(data)} bytes, expected {uncompressed_size}"
-        )
-    if verify_crc and crc and zlib.crc32(data) != crc:
-        raise IndexReadError(f"chunk at offset {offset} fails its CRC")
-    return data
+    if pos + records_len > len(buf):
+        raise IndexReadError(f"the chunk at offset {where} runs past the end of the file")
+    data = bytes(buf[pos : pos + records_len])
+    return decode_chunk(where, compression, data, uncompressed_size, crc if verify_crc else 0)
+
+
+def chunk_records(offset: int, records: bytes) -> list[tuple[int, int, int]]:
+    """(opcode, body start, body end) of every record in a chunk's decompressed records."""
+    out: list[tuple[int, int, int]] = []
+    pos, size = 0, len(records)
+    while pos < size:
+        if pos + 9 > size:
+            raise ChunkDamagedError(offset, f"has a record cut off at byte {pos} of its records")
+        opcode, length = struct.unpack_from("<BQ", records, pos)
+        end = pos + 9 + length
+        if end > size or (opcode == MESSAGE_OPCODE and length < MESSAGE_FIXED_CONTENT):
+            raise ChunkDamagedError(offset, f"has a malformed record at byte {pos} of its records")
+        out.append((opcode, pos + 9, end))
+        pos = end
+    return out
+
+
+def chunk_messages(offset: int, records: bytes, channel_ids: set[int] | None) -> list[tuple[int, int, bytes]]:
+    """(log time, channel id, data) of the messages in a chunk's records, in order."""
+    out: list[tuple[int, int, bytes]] = []
+    for opcode, start, end in chunk_records(offset, records):
+        if opcode == MESSAGE_OPCODE:
+            channel_id, _, log_time = struct.unpack_from("<HIQ", records, start)
+            if channel_ids is None or channel_id in channel_ids:
+                out.append((log_time, channel_id, records[start + MESSAGE_FIXED_CONTENT : end]))
+    return out
 
 
 def _message_index(buf: memoryview, offset: int) -> npt.NDArray[np.uint64]:
@@ -93,8 +164,14 @@ def _message_index(buf: memoryview, offset: int) -> npt.NDArray[np.uint64]:
     return pairs.reshape(-1, 2)
 
 
-def channel_bytes(buf: memoryview, chunk_indexes: Sequence[Any], channel_id: int) -> ChannelBytes:
-    """All messages of `channel_id`, in file order. Raises VariableLength or IndexReadError."""
+def channel_bytes(
+    buf: memoryview, chunk_indexes: Sequence[Any], channel_id: int, on_damage: OnDamage | None = None
+) -> ChannelBytes:
+    """All messages of `channel_id`, in file order. Raises VariableLength or IndexReadError.
+
+    Every chunk read is checked against its CRC; a damaged one is passed to `on_damage` and left
+    out (without `on_damage` the ChunkDamagedError is raised).
+    """
     times: list[npt.NDArray[np.int64]] = []
     rows: list[npt.NDArray[np.uint8]] = []
     length: int | None = None
@@ -105,7 +182,14 @@ def channel_bytes(buf: memoryview, chunk_indexes: Sequence[Any], channel_id: int
         pairs = _message_index(buf, index_offset)
         if len(pairs) == 0:
             continue
-        chunk = np.frombuffer(chunk_payload(buf, index.chunk_start_offset), dtype=np.uint8)
+        try:
+            payload = chunk_payload(buf, index.chunk_start_offset, verify_crc=True)
+        except ChunkDamagedError as exc:
+            if on_damage is None:
+                raise
+            on_damage(exc)
+            continue
+        chunk = np.frombuffer(payload, dtype=np.uint8)
         offsets = pairs[:, 1].astype(np.int64)
         if offsets.max() + MESSAGE_DATA_OFFSET > len(chunk) or np.any(chunk[offsets] != MESSAGE_OPCODE):
             raise IndexReadError("message index points outside its chunk")
@@ -126,6 +210,11 @@ def channel_bytes(buf: memoryview, chunk_indexes: Sequence[Any], channel_id: int
     return ChannelBytes(np.concatenate(times), np.concatenate(rows))
 
 
+def message_index_count(buf: memoryview, offset: int) -> int:
+    """Entries of the MessageIndex record at `offset`."""
+    return len(_message_index(buf, offset))
+
+
 def channel_log_times(
     buf: memoryview, chunk_indexes: Sequence[Any], channel_id: int
 ) -> npt.NDArray[np.int64]:
@@ -136,14 +225,3 @@ def channel_log_times(
         if channel_id in index.message_index_offsets
     ]
     return np.concatenate(parts) if parts else np.empty(0, np.int64)
-
-
-def verify_chunk_crcs(buf: memoryview, chunk_indexes: Sequence[Any]) -> tuple[int, list[int]]:
-    """(chunks checked, offsets of chunks whose CRC or decompression failed)."""
-    bad: list[int] = []
-    for index in chunk_indexes:
-        try:
-            chunk_payload(buf, index.chunk_start_offset, verify_crc=True)
-        except IndexReadError:
-            bad.append(index.chunk_start_offset)
-    return len(chunk_indexes), bad

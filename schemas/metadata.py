@@ -9,8 +9,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import types
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Self
+from typing import Any, ClassVar, Self, Union, get_args, get_origin, get_type_hints
 
 from schemas.errors import MetadataError
 
@@ -22,6 +23,89 @@ MANEUVERS = ("static", "translation", "rotation", "asterisk", "pendulum", "impor
 def _finite(name: str, value: float | None) -> None:
     if value is not None and not math.isfinite(value):
         raise MetadataError(f"{name} must be finite, got {value!r}")
+
+
+# -- the JSON values of a record checked against the field types ---------------------------------
+# A file is user data: a value of the wrong type (`calibration.barometers = 5`, a dict as trial
+# id) must be refused here with its name, not fail later deep inside a command.
+
+
+def _shown(value: Any) -> str:
+    text = json.dumps(value, sort_keys=True, default=repr)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _describe(hint: Any, plural: bool = False) -> str:
+    origin, args = get_origin(hint), get_args(hint)
+    if origin in (Union, types.UnionType):
+        parts = [_describe(a, plural) for a in args if a is not type(None)]
+        return " or ".join(parts) + (" or null" if type(None) in args else "")
+    if origin is tuple:
+        return f"a list of {_describe(args[0], plural=True)}"
+    if origin is dict:
+        return "objects" if plural else "an object"
+    if dataclasses.is_dataclass(hint):
+        fields = ", ".join(f.name for f in dataclasses.fields(hint) if _required(f))
+        return f"objects with {fields}" if plural else f"an object with {fields}"
+    names = {str: ("a string", "strings"), bool: ("true or false", "booleans")}
+    names |= {int: ("an integer", "integers"), float: ("a number", "numbers")}
+    return names[hint][plural] if hint in names else str(hint)
+
+
+def _conform(value: Any, hint: Any, where: str) -> Any:
+    """`value` (decoded JSON) as the field type `hint`, lists as tuples; MetadataError if it is not."""
+    origin, args = get_origin(hint), get_args(hint)
+    if hint is Any:
+        return value
+    if origin in (Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        for arg in (a for a in args if a is not type(None)):
+            try:
+                return _conform(value, arg, where)
+            except MetadataError:
+                continue
+    elif origin is tuple and isinstance(value, list | tuple):
+        return tuple(_conform(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
+    elif origin is dict and isinstance(value, dict):
+        return {k: _conform(v, args[1], f"{where}.{k}") for k, v in value.items()}
+    elif dataclasses.is_dataclass(hint) and isinstance(hint, type) and isinstance(value, dict):
+        return hint(**_conform_fields(hint, value, where))
+    elif _is_primitive(value, hint):
+        return value
+    raise MetadataError(f"{where} must be {_describe(hint)}, got {_shown(value)}")
+
+
+def _is_primitive(value: Any, hint: Any) -> bool:
+    if isinstance(value, bool):  # JSON true is not a number here
+        return hint is bool
+    if hint is float:
+        return isinstance(value, int | float)
+    return hint in (int, str) and isinstance(value, hint)
+
+
+_FIELD_TYPES: dict[type, dict[str, Any]] = {}
+
+
+def _field_types(cls: type) -> dict[str, Any]:
+    """Field name -> resolved type of a dataclass (cached: the annotations are strings)."""
+    if cls not in _FIELD_TYPES:
+        hints = get_type_hints(cls)
+        _FIELD_TYPES[cls] = {f.name: hints[f.name] for f in dataclasses.fields(cls)}
+    return _FIELD_TYPES[cls]
+
+
+def _conform_fields(cls: type, values: dict[str, Any], where: str) -> dict[str, Any]:
+    """The known keys of `values`, each checked against its field's type (unknown keys: newer writers)."""
+    hints = _field_types(cls)
+    missing = [f.name for f in dataclasses.fields(cls) if f.name not in values and _required(f)]
+    if missing:
+        raise MetadataError(f"{where} lacks {', '.join(missing)}")
+    return {k: _conform(v, hints[k], f"{where}.{k}") for k, v in values.items() if k in hints}
+
+
+def _required(f: dataclasses.Field[Any]) -> bool:
+    return f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -36,25 +120,25 @@ class MetadataRecord:
 
     @classmethod
     def from_record(cls, record: dict[str, str]) -> Self:
-        """Rebuild from an MCAP metadata map; unknown keys are ignored (newer writers)."""
-        kwargs: dict[str, Any] = {}
-        names = {f.name: f for f in dataclasses.fields(cls)}
+        """Rebuild from an MCAP metadata map; unknown keys are ignored (newer writers).
+
+        Every value is checked against its field's type: MetadataError names the first wrong one.
+        """
+        values: dict[str, Any] = {}
         for key, raw in record.items():
-            if key not in names:
+            if key not in _field_types(cls):
                 continue
             try:
-                value = json.loads(raw)
-            except json.JSONDecodeError as exc:
+                values[key] = json.loads(raw)
+            except (json.JSONDecodeError, RecursionError) as exc:
                 raise MetadataError(f"{cls.record_name}.{key}: not JSON: {raw[:40]!r}") from exc
-            kwargs[key] = tuple(value) if isinstance(value, list) and _is_tuple_field(names[key]) else value
+        kwargs = _conform_fields(cls, values, cls.record_name)
         try:
             return cls(**kwargs)
-        except TypeError as exc:
+        except (TypeError, ValueError) as exc:
+            if isinstance(exc, MetadataError):
+                raise
             raise MetadataError(f"{cls.record_name}: {exc}") from exc
-
-
-def _is_tuple_field(f: dataclasses.Field[Any]) -> bool:
-    return str(f.type).startswith("tuple")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -143,8 +227,9 @@ class RigInfo(MetadataRecord):
             value = getattr(self, name)
             if len(value) != 6 or not all(math.isfinite(v) for v in value):
                 raise MetadataError(f"rig.{name} must be 6 finite numbers, got {value!r}")
-        if self.frame_rate_hz <= 0:
-            raise MetadataError(f"rig.frame_rate_hz must be > 0, got {self.frame_rate_hz}")
+        if not (math.isfinite(self.frame_rate_hz) and self.frame_rate_hz > 0):
+            raise MetadataError(f"rig.frame_rate_hz must be a finite number > 0, got {self.frame_rate_hz}")
+        _finite("rig.rtde_frequency_hz", self.rtde_frequency_hz)
 
     @property
     def alive(self) -> list[tuple[int, int]]:
@@ -165,6 +250,15 @@ class BarometerCalibration:
     zero_kpa: float = 0.0
     zero_adc: int = 0
 
+    def __post_init__(self) -> None:
+        if not (0 <= self.row < 8 and 0 <= self.column < 6):
+            raise MetadataError(
+                f"calibration: a barometer at row {self.row}, column {self.column}; rows are 0..7, "
+                "columns 0..5"
+            )
+        for name in ("a0", "b1", "b2", "c12", "zero_kpa"):
+            _finite(f"calibration.barometers.{name}", getattr(self, name))
+
 
 @dataclass(frozen=True, kw_only=True)
 class Calibration(MetadataRecord):
@@ -181,18 +275,6 @@ class Calibration(MetadataRecord):
             "legacy_fold": json.dumps(self.legacy_fold),
             "unwrap": json.dumps(self.unwrap),
         }
-
-    @classmethod
-    def from_record(cls, record: dict[str, str]) -> Self:
-        try:
-            barometers = tuple(BarometerCalibration(**b) for b in json.loads(record.get("barometers", "[]")))
-            return cls(
-                barometers=barometers,
-                legacy_fold=bool(json.loads(record.get("legacy_fold", "false"))),
-                unwrap=bool(json.loads(record.get("unwrap", "false"))),
-            )
-        except (json.JSONDecodeError, TypeError) as exc:
-            raise MetadataError(f"calibration: {exc}") from exc
 
 
 @dataclass(frozen=True, kw_only=True)

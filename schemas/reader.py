@@ -3,11 +3,17 @@
 A finished file is read through its summary and indexes (the fast, vectorised path); an unfinished
 `.partial` is read by a linear scan that stops at the first torn record. Either way a file that
 is not a slipkit trial is refused with a one-line reason.
+
+Data is trusted only as far as the file vouches for it: every chunk read is checked against its
+CRC (a damaged one is refused, or with `skip_damaged` left out and listed), and every channel is
+decoded by the message definition embedded in the file (`schemas.embedded`), mapped by field name
+onto today's columns when it differs from today's.
 """
 
 from __future__ import annotations
 
 import logging
+import os
 import struct
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -16,14 +22,22 @@ from types import TracebackType
 from typing import Any, Self, TypeVar
 
 import polars as pl
-from mcap.exceptions import McapError
-from mcap.reader import NonSeekingReader, SeekingReader
+from mcap.reader import SeekingReader
 from mcap.records import Channel, Header, Metadata, Schema
-from mcap.stream_reader import StreamReader
 
 from schemas.codec import FixedLayout, NotFixedLayout, decode_generic
-from schemas.errors import NotATrialError, TrialError, TrialFormatError
-from schemas.mcapindex import IndexReadError, VariableLength, channel_bytes
+from schemas.embedded import Definition, definition, to_current
+from schemas.errors import MetadataError, NotATrialError, SchemaMismatchError, TrialError, TrialFormatError
+from schemas.mcapindex import (
+    ChunkDamagedError,
+    DamagedChunk,
+    IndexReadError,
+    VariableLength,
+    channel_bytes,
+    chunk_messages,
+    chunk_payload,
+    message_index_count,
+)
 from schemas.metadata import (
     Calibration,
     MetadataRecord,
@@ -32,16 +46,13 @@ from schemas.metadata import (
     TimingReport,
     TrialInfo,
 )
-from schemas.types import deserialize, typestore
+from schemas.scan import MAGIC, READ_ERRORS, LinearScan, RawMessage
 from schemas.writer import PROFILE
 
 log = logging.getLogger(__name__)
 
-MAGIC = b"\x89MCAP0\r\n"
 RECORD_SIZE_LIMIT = 256 * 1024 * 1024  # a garbage length must not become a huge allocation
 R = TypeVar("R", bound=MetadataRecord)
-#: What the mcap readers raise on damaged or truncated data (mcap #1220: even MemoryError).
-READ_ERRORS = (McapError, EOFError, ValueError, MemoryError, KeyError, OSError, IndexError, struct.error)
 
 
 @dataclass(frozen=True)
@@ -53,6 +64,7 @@ class ChannelInfo:
     typename: str
     schema_encoding: str
     message_encoding: str
+    schema_data: bytes = b""  # the embedded definition (ros2msg text) of `typename`
 
 
 def check_trial_path(path: Path) -> None:
@@ -71,11 +83,17 @@ def check_trial_path(path: Path) -> None:
 
 
 class TrialReader:
-    """Reads one trial file. Use as a context manager."""
+    """Reads one trial file. Use as a context manager.
 
-    def __init__(self, path: Path | str, *, require_trial: bool = True) -> None:
+    A chunk that fails its CRC (or does not decompress) raises TrialFormatError when its messages
+    are read; with `skip_damaged` its messages are left out instead and `skipped_chunks` names it.
+    `damaged_chunks()` checks every chunk.
+    """
+
+    def __init__(self, path: Path | str, *, require_trial: bool = True, skip_damaged: bool = False) -> None:
         self.path = Path(path)
         self.require_trial = require_trial
+        self.skip_damaged = skip_damaged
         self._file: Any = None
         self._bytes: bytes | None = None
         self.finished = False
@@ -84,6 +102,11 @@ class TrialReader:
         self.metadata: dict[str, dict[str, str]] = {}
         self._summary: Any = None
         self.torn_tail = False
+        self.scan_stopped = ""  # why a linear scan ended early ("" when it did not)
+        self.skipped_chunks: set[int] = set()  # offsets of damaged chunks left out so far
+        self._scan_damage: list[DamagedChunk] = []
+        self._scan_chunks = 0
+        self._damaged: list[DamagedChunk] | None = None
 
     # -- lifecycle -------------------------------------------------------------------------
     def open(self) -> Self:
@@ -144,45 +167,38 @@ class TrialReader:
             self.metadata.clear()
             self._scan()
             return
-        for channel_id, channel in self._summary.channels.items():
+        for channel in self._summary.channels.values():
             schema = self._summary.schemas.get(channel.schema_id)
-            self.channels[channel.topic] = ChannelInfo(
-                channel_id,
-                channel.topic,
-                schema.name if schema else "",
-                schema.encoding if schema else "",
-                channel.message_encoding,
-            )
+            self.channels[channel.topic] = _channel_info(channel, schema)
+
+    def _linear(self, channel_ids: set[int] | None = None, *, tolerant: bool = True) -> LinearScan:
+        """A linear pass over the file; damaged chunks are noted (`tolerant`) or go to _on_damage."""
+        size = os.fstat(self._file.fileno()).st_size
+        return LinearScan(
+            self._file, size, RECORD_SIZE_LIMIT, channel_ids, None if tolerant else self._on_damage
+        )
 
     def _scan(self) -> None:
         """Linear scan of an unfinished file: header, channels, metadata up to the torn tail."""
-        self._file.seek(0)
-        schemas: dict[int, Any] = {}
-        try:
-            for record in StreamReader(self._file, record_size_limit=RECORD_SIZE_LIMIT).records:
-                if isinstance(record, Header):
-                    self.profile = record.profile
-                elif isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    schema = schemas.get(record.schema_id)
-                    self.channels.setdefault(
-                        record.topic,
-                        ChannelInfo(
-                            record.id,
-                            record.topic,
-                            schema.name if schema else "",
-                            schema.encoding if schema else "",
-                            record.message_encoding,
-                        ),
-                    )
-                elif isinstance(record, Metadata):
-                    self.metadata[record.name] = dict(record.metadata)
-        except READ_ERRORS as exc:
+        schemas: dict[int, Schema] = {}
+        scan = self._linear(set())  # no messages: definitions and metadata only
+        for record in scan:
+            if isinstance(record, Header):
+                self.profile = record.profile
+            elif isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
+                self.channels.setdefault(record.topic, _channel_info(record, schemas.get(record.schema_id)))
+            elif isinstance(record, Metadata):
+                self.metadata[record.name] = dict(record.metadata)
+        self._scan_damage, self._scan_chunks = scan.damaged, scan.chunks
+        if scan.stopped:
             self.torn_tail = True
-            log.info("%s: linear scan stopped at a damaged record (%s)", self.path, exc)
+            self.scan_stopped = scan.stopped
+            log.info("%s: linear scan stopped early (%s)", self.path, scan.stopped)
         if not self.profile and not self.channels:
-            raise TrialFormatError(f"{self.path}: unreadable MCAP data (no header record)")
+            why = f": {scan.stopped}" if scan.stopped else ""
+            raise TrialFormatError(f"{self.path}: unreadable MCAP data (no header record{why})")
 
     # -- metadata --------------------------------------------------------------------------
     def record(self, cls: type[R]) -> R | None:
@@ -207,11 +223,82 @@ class TrialReader:
 
     @property
     def software(self) -> SoftwareInfo | None:
-        return self.record(SoftwareInfo)
+        return self._informational(SoftwareInfo)
 
     @property
     def timing(self) -> TimingReport | None:
-        return self.record(TimingReport)
+        return self._informational(TimingReport)
+
+    def _informational(self, cls: type[R]) -> R | None:
+        """A record nothing is computed from: an invalid one is a warning, not a failure."""
+        try:
+            return self.record(cls)
+        except MetadataError as exc:
+            log.warning("%s: ignoring the '%s' metadata: %s", self.path.name, cls.record_name, exc)
+            return None
+
+    # -- damage ----------------------------------------------------------------------------
+    def _on_damage(self, exc: ChunkDamagedError) -> None:
+        if not self.skip_damaged:
+            raise TrialFormatError(
+                f"{self.path}: {exc}; its messages cannot be trusted (`slipkit info` lists the "
+                "damaged chunks; `slipkit export` leaves them out)"
+            ) from exc
+        if exc.offset not in self.skipped_chunks:
+            log.info("%s: leaving out %s", self.path, exc)
+        self.skipped_chunks.add(exc.offset)
+
+    @property
+    def chunk_count(self) -> int:
+        """Chunks in the file (those the linear scan met, for an unindexed file)."""
+        if self._summary is not None:
+            return len(self._summary.chunk_indexes)
+        return self._scan_chunks
+
+    def damaged_chunks(self) -> list[DamagedChunk]:
+        """Every chunk that fails its CRC or does not decompress (each chunk is read once)."""
+        if self._damaged is None:
+            if self._summary is None or not self._summary.chunk_indexes:
+                self._damaged = list(self._scan_damage)
+            else:
+                self._damaged = [d for d in map(self._check_chunk, self._summary.chunk_indexes) if d]
+        return self._damaged
+
+    def _check_chunk(self, index: Any) -> DamagedChunk | None:
+        try:
+            self._read_chunk(index)
+        except ChunkDamagedError as exc:
+            return DamagedChunk(
+                index.chunk_start_offset,
+                exc.reason,
+                index.message_start_time,
+                index.message_end_time,
+                self._chunk_contents(index),
+            )
+        return None
+
+    def _read_chunk(self, index: Any) -> bytes:
+        """The decompressed, CRC-checked records of an indexed chunk (IndexReadError if unreadable)."""
+        self._file.seek(index.chunk_start_offset)
+        raw = memoryview(self._file.read(index.chunk_length))
+        return chunk_payload(raw, 0, verify_crc=True, at=index.chunk_start_offset)
+
+    def _chunk_contents(self, index: Any) -> tuple[tuple[str, int], ...]:
+        """(topic, messages) in a chunk, from its message indexes."""
+        topics = {c.channel_id: c.topic for c in self.channels.values()}
+        out: list[tuple[str, int]] = []
+        for channel_id, offset in sorted(index.message_index_offsets.items()):
+            self._file.seek(offset)
+            head = self._file.read(15)
+            try:
+                (length,) = struct.unpack_from("<I", head, 11)
+                self._file.seek(offset)
+                count = message_index_count(memoryview(self._file.read(15 + length)), 0)
+            except (struct.error, IndexReadError):
+                continue
+            if count:
+                out.append((topics.get(channel_id, f"channel {channel_id}"), count))
+        return tuple(sorted(out))
 
     def indexed_view(self) -> tuple[memoryview, Any] | None:
         """(file bytes, MCAP summary) of a finished, indexed file; None for a partial one."""
@@ -239,69 +326,121 @@ class TrialReader:
     # -- messages --------------------------------------------------------------------------
     def _iter_raw(self, channel_ids: set[int] | None = None) -> Iterator[tuple[int, int, bytes]]:
         """(log time, channel id, data) in file order; stops quietly at a torn tail."""
-        self._file.seek(0)
-        reader: Any
-        if self.finished:
-            reader = SeekingReader(self._file, record_size_limit=RECORD_SIZE_LIMIT)
-        else:
-            reader = NonSeekingReader(self._file, record_size_limit=RECORD_SIZE_LIMIT)
-        topics = None
-        if channel_ids is not None:
-            topics = [c.topic for c in self.channels.values() if c.channel_id in channel_ids]
-        try:
-            for _, channel, message in reader.iter_messages(topics=topics, log_time_order=False):
-                yield message.log_time, channel.id, message.data
-        except READ_ERRORS as exc:
+        if self.finished and self._summary is not None and self._summary.chunk_indexes:
+            yield from self._iter_chunks(channel_ids)
+            return
+        scan = self._linear(channel_ids, tolerant=False)
+        for item in scan:
+            if isinstance(item, RawMessage):
+                yield item.log_time, item.channel_id, item.data
+        if scan.stopped:
             if self.finished:
-                raise TrialFormatError(f"{self.path}: damaged data ({exc})") from exc
+                raise TrialFormatError(f"{self.path}: damaged data ({scan.stopped})")
             self.torn_tail = True
+
+    def _iter_chunks(self, channel_ids: set[int] | None) -> Iterator[tuple[int, int, bytes]]:
+        """The messages of an indexed file, chunk by chunk (each checked against its CRC)."""
+        for index in sorted(self._summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+            held = index.message_index_offsets
+            if channel_ids is not None and held and not channel_ids & held.keys():
+                continue
+            try:
+                messages = chunk_messages(index.chunk_start_offset, self._read_chunk(index), channel_ids)
+            except ChunkDamagedError as exc:
+                self._on_damage(exc)
+                continue
+            except (IndexReadError, OSError) as exc:
+                raise TrialFormatError(
+                    f"{self.path}: damaged index ({exc}); `slipkit recover` may salvage the complete chunks"
+                ) from exc
+            yield from messages
 
     def _channel(self, topic: str) -> ChannelInfo:
         info = self.channels.get(topic)
         if info is None:
             known = ", ".join(sorted(self.channels)) or "none"
             raise TrialError(f"{self.path}: no topic {topic} (topics: {known})")
-        if info.message_encoding != "cdr" or info.typename not in typestore().fielddefs:
+        if info.message_encoding != "cdr" or not info.typename:
             raise TrialFormatError(f"{self.path}: {topic} has unsupported type {info.typename or '?'}")
         return info
 
-    def messages(self, topic: str) -> Iterator[tuple[int, Any]]:
-        """(log time ns, deserialised message) for every message of a topic, in file order."""
+    def definition(self, topic: str) -> Definition:
+        """The message definition `topic` is decoded by: the one embedded in the file."""
         info = self._channel(topic)
-        for log_time, _, data in self._iter_raw({info.channel_id}):
-            yield log_time, self._deserialize(info, data)
-
-    def _deserialize(self, info: ChannelInfo, data: bytes) -> Any:
         try:
-            return deserialize(data, info.typename)
+            return definition(info.typename, info.schema_encoding, info.schema_data)
+        except TrialFormatError as exc:
+            raise TrialFormatError(f"{self.path}: {info.topic}: {exc}") from exc
+
+    def messages(self, topic: str) -> Iterator[tuple[int, Any]]:
+        """(log time ns, deserialised message) for every message of a topic, in file order.
+
+        The messages are instances of the file's own definition of the type (see `definition`).
+        """
+        info, found = self._channel(topic), self.definition(topic)
+        for log_time, _, data in self._iter_raw({info.channel_id}):
+            yield log_time, self._deserialize(info, found, data)
+
+    def _deserialize(self, info: ChannelInfo, found: Definition, data: bytes) -> Any:
+        try:
+            return found.store.deserialize_cdr(bytes(data), info.typename)
         except Exception as exc:  # rosbags raises SerdeError, or the codec's own errors on garbage
             raise TrialFormatError(f"{self.path}: a damaged {info.topic} message ({exc})") from exc
 
     def frame(self, topic: str, *, vectorised: bool = True) -> pl.DataFrame:
-        """One stream as a DataFrame: `log_time_ns` then the flattened message fields."""
-        info = self._channel(topic)
+        """One stream as a DataFrame: `log_time_ns` then the flattened message fields.
+
+        The columns are today's (see `schemas.codec`) whatever definition the file was written
+        with: fields are matched by name; SchemaMismatchError if the file lacks one.
+        """
+        info, found = self._channel(topic), self.definition(topic)
         view = self.indexed_view() if vectorised else None
+        decoded: tuple[Any, dict[str, pl.Series]] | None = None
         if view is not None:
             try:
-                data = channel_bytes(view[0], view[1].chunk_indexes, info.channel_id)
+                data = channel_bytes(view[0], view[1].chunk_indexes, info.channel_id, self._on_damage)
                 if len(data.log_time_ns) == 0:
                     return pl.DataFrame({"log_time_ns": pl.Series([], dtype=pl.Int64)})
-                layout = FixedLayout.of(info.typename, bytes(data.rows[0]))
-                columns = layout.decode(data.rows)
-                return pl.DataFrame([pl.Series("log_time_ns", data.log_time_ns, pl.Int64), *columns.values()])
+                layout = FixedLayout.of(info.typename, bytes(data.rows[0]), found.store)
+                decoded = data.log_time_ns, layout.decode(data.rows)
             except (VariableLength, NotFixedLayout) as exc:
                 log.debug("%s: generic decode (%s)", topic, exc or "variable length")
             except IndexReadError as exc:
                 log.warning("%s: index unusable (%s); decoding per message", self.path, exc)
-        return self._frame_generic(info)
+        if decoded is None:
+            decoded = self._columns_generic(info, found)
+            if decoded is None:
+                return pl.DataFrame({"log_time_ns": pl.Series([], dtype=pl.Int64)})
+        times, columns = decoded
+        if not found.current and found.known:
+            try:
+                columns = to_current(columns, info.typename)
+            except SchemaMismatchError as exc:
+                raise SchemaMismatchError(
+                    f"{self.path}: {topic} was written with another definition of {info.typename}, "
+                    f"which {exc}; refusing to read it as today's"
+                ) from exc
+        return pl.DataFrame([pl.Series("log_time_ns", times, pl.Int64), *columns.values()])
 
-    def _frame_generic(self, info: ChannelInfo) -> pl.DataFrame:
+    def _columns_generic(
+        self, info: ChannelInfo, found: Definition
+    ) -> tuple[list[int], dict[str, pl.Series]] | None:
         times: list[int] = []
         messages: list[object] = []
         for log_time, _, data in self._iter_raw({info.channel_id}):
             times.append(log_time)
-            messages.append(self._deserialize(info, data))
+            messages.append(self._deserialize(info, found, data))
         if not messages:
-            return pl.DataFrame({"log_time_ns": pl.Series([], dtype=pl.Int64)})
-        columns = decode_generic(info.typename, messages)
-        return pl.DataFrame([pl.Series("log_time_ns", times, pl.Int64), *columns.values()])
+            return None
+        return times, decode_generic(info.typename, messages, found.store)
+
+
+def _channel_info(channel: Channel, schema: Schema | None) -> ChannelInfo:
+    return ChannelInfo(
+        channel.id,
+        channel.topic,
+        schema.name if schema else "",
+        schema.encoding if schema else "",
+        channel.message_encoding,
+        bytes(schema.data) if schema else b"",
+    )

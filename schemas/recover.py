@@ -11,14 +11,16 @@ import logging
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
-from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.records import Channel, Header, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
 from schemas.errors import TrialError, TrialExistsError, TrialFormatError
-from schemas.reader import MAGIC, READ_ERRORS, RECORD_SIZE_LIMIT, check_trial_path
+from schemas.files import create_new, exists
+from schemas.mcapindex import ChunkDamagedError
+from schemas.reader import RECORD_SIZE_LIMIT, check_trial_path
+from schemas.scan import MAGIC, READ_ERRORS, LinearScan, RawMessage
 from schemas.writer import LIBRARY, PARTIAL_SUFFIX
 
 log = logging.getLogger(__name__)
@@ -76,7 +78,7 @@ class _Copier:
             self.schemas.setdefault(record.id, record)
         elif isinstance(record, Channel):
             self.channels.setdefault(record.id, record)
-        elif isinstance(record, Message):
+        elif isinstance(record, RawMessage):
             self._message(record)
 
     def _channel_id(self, source_id: int) -> int:
@@ -100,16 +102,15 @@ class _Copier:
         self.channel_ids[source_id] = new_id
         return new_id
 
-    def _message(self, message: Message) -> None:
-        channel_id = self._channel_id(message.channel_id)
-        self.writer.add_message(
-            channel_id, message.log_time, message.data, message.publish_time, message.sequence
-        )
-        topic = self.channels[message.channel_id].topic
+    def _message(self, message: RawMessage) -> None:
+        log_time, source_id = message.log_time, message.channel_id
+        channel_id = self._channel_id(source_id)
+        self.writer.add_message(channel_id, log_time, message.data, message.publish_time, message.sequence)
+        topic = self.channels[source_id].topic
         self.per_topic[topic] = self.per_topic.get(topic, 0) + 1
         self.messages += 1
-        self.first = message.log_time if self.first is None else min(self.first, message.log_time)
-        self.last = message.log_time if self.last is None else max(self.last, message.log_time)
+        self.first = log_time if self.first is None else min(self.first, log_time)
+        self.last = log_time if self.last is None else max(self.last, log_time)
 
 
 def recover(
@@ -123,55 +124,18 @@ def recover(
         raise TrialError(f"refusing to recover {source} onto itself")
     if not out.parent.is_dir():
         raise TrialError(f"output directory {out.parent} does not exist")
-    if out.exists() and not overwrite:
+    if exists(out) and not overwrite:
         raise TrialExistsError(f"{out} already exists; choose another output with -o")
     tmp = out.with_name(out.name + ".recovering")
     size = source.stat().st_size
-    profile = ""
-    consumed = 0
-    reason = ""
-    with source.open("rb") as src, tmp.open("wb") as dst:
-        writer: Any = Writer(dst, compression=CompressionType.ZSTD)
-        copier = _Copier(writer)
-        metadata: list[Metadata] = []
-        started = False
-        reader = StreamReader(src, emit_chunks=True, validate_crcs=True, record_size_limit=RECORD_SIZE_LIMIT)
-        try:
-            for record in reader.records:
-                if not started:
-                    profile = getattr(record, "profile", "")
-                    writer.start(profile=profile, library=f"{LIBRARY} recover")
-                    started = True
-                    consumed = src.tell()
-                    continue
-                if isinstance(record, Chunk):
-                    for inner in breakup_chunk(record, validate_crc=True):
-                        copier.add(inner)
-                elif isinstance(record, Metadata):
-                    metadata.append(record)
-                elif isinstance(record, DataEnd | Footer):
-                    break
-                else:
-                    copier.add(record)
-                consumed = src.tell()
-        except (*READ_ERRORS, TrialFormatError) as exc:
-            reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-        if not started:
-            writer.start(profile="", library=f"{LIBRARY} recover")
-        for record in metadata:
-            writer.add_metadata(record.name, dict(record.metadata))
-        writer.add_metadata(
-            "recovery",
-            {
-                "source": source.name,
-                "messages": str(copier.messages),
-                "dropped_bytes": str(max(size - consumed, 0)),
-            },
-        )
-        writer.finish()
-        dst.flush()
-        os.fsync(dst.fileno())
     with source.open("rb") as src:
+        dst = create_new(tmp, "remove it if an interrupted `slipkit recover` left it")
+        try:
+            with dst:
+                copier, scan, reason = _copy(source, src, size, dst)
+        except BaseException:
+            tmp.unlink(missing_ok=True)  # ours: created exclusively above
+            raise
         src.seek(max(size - len(MAGIC), 0))
         ends_with_magic = src.read() == MAGIC
     if copier.messages == 0:
@@ -179,13 +143,15 @@ def recover(
         tmp.unlink()
         why = f" ({reason})" if reason else ""
         raise NothingRecoverableError(f"{source}: no complete message to recover{why}; nothing written")
-    dropped = 0 if ends_with_magic and not reason else max(size - consumed, 0)
+    dropped = 0 if ends_with_magic and not reason else max(size - scan.good_end, 0)
     complete = not reason or dropped == 0
-    if overwrite and out.exists():
-        os.replace(tmp, out)
+    if overwrite and exists(out):
+        os.replace(tmp, out)  # replaces a symlink itself, never its target
     else:
         try:
             os.link(tmp, out)
+        except FileExistsError as exc:
+            raise TrialExistsError(f"{out} appeared during the recovery; nothing replaced") from exc
         finally:
             os.unlink(tmp)
     report = RecoveryReport(
@@ -201,3 +167,49 @@ def recover(
     )
     log.info("recovered %d messages from %s into %s", report.messages, source, out)
     return report
+
+
+def _refuse(exc: ChunkDamagedError) -> None:
+    raise exc  # a damaged chunk ends the recovery like a torn record
+
+
+def _copy(source: Path, src: BinaryIO, size: int, dst: BinaryIO) -> tuple[_Copier, LinearScan, str]:
+    """Every complete record of `src` up to the first damaged one, written to `dst`; the reason
+    reading stopped ("" at a clean end)."""
+    writer: Any = Writer(dst, compression=CompressionType.ZSTD)
+    copier = _Copier(writer)
+    metadata: list[Metadata] = []
+    started = False
+    reason = ""
+    scan = LinearScan(src, size, RECORD_SIZE_LIMIT, on_damage=_refuse)
+    try:
+        for record in scan:
+            if not started:
+                profile = record.profile if isinstance(record, Header) else ""
+                writer.start(profile=profile, library=f"{LIBRARY} recover")
+                started = True
+                if isinstance(record, Header):
+                    continue
+            if isinstance(record, Metadata):
+                metadata.append(record)
+            else:
+                copier.add(record)
+    except (*READ_ERRORS, TrialFormatError, ChunkDamagedError) as exc:
+        reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+    reason = reason or scan.stopped
+    if not started:
+        writer.start(profile="", library=f"{LIBRARY} recover")
+    for record in metadata:
+        writer.add_metadata(record.name, dict(record.metadata))
+    writer.add_metadata(
+        "recovery",
+        {
+            "source": source.name,
+            "messages": str(copier.messages),
+            "dropped_bytes": str(max(size - scan.good_end, 0)),
+        },
+    )
+    writer.finish()
+    dst.flush()
+    os.fsync(dst.fileno())
+    return copier, scan, reason

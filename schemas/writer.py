@@ -22,6 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 from schemas.errors import SchemaMismatchError, TrialError, TrialExistsError
+from schemas.files import create_new, exists
 from schemas.mcapwrite import Compression, McapWriter
 from schemas.metadata import (
     Calibration,
@@ -111,9 +112,11 @@ class TrialWriter:
     # -- lifecycle -------------------------------------------------------------------------
     def open(self) -> Self:
         """Create the `.partial` file and write the header and metadata."""
-        if self.path.exists():
+        if exists(self.path):
             raise TrialExistsError(f"{self.path} already exists; refusing to overwrite a trial")
-        if self.partial.exists():
+        if self.partial.is_symlink():
+            raise TrialExistsError(f"{self.partial} is a symbolic link; refusing to write through it")
+        if exists(self.partial):
             raise TrialExistsError(
                 f"{self.partial} exists (an interrupted recording?); recover it with "
                 f"`slipkit recover {self.partial}` or move it away"
@@ -121,7 +124,8 @@ class TrialWriter:
         if not self.path.parent.is_dir():
             raise TrialError(f"output directory {self.path.parent} does not exist")
         try:
-            self._file = open(self.partial, "xb")  # noqa: SIM115 - closed in finish()/abort()
+            # exclusive and no-follow: a symlink planted at NAME.mcap.partial is refused, not followed
+            self._file = create_new(self.partial, "move it away")
             self._writer = McapWriter(
                 self._file,
                 chunk_size=self.config.chunk_size,

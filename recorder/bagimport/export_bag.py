@@ -1,8 +1,9 @@
 """A trial as a ROS 2 bag: a rosbag2 directory (metadata.yaml + MCAP storage) per trial.
 
 The trial's CDR messages are copied byte for byte, stamped with their MCAP log time (the
-wall-clock receive time); every connection carries its full `ros2msg` definition, including our
-slipkit_msgs types with their comments, and its RIHS01 type hash, so rosbags, Foxglove and the
+wall-clock receive time); every connection carries the `ros2msg` definition the trial itself
+embeds for that channel (the layout the bytes were written in, which for a trial from an older
+slipkit need not be today's) and the RIHS01 hash of that definition, so rosbags, Foxglove and the
 ROS 2 MCAP storage plugin can decode it without slipkit installed. The trial's metadata records
 go into metadata.yaml's `custom_data` as `slipkit.<record>` JSON strings.
 """
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import json
 import logging
+import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,8 +22,8 @@ from rosbags.interfaces import Connection
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer, WriterError
 
 from recorder.bagimport.errors import ExportError
+from schemas.errors import TrialFormatError
 from schemas.trial import TrialReader
-from schemas.types import schema_text, typestore
 
 log = logging.getLogger(__name__)
 
@@ -85,6 +87,7 @@ def export_trial(
             writer.close()
         except BaseException:
             writer.abort()
+            shutil.rmtree(target, ignore_errors=True)  # ours (it did not exist): no half-written bag
             raise
     if progress is not None:
         progress(written % 1000)
@@ -93,16 +96,19 @@ def export_trial(
 
 
 def _connections(writer: Writer, reader: TrialReader) -> dict[int, Connection]:
-    store = typestore()
     connections: dict[int, Connection] = {}
     for info in sorted(reader.channels.values(), key=lambda c: c.channel_id):
-        if info.message_encoding != "cdr" or info.typename not in store.fielddefs:
-            log.warning("%s: skipping %s (%s, not a known CDR type)", reader.path, info.topic, info.typename)
+        try:
+            # the file's own definition: stamping today's on bytes of another layout would make
+            # a bag that decodes wrongly (or not at all)
+            found = reader.definition(info.topic)
+        except TrialFormatError as exc:
+            log.warning("%s: skipping %s (%s)", reader.path, info.topic, exc)
             continue
         connections[info.channel_id] = writer.add_connection(
             info.topic,
             info.typename,
-            msgdef=schema_text(info.typename),
-            rihs01=store.hash_rihs01(info.typename),
+            msgdef=info.schema_data.decode("utf-8"),
+            rihs01=found.store.hash_rihs01(info.typename),
         )
     return connections

@@ -10,6 +10,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from schemas.errors import TrialFormatError
 from schemas.summary import TrialSummary, summarize
 
 
@@ -49,14 +50,33 @@ def render(summary: TrialSummary, console: Console) -> None:
             f"{t.longest_gap_s:.3f}" if t.gaps else "-",
         )
     console.print(table)
+    for t in summary.topics:
+        if t.schema == "own":
+            console.print(
+                f"note: {t.topic} was written with another definition of {t.typename}; "
+                "it is read by the file's own definition, fields matched by name",
+                markup=False,
+            )
+        elif t.schema != "current":
+            console.print(f"note: {t.topic} cannot be decoded: {t.schema}", markup=False)
     for name, values in summary.metadata.items():
-        shown = {k: v for k, v in values.items() if name != "calibration" or k != "barometers"}
-        if name == "calibration":
-            shown["barometers"] = f"{len(values.get('barometers', []))} barometers"
+        shown = dict(values)
+        barometers = values.get("barometers")
+        if name == "calibration" and isinstance(barometers, list):
+            shown["barometers"] = f"{len(barometers)} barometers"
         console.print(
-            f"[bold]{name}[/bold]: " + ", ".join(f"{k}={json.dumps(v)}" for k, v in shown.items()),
+            f"[bold]{name}[/bold]: "
+            + ", ".join(f"{k}={json.dumps(v, default=repr)[:200]}" for k, v in shown.items()),
             soft_wrap=True,
         )
+    for line in summary.damaged_chunks:
+        console.print(f"damaged: {line}", markup=False, soft_wrap=True)
+
+
+def problems(summaries: list[TrialSummary]) -> str:
+    """One line naming every file with damaged chunks or invalid metadata; "" when there is none."""
+    lines = [f"{s.path}: {'; '.join(s.problems)}" for s in summaries if s.problems]
+    return " | ".join(lines)
 
 
 def register(app: typer.Typer) -> None:
@@ -68,11 +88,21 @@ def register(app: typer.Typer) -> None:
         ] = False,
         no_crc: Annotated[bool, typer.Option("--no-crc", help="Skip the chunk CRC check.")] = False,
     ) -> None:
-        """Per topic the type, message count, rate, duration and gaps; the metadata; the file's health."""
+        """Per topic the type, message count, rate, duration and gaps; the metadata; the file's health.
+
+        Exit status 1 when a chunk fails its CRC or a metadata record is invalid (after the report).
+        """
         summaries = [summarize(path, check_crc=not no_crc) for path in trials]
-        if as_json:
-            typer.echo(json.dumps([s.to_json() for s in summaries], indent=2))
-            return
-        console = Console(highlight=False, width=None if Console().is_terminal else 160)
+        warn = Console(stderr=True, highlight=False, soft_wrap=True)
         for summary in summaries:
-            render(summary, console)
+            for line in summary.metadata_warnings:
+                warn.print(f"warning: {summary.path}: {line}", markup=False)
+        if as_json:
+            typer.echo(json.dumps([s.to_json() for s in summaries], indent=2, default=repr))
+        else:
+            console = Console(highlight=False, width=None if Console().is_terminal else 160)
+            for summary in summaries:
+                render(summary, console)
+        found = problems(summaries)
+        if found:
+            raise TrialFormatError(found)
