@@ -26,7 +26,7 @@ from mcap.reader import SeekingReader
 from mcap.records import Channel, Header, Metadata, Schema
 
 from schemas.codec import FixedLayout, NotFixedLayout, decode_generic
-from schemas.embedded import Definition, definition, to_current
+from schemas.embedded import Definition, definition, missing_fields, to_current
 from schemas.errors import MetadataError, NotATrialError, SchemaMismatchError, TrialError, TrialFormatError
 from schemas.mcapindex import (
     ChunkDamagedError,
@@ -267,10 +267,11 @@ class TrialReader:
     def _check_chunk(self, index: Any) -> DamagedChunk | None:
         try:
             self._read_chunk(index)
-        except ChunkDamagedError as exc:
+        except (IndexReadError, OSError) as exc:
+            reason = exc.reason if isinstance(exc, ChunkDamagedError) else f"is unreadable ({exc})"
             return DamagedChunk(
                 index.chunk_start_offset,
-                exc.reason,
+                reason,
                 index.message_start_time,
                 index.message_end_time,
                 self._chunk_contents(index),
@@ -394,6 +395,12 @@ class TrialReader:
         with: fields are matched by name; SchemaMismatchError if the file lacks one.
         """
         info, found = self._channel(topic), self.definition(topic)
+        missing = missing_fields(found)
+        if missing:  # refused before decoding anything: nothing of today's layout is guessed
+            raise SchemaMismatchError(
+                f"{self.path}: {topic} was written with another definition of {info.typename}, "
+                f"which lacks today's field(s) {', '.join(missing)}; refusing to read it as today's"
+            )
         view = self.indexed_view() if vectorised else None
         decoded: tuple[Any, dict[str, pl.Series]] | None = None
         if view is not None:
