@@ -245,11 +245,11 @@ def _timed(call: Callable[[], object]) -> tuple[float, BaseException | None]:
 def test_item13_magic_then_zeros_is_given_up_on_at_once(tmp_path: Path) -> None:
     zeros = padded(MAGIC, tmp_path / "zeros.mcap", ZEROS)
     seconds, error = _timed(lambda: summarize(zeros))
-    assert isinstance(error, TrialFormatError) and "zero bytes from byte 8" in str(error)
     assert seconds < FAST_S, f"info took {seconds:.2f} s on 100 MB of zeros"
+    assert isinstance(error, TrialFormatError) and "zero bytes from byte 8" in str(error)
     seconds, error = _timed(lambda: recover(zeros))
-    assert isinstance(error, NothingRecoverableError) and "zero bytes" in str(error)
     assert seconds < FAST_S, f"recover took {seconds:.2f} s on 100 MB of zeros"
+    assert isinstance(error, NothingRecoverableError) and "zero bytes" in str(error)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["zeros.mcap"]
     (result,) = slipkit_many([["info", str(zeros)]], timeout=30)
     assert_clean_error(result, "zero bytes from byte 8")
