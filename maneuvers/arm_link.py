@@ -79,6 +79,7 @@ class ArmLink:
         self.config = config
         self._process: subprocess.Popen[bytes] | None = None
         self._conn: Connection | None = None
+        self._seq = 0  # numbers each call: a reply to an abandoned call never answers the next
 
     @property
     def pid(self) -> int | None:
@@ -133,21 +134,28 @@ class ArmLink:
         conn = self._conn
         if conn is None:
             raise ArmConnectionError(f"The arm at {self.config.host} is not connected; call connect() first.")
+        self._seq += 1
         try:
-            conn.send((method, args))
+            conn.send((self._seq, method, args))
         except (OSError, ValueError) as exc:
             raise self._lost(f"sending {method} failed: {exc}") from exc
         return self._reply(method, timeout_s if timeout_s is not None else self.config.call_timeout_s)
 
     def _reply(self, method: str, timeout_s: float) -> Any:
+        """The reply to call number `self._seq` (replies to earlier calls, abandoned when an
+        exception such as Ctrl-C cut them short, are skipped)."""
         conn = self._conn
         assert conn is not None
-        try:
-            if not conn.poll(timeout_s):
-                raise self._lost(f"no answer to {method} within {timeout_s:g} s")
-            kind, value = conn.recv()
-        except (EOFError, OSError) as exc:
-            raise self._lost(f"the arm process ended{self._exit_note()}") from exc
+        deadline_ns = time.monotonic_ns() + int(timeout_s * 1e9)
+        while True:
+            try:
+                if not conn.poll(max(0.0, (deadline_ns - time.monotonic_ns()) * 1e-9)):
+                    raise self._lost(f"no answer to {method} within {timeout_s:g} s")
+                seq, kind, value = conn.recv()
+            except (EOFError, OSError) as exc:
+                raise self._lost(f"the arm process ended{self._exit_note()}") from exc
+            if seq == self._seq:
+                break
         if kind == "error":
             raise ArmConnectionError(str(value))
         return value
@@ -239,9 +247,9 @@ def serve_arm(conn: Connection, config: ArmLinkConfig, parent_pid: int) -> None:
     try:
         arm.connect()
     except ArmConnectionError as exc:
-        conn.send(("error", str(exc)))
+        conn.send((0, "error", str(exc)))
         return
-    conn.send(("ok", None))
+    conn.send((0, "ok", None))
     clean = False
     try:
         clean = _answer(conn, arm, config, parent_pid)
@@ -266,23 +274,22 @@ def _answer(conn: Connection, arm: UrArm, config: ArmLinkConfig, parent_pid: int
                     _log.warning("kicking the watchdog failed: %s", exc)
             continue
         try:
-            method, args = conn.recv()
+            seq, method, args = conn.recv()
         except (EOFError, OSError):
             return False
         last_call_ns = time.monotonic_ns()
         if method == "close":
-            conn.send(("ok", None))
+            conn.send((seq, "ok", None))
             return True
         if method not in _FORWARDED:
-            conn.send(("error", f"unknown arm call {method!r}"))
+            conn.send((seq, "error", f"unknown arm call {method!r}"))
             continue
         try:
-            value = getattr(arm, method)(*args)
+            reply = (seq, "ok", getattr(arm, method)(*args))
         except (RuntimeError, ArmConnectionError) as exc:
-            conn.send(("error", f"{method} failed: {exc}"))
-            continue
+            reply = (seq, "error", f"{method} failed: {exc}")
         try:
-            conn.send(("ok", value))
+            conn.send(reply)
         except OSError:
             return False
 
