@@ -48,7 +48,6 @@ from labeller.kinematics import SensorKinematics, rotvec_to_matrix, sensor_kinem
 from labeller.label import SLIP_TYPES, STATUSES, label_samples, slip_type_codes
 from labeller.pipeline import ExportResult, export_dataset
 from labeller.rates import check_rates, measured_rate_hz
-from labeller.records import record_problem
 from labeller.resample import Resampled, resample
 from labeller.samples import SAMPLE_COLUMNS, LabelledTrial, label_trial
 from labeller.sources import (
@@ -121,7 +120,6 @@ __all__ = [
     "load_trial",
     "measured_rate_hz",
     "non_finite",
-    "record_problem",
     "resample",
     "rotate_180",
     "rotvec_to_matrix",

@@ -58,11 +58,12 @@ class TrialIndex:
     longest_segment: int = 0  # rows in the longest stretch without a gap or invalid sample
     split: str = ""
     kept: tuple[int, int] = (0, 0)  # windows selected by the balancing: (no slip, slip)
+    damage: tuple[str, ...] = ()  # damaged chunks whose messages were left out
 
 
 def index_trial(path: Path, staged: Path, config: ExportConfig) -> TrialIndex:
     """Load, label and window one trial; write its samples table to `staged`."""
-    loaded = load_trial(path)
+    loaded = load_trial(path, skip_damaged=True)
     try:
         labelled = label_trial(
             loaded.samples,
@@ -94,6 +95,7 @@ def index_trial(path: Path, staged: Path, config: ExportConfig) -> TrialIndex:
         invalid=labelled.invalid,
         statuses={s: int(n) for s, n in zip(STATUSES, statuses.tolist(), strict=True)},
         longest_segment=labelled.longest_segment,
+        damage=loaded.damage,
     )
 
 

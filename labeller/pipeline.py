@@ -85,15 +85,22 @@ def _no_window_reason(item: TrialIndex) -> str:
 
 
 def _check_indexed(
-    indexed: list[TrialIndex], skipped: list[tuple[str, str]], paths: list[Path], config: ExportConfig
+    indexed: list[TrialIndex],
+    skipped: list[tuple[str, str]],
+    damaged: list[tuple[str, str]],
+    paths: list[Path],
+    config: ExportConfig,
 ) -> None:
-    """Refuse what pass one found unusable: skipped trials or invalid samples in strict mode,
-    nothing usable, mixed frame rates, no window anywhere."""
+    """Refuse what pass one found unusable: skipped trials, damaged chunks or invalid samples in
+    strict mode, nothing usable, mixed frame rates, no window anywhere."""
     if skipped and config.strict:
         listing = " ".join(reason for _, reason in skipped)
         raise UnusableTrialError(
             f"{len(skipped)} of {len(paths)} trials are unusable and strict mode is on: {listing}"
         )
+    if damaged and config.strict:
+        listing = "; ".join(f"{file}: {line}" for file, line in damaged)
+        raise UnusableTrialError(f"{len(damaged)} chunk(s) fail their CRC and strict mode is on: {listing}")
     if not indexed:
         listing = " ".join(reason for _, reason in skipped)
         raise UnusableTrialError(f"none of the {len(paths)} trials is usable: {listing}")
@@ -208,7 +215,8 @@ def export_dataset(
         started = time.perf_counter()
         indexed, skipped = index_trials(paths, build / STAGING, config, progress)
         seconds = {"label": time.perf_counter() - started}
-        _check_indexed(indexed, skipped, paths, config)
+        damaged = [(i.file, line) for i in indexed for line in i.damage]
+        _check_indexed(indexed, skipped, damaged, paths, config)
         _assign(indexed, config)
         _balance(indexed, config)
         started = time.perf_counter()
@@ -218,6 +226,7 @@ def export_dataset(
                 config=config,
                 trials=trial_entries(indexed),
                 skipped=skipped,
+                damaged=damaged,
                 table=table,
                 files={str(f): FILE_NOTES[f] for f in config.formats},
             )

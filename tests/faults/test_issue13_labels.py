@@ -358,16 +358,16 @@ def test_item11_resampling_interpolates_within_segments_only() -> None:
 
 
 def test_item14_a_trial_id_of_the_wrong_type_is_one_error_line(replayed: dict[str, Result]) -> None:
-    assert_clean_error(replayed["export_dict_id"], "trial.trial_id must be str, got dict {'a': 1}")
-    assert_clean_error(replayed["label_list_id"], "trial.trial_id must be str, got list ['x', 'y']")
-    assert_clean_error(replayed["view_dict_id"], "trial.trial_id must be str, got dict")
+    assert_clean_error(replayed["export_dict_id"], 'trial.trial_id must be a string, got {"a": 1}')
+    assert_clean_error(replayed["label_list_id"], 'trial.trial_id must be a string, got ["x", "y"]')
+    assert_clean_error(replayed["view_dict_id"], 'trial.trial_id must be a string, got {"a": 1}')
 
 
 @pytest.mark.parametrize("kind", ["dict_id", "list_id"])
 def test_item14_both_wrong_types_are_refused_by_the_labeller_and_the_viewer(
     inputs: dict[str, Path], kind: str
 ) -> None:
-    with pytest.raises(LabellerError, match=r"malformed metadata: trial\.trial_id must be str"):
+    with pytest.raises(LabellerError, match=r"trial\.trial_id must be a string"):
         load_trial(inputs[kind])
-    with pytest.raises(TrialInputError, match=r"malformed metadata: trial\.trial_id must be str"):
+    with pytest.raises(TrialInputError, match=r"trial\.trial_id must be a string"):
         read_trial(inputs[kind], frames=False)
