@@ -6,10 +6,19 @@ the operator to mount it), connects the arm once, and runs that surface's trials
 Each trial is a `recorder.session.RecordingSession` (TakkTile, robot state, /sync/sample) plus
 one ManeuverState per control cycle, and ends with a /diagnostics entry naming the outcome.
 
-A trial that ends early (force limit, protective stop, lost connection, no contact) is still
-finished as a valid file, moved to ``OUT/aborted/``, and stops the campaign: a safety event
-needs the operator. ``resume`` skips trials whose ``OUT/NAME.mcap`` exists, so rerunning picks
-up at the first trial not recorded.
+A trial counts as recorded only when ``OUT/NAME.mcap`` exists and its /diagnostics hold the
+maneuver outcome ``completed``. Every other trial — ended early (force limit, protective stop,
+lost connection, no contact), interrupted (Ctrl-C, SIGTERM: the CLI raises in the main thread,
+the executor halts the arm), failed (disk full, a device error) — is finished as a valid file
+where possible (else left ``.partial``, recoverable), moved to ``OUT/aborted/``, and stops the
+campaign. ``resume`` skips the recorded trials and records the others again: a stray
+``OUT/NAME.mcap`` without a completed outcome is moved to ``OUT/aborted/`` first, with a warning.
+
+A stop signal must not land in the middle of a write in the main thread (it would tear the
+record being serialised) nor while a trial is being finished or set aside: the runner's
+`InterruptGate` holds it there and raises it when that is done (`CampaignRunner.interrupt`);
+a second signal (`CampaignRunner.abort`) stops waiting for a trial to finish and leaves its
+``.partial`` (in ``OUT/aborted/``).
 """
 
 from __future__ import annotations
@@ -17,6 +26,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import shutil
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
@@ -28,17 +38,21 @@ from maneuvers.errors import ManeuverError
 from maneuvers.executor import CycleRecord, ExecutionResult, ManeuverExecutor
 from maneuvers.plan import Plan, SurfaceSpec, TrialSpec
 from maneuvers.surfaces import surface_model
+from recorder.errors import RecorderError
 from recorder.rigfile import RigConfig
-from recorder.session import RecorderConfig, RecordingSession
+from recorder.session import RecorderConfig, RecordingResult, RecordingSession
 from recorder.sources import RobotSample, Source, TakkTileDevice
 from recorder.sync import DiagnosticEntry
 from recorder.trialsink import diagnostic_array
 from schemas import topics
-from schemas.trial import partial_path
+from schemas.trial import TrialReader, partial_path
 
 _log = logging.getLogger(__name__)
 
 ABORTED_DIR = "aborted"
+MANEUVER_DIAGNOSTIC = "maneuver"  # the /diagnostics entry naming a trial's outcome
+COMPLETED = "completed"  # its `outcome` value when the maneuver ran to its end
+FINISH_TIMEOUT_S = 30.0  # for the recording loop to finish a trial's file
 _DIAG_OK, _DIAG_ERROR = 0, 2
 
 
@@ -80,17 +94,18 @@ class TrialReport:
     """What happened to one trial."""
 
     trial: TrialSpec
-    status: str  # "recorded", "skipped", "aborted"
+    status: str  # "recorded", "skipped", "aborted" (ended early or failed), "interrupted"
     path: Path | None = None
     result: ExecutionResult | None = None
     messages: dict[str, int] = field(default_factory=dict)
+    error: str = ""  # what ended an aborted or interrupted trial that has no result
 
     @property
     def message(self) -> str:
         """One line for the terminal."""
-        if self.result is None:
-            return self.status
-        return self.result.message
+        if self.result is not None and not self.result.ok:
+            return self.result.message
+        return self.error or (self.result.message if self.result is not None else self.status)
 
 
 def finished_path(out_dir: Path, trial: TrialSpec) -> Path:
@@ -98,21 +113,53 @@ def finished_path(out_dir: Path, trial: TrialSpec) -> Path:
     return out_dir / f"{trial.name}.mcap"
 
 
+def maneuver_outcome(path: Path) -> str | None:
+    """The maneuver outcome a trial file records (``completed``, ``force_limit``, ...), or None
+    when it records none or cannot be read."""
+    outcome: str | None = None
+    try:
+        with TrialReader(path) as reader:
+            if topics.DIAGNOSTICS not in reader.channels:
+                return None
+            for _, array in reader.messages(topics.DIAGNOSTICS):
+                for status in array.status:
+                    if status.name == MANEUVER_DIAGNOSTIC:
+                        outcome = {kv.key: kv.value for kv in status.values}.get("outcome")
+    except Exception as exc:  # a damaged or foreign file records no outcome we can trust
+        _log.info("%s: no maneuver outcome read (%s)", path, exc)
+        return None
+    return outcome
+
+
+def is_recorded(out_dir: Path, trial: TrialSpec) -> bool:
+    """Whether `trial` is recorded: its file is in `out_dir` and its maneuver completed."""
+    path = finished_path(out_dir, trial)
+    return path.is_file() and maneuver_outcome(path) == COMPLETED
+
+
 def recorded(out_dir: Path, plan: Plan) -> list[TrialSpec]:
-    """The plan's trials already recorded in `out_dir`."""
-    return [t for t in plan.trials if finished_path(out_dir, t).exists()]
+    """The plan's trials already recorded in `out_dir` (see `is_recorded`)."""
+    return [t for t in plan.trials if is_recorded(out_dir, t)]
 
 
 def check_outputs(plan: Plan, out_dir: Path, *, resume: bool) -> list[TrialSpec]:
     """The trials to run; raise if earlier results would be silently overwritten or mixed."""
     done = recorded(out_dir, plan)
+    names = {t.name for t in done}
+    todo = [t for t in plan.trials if t.name not in names]
+    stray = [t for t in todo if finished_path(out_dir, t).exists()]
     if done and not resume:
         raise ManeuverError(
             f"{len(done)} of {len(plan.trials)} trials are already recorded in {out_dir} "
             f"(e.g. {finished_path(out_dir, done[0]).name}); pass --resume to skip them or "
             "choose another output directory."
         )
-    todo = [t for t in plan.trials if t not in done]
+    if stray and not resume:
+        raise ManeuverError(
+            f"{finished_path(out_dir, stray[0])} records no completed maneuver (an interrupted "
+            f"trial?); pass --resume, which moves it to {out_dir / ABORTED_DIR} and records the "
+            "trial again, or choose another output directory."
+        )
     stale = [t for t in todo if partial_path(finished_path(out_dir, t)).exists()]
     if stale and not resume:
         raise ManeuverError(
@@ -123,22 +170,79 @@ def check_outputs(plan: Plan, out_dir: Path, *, resume: bool) -> list[TrialSpec]
     return todo
 
 
+def _set_trial_aside(out_dir: Path, trial: TrialSpec) -> Path | None:
+    """Move whatever file `trial` left in `out_dir` (finished or `.partial`) to OUT/aborted/;
+    where the first one is now (None: there was none)."""
+    final = finished_path(out_dir, trial)
+    kept: Path | None = None
+    for path in (final, partial_path(final)):
+        if not path.exists():
+            continue
+        try:
+            moved = _set_aside(path)
+        except OSError as exc:  # e.g. no room for the aborted/ folder on a full disk
+            _log.warning("could not move %s to %s: %s", path, out_dir / ABORTED_DIR, exc)
+            moved = path
+        kept = kept or moved
+    return kept
+
+
 def _set_aside(path: Path) -> Path:
     """Move a file into OUT/aborted/ under a free name."""
     folder = path.parent / ABORTED_DIR
     folder.mkdir(exist_ok=True)
     target = folder / path.name
+    stem, mcap, rest = path.name.rpartition(".mcap")  # trial names hold dots (2.5N)
     n = 1
     while target.exists():
         n += 1
-        stem, dot, rest = path.name.partition(".")
-        target = folder / f"{stem}-{n}{dot}{rest}"
+        target = folder / (f"{stem}-{n}{mcap}{rest}" if mcap else f"{path.name}-{n}")
     shutil.move(path, target)
     return target
 
 
+class InterruptGate:
+    """Where a stop signal's exception may be raised in the main thread.
+
+    The CLI's signal handler calls `interrupt(exc)`: `exc` is raised at once, or, inside a
+    `hold()`, when the outermost hold ends (`hold(release=False)` keeps it for `release()`).
+    Only the main thread holds, and a handler runs between two of its bytecodes, so the plain
+    counter needs no lock.
+    """
+
+    def __init__(self) -> None:
+        self._depth = 0
+        self.pending: BaseException | None = None
+
+    def interrupt(self, exc: BaseException) -> None:
+        """Raise `exc` now, or when the held section ends (call from a signal handler)."""
+        if self._depth:
+            self.pending = self.pending or exc
+            return
+        raise exc
+
+    @contextlib.contextmanager
+    def hold(self, *, release: bool = True) -> Iterator[None]:
+        """No interrupt raised inside; at the end, raise one that came (unless `release` is False
+        or the block raised: that exception goes on, the interrupt waits for `release()`)."""
+        self._depth += 1
+        try:
+            yield
+        finally:
+            self._depth -= 1
+        if release:
+            self.release()
+
+    def release(self) -> None:
+        """Raise the interrupt held back, if any (outside every hold)."""
+        if self._depth == 0 and self.pending is not None:
+            exc, self.pending = self.pending, None
+            raise exc
+
+
 class CampaignRunner:
-    """Runs the pending trials of `plan`; `on_trial` hears of each one as it ends."""
+    """Runs the pending trials of `plan`; `on_trial` hears of each one as it ends (`reports`
+    holds them all, also when `run` raises)."""
 
     def __init__(
         self,
@@ -154,56 +258,133 @@ class CampaignRunner:
         self.rigs = rigs
         self.on_start = on_start
         self.on_trial = on_trial
+        self.reports: list[TrialReport] = []
+        self.gate = InterruptGate()
+        self._aborting = False
 
+    # -- signals (called from the CLI's handler, in the main thread) -------------------------
+    def interrupt(self, exc: BaseException) -> None:
+        """A stop signal: raise `exc` in the running trial (the executor halts the arm and the
+        trial is set aside) or, while the trial's file is written or finished, right after."""
+        self.gate.interrupt(exc)
+
+    def abort(self) -> None:
+        """A second stop signal: stop waiting for the trial's file to finish (its `.partial` is
+        set aside, recoverable)."""
+        self._aborting = True
+
+    # -- running ---------------------------------------------------------------------------
     def run(self) -> list[TrialReport]:
-        """Run every pending trial; stops at the first one that ends early."""
+        """Run every pending trial; stops at the first one that does not complete."""
         out = self.config.out_dir
         todo = check_outputs(self.plan, out, resume=self.config.resume)
         out.mkdir(parents=True, exist_ok=True)
-        reports = [TrialReport(trial=t, status="skipped", path=finished_path(out, t))
-                   for t in self.plan.trials if t not in todo]  # fmt: skip
-        for report in reports:
+        self._clear_way(todo)
+        pending = {t.name for t in todo}
+        self.reports = [TrialReport(trial=t, status="skipped", path=finished_path(out, t))
+                        for t in self.plan.trials if t.name not in pending]  # fmt: skip
+        for report in self.reports:
             self._tell(report)
         for surface, trials in _by_surface(todo):
             with self.rigs(surface) as endpoints, _closing(endpoints.open_arm()) as arm:
                 for trial in trials:
                     report = self._run_trial(trial, endpoints, arm)
-                    reports.append(report)
+                    self.reports.append(report)
                     self._tell(report)
+                    self.gate.release()  # a signal during the trial's finish: stop now
                     if report.status != "recorded":
-                        return reports
-        return reports
+                        return self.reports
+        return self.reports
 
     def _tell(self, report: TrialReport) -> None:
         if self.on_trial is not None:
             self.on_trial(report)
 
-    def _run_trial(self, trial: TrialSpec, endpoints: RigEndpoints, arm: Arm) -> TrialReport:
+    def _clear_way(self, todo: list[TrialSpec]) -> None:
+        """Move the files of trials to record again out of OUT/ (check_outputs allowed it)."""
         out = self.config.out_dir
-        stale = partial_path(finished_path(out, trial))
-        if stale.exists():
-            moved = _set_aside(stale)
-            _log.warning("moved the interrupted recording %s to %s", stale, moved)
+        for trial in todo:
+            final = finished_path(out, trial)
+            stale = partial_path(final)
+            if final.exists():
+                moved = _set_aside(final)
+                _log.warning(
+                    "%s records no completed maneuver: moved it to %s; the trial is recorded again",
+                    final,
+                    moved,
+                )
+            if stale.exists():
+                moved = _set_aside(stale)
+                _log.warning("moved the interrupted recording %s to %s", stale, moved)
+
+    def _run_trial(self, trial: TrialSpec, endpoints: RigEndpoints, arm: Arm) -> TrialReport:
         if self.on_start is not None:
             self.on_start(trial)
         session = self._session(trial, endpoints)
-        session.start()
+        _start(session)
+        result: ExecutionResult | None = None
         try:
             result = self._execute(trial, arm, session)
-        except BaseException:
-            session.request_stop()  # Ctrl-C or a failure: still finish the file
-            with contextlib.suppress(Exception):
-                finished = session.stop()
-                _set_aside(finished.path)
+            with self.gate.hold(release=False):
+                self._note_outcome(session, _outcome_entry(result))
+                finished = self._finish(session)
+        except BaseException as exc:  # Ctrl-C, SIGTERM, a failure: set the trial aside, go on up
+            with self.gate.hold(release=False):
+                report = self._abandon(trial, session, result, exc)
+            self.reports.append(report)
+            self._tell(report)
             raise
-        self._note_outcome(session, result)
-        finished = session.stop()
-        if result.ok:
-            return TrialReport(trial=trial, status="recorded", path=finished.path, result=result,
+        with self.gate.hold(release=False):
+            if result.ok and finished.complete:
+                return TrialReport(trial=trial, status="recorded", path=finished.path, result=result,
+                                   messages=finished.messages)  # fmt: skip
+            path = _set_trial_aside(self.config.out_dir, trial)
+            return TrialReport(trial=trial, status="aborted", path=path, result=result,
                                messages=finished.messages)  # fmt: skip
-        path = _set_aside(finished.path)
-        return TrialReport(trial=trial, status="aborted", path=path, result=result,
-                           messages=finished.messages)  # fmt: skip
+
+    def _finish(self, session: RecordingSession) -> RecordingResult:
+        """Let the loop finish the trial's file; on `abort()` (or when it takes too long) stop
+        waiting and leave the `.partial`. Raises the session's error."""
+        session.request_stop()
+        deadline = time.monotonic() + FINISH_TIMEOUT_S
+        while not session.wait(0.05):
+            if self._aborting or time.monotonic() > deadline:
+                return session.abort()
+        return session.stop()
+
+    def _abandon(
+        self, trial: TrialSpec, session: RecordingSession, result: ExecutionResult | None, exc: BaseException
+    ) -> TrialReport:
+        """The trial was interrupted or failed: note why in the file, finish it if possible (else
+        leave it `.partial`) and move it to OUT/aborted/ — unless its maneuver had completed and
+        its file is finished, when it is recorded."""
+        interrupted = not isinstance(exc, Exception)
+        why = str(exc) or type(exc).__name__
+        if result is None and session.running:
+            entry = DiagnosticEntry(
+                name=MANEUVER_DIAGNOSTIC,
+                level=_DIAG_ERROR,
+                message=f"Interrupted: {why}." if interrupted else f"Failed: {why}",
+                values=(("outcome", "interrupted" if interrupted else "error"),),
+            )
+            with contextlib.suppress(Exception):  # a writer that failed cannot take it
+                self._note_outcome(session, entry)
+        finished: RecordingResult | None = None
+        try:
+            finished = self._finish(session)
+        except Exception as err:  # the session's own error: `exc`, or what followed from it
+            _log.debug("finishing %s after %r: %s", trial.name, exc, err)
+        messages = finished.messages if finished is not None else {}
+        if result is not None and result.ok and finished is not None and finished.complete:
+            return TrialReport(trial=trial, status="recorded", path=finished.path, result=result,
+                               messages=messages)  # fmt: skip
+        final = finished_path(self.config.out_dir, trial)
+        left = next((p for p in (final, partial_path(final)) if p.exists()), None)
+        path = _set_trial_aside(self.config.out_dir, trial)
+        if left is not None and path is not None:  # the message names where the file is now
+            why = why.replace(str(left), str(path))
+        return TrialReport(trial=trial, status="interrupted" if interrupted else "aborted", path=path,
+                           result=result, messages=messages, error=why)  # fmt: skip
 
     def _session(self, trial: TrialSpec, endpoints: RigEndpoints) -> RecordingSession:
         info = replace(
@@ -227,15 +408,16 @@ class CampaignRunner:
         rig = self.plan.rig
 
         def record(r: CycleRecord) -> None:
-            session.write_maneuver_state(
-                phase=int(r.phase),
-                stroke_index=r.stroke_index,
-                stroke_direction_rad=r.stroke_direction_rad,
-                commanded_twist=r.commanded_twist,
-                target_force_n=r.target_force_n,
-                measured_force_n=r.measured_force_n,
-                stamp_ns=r.stamp_ns,
-            )
+            with self.gate.hold():  # a signal here would tear the record being written
+                session.write_maneuver_state(
+                    phase=int(r.phase),
+                    stroke_index=r.stroke_index,
+                    stroke_direction_rad=r.stroke_direction_rad,
+                    commanded_twist=r.commanded_twist,
+                    target_force_n=r.target_force_n,
+                    measured_force_n=r.measured_force_n,
+                    stamp_ns=r.stamp_ns,
+                )
 
         executor = ManeuverExecutor(arm, rig.executor, on_cycle=record)
         model = None
@@ -245,22 +427,47 @@ class CampaignRunner:
             trial.profile, trial.target_force_n, start_pose=self.plan.start_pose(trial), surface=model
         )
 
-    def _note_outcome(self, session: RecordingSession, result: ExecutionResult) -> None:
-        entry = DiagnosticEntry(
-            name="maneuver",
-            level=_DIAG_OK if result.ok else _DIAG_ERROR,
-            message=result.message,
-            values=(
-                ("outcome", result.outcome.value),
-                ("cycles", str(result.cycles)),
-                ("max_force_n", f"{result.max_force_n:.3f}"),
-                ("scaled_commands", str(result.scaled_commands)),
-                ("late_cycles", str(result.late_cycles)),
-                ("max_cycle_gap_ms", f"{result.max_cycle_gap_s * 1e3:.1f}"),
-            ),
-        )
+    def _note_outcome(self, session: RecordingSession, entry: DiagnosticEntry) -> None:
         stamp = session.clock.now_ns()
         session.write(topics.DIAGNOSTICS, diagnostic_array(session.writer, stamp, [entry]), stamp)
+
+
+def _outcome_entry(result: ExecutionResult) -> DiagnosticEntry:
+    """The /diagnostics entry naming how the maneuver ended (`maneuver_outcome` reads it)."""
+    return DiagnosticEntry(
+        name=MANEUVER_DIAGNOSTIC,
+        level=_DIAG_OK if result.ok else _DIAG_ERROR,
+        message=result.message,
+        values=(
+            ("outcome", result.outcome.value),
+            ("cycles", str(result.cycles)),
+            ("max_force_n", f"{result.max_force_n:.3f}"),
+            ("scaled_commands", str(result.scaled_commands)),
+            ("late_cycles", str(result.late_cycles)),
+            ("max_cycle_gap_ms", f"{result.max_cycle_gap_s * 1e3:.1f}"),
+        ),
+    )
+
+
+def _start(session: RecordingSession) -> None:
+    """`session.start()`; when it fails (a device, Ctrl-C while connecting) leave nothing in
+    OUT/: a `.partial` it had just opened holds no data yet and is removed (one with data, which
+    cannot happen, would be set aside)."""
+    partial = partial_path(session.config.path)
+    existed = partial.exists()
+    try:
+        session.start()
+    except BaseException:
+        with contextlib.suppress(RecorderError):  # raised when the trial was never opened
+            writer = session.writer
+            with contextlib.suppress(Exception):
+                writer.abort()  # closes the file
+            if not existed and partial.exists():
+                if writer.messages_written == 0:
+                    partial.unlink()
+                else:
+                    _set_aside(partial)
+        raise
 
 
 def _trial_config(trial: TrialSpec) -> dict[str, Any]:

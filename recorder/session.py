@@ -408,7 +408,10 @@ class RecordingSession:
             if not self._abort.is_set():
                 self._settle(loop)
         except BaseException as exc:
-            log.exception("the recording loop failed")
+            if isinstance(exc, TrialError):  # the file cannot be written (disk full): stop() says so
+                log.debug("the recording loop stopped: %s", exc, exc_info=True)
+            else:
+                log.exception("the recording loop failed")
             self._error = exc
         finally:
             self._finish(loop)
@@ -509,6 +512,11 @@ class RecordingSession:
         error = self.failed
         if error is not None:
             where = f"the data so far is in {self._result.path}"
+            if isinstance(error, TrialError) and not self._result.complete:
+                # A write failed (disk full): say once how to get the data back.
+                hint = f"the data so far is recoverable with `slipkit recover {self._result.path}`"
+                message = str(error) if "slipkit recover" in str(error) else f"{error}; {hint}"
+                raise type(error)(message) from error
             if isinstance(error, RecorderError | TrialError):
                 raise type(error)(f"{error} ({where})") from error
             raise RecorderError(f"recording stopped by an unexpected error: {error!r} ({where})") from error

@@ -5,6 +5,7 @@ Every known failure becomes one line `error: …` on stderr and a non-zero exit;
 
 from __future__ import annotations
 
+import errno
 import importlib
 import logging
 import sys
@@ -15,6 +16,7 @@ from rich.console import Console
 
 from schemas.errors import TrialError
 from slipkit.errors import CliError
+from slipkit.interrupts import INTERRUPTS, Interrupted
 from slipkit.version import __version__
 
 #: Command modules under slipkit.commands, registered in this order in `--help`.
@@ -49,6 +51,22 @@ def _root(
         level=logging.DEBUG if verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",
     )
+    if not verbose:
+        for handler in logging.getLogger().handlers:
+            handler.addFilter(_hide_write_failures)
+
+
+#: A trial file that cannot be written: the disk is full, the file-size limit, the quota.
+WRITE_FAILURE_ERRNOS = frozenset({errno.ENOSPC, errno.EFBIG, errno.EDQUOT})
+
+
+def _hide_write_failures(record: logging.LogRecord) -> bool:
+    """Leave out the library log lines about a trial file that could not be written (the writer's
+    flush timer and its close both log it): the command ends with that failure as its one
+    `error: …` line, which names the file and how to recover it. `-v` shows them."""
+    args = record.args if isinstance(record.args, tuple) else ()
+    found = [*args, record.exc_info[1] if record.exc_info else None]
+    return not any(isinstance(a, OSError) and a.errno in WRITE_FAILURE_ERRNOS for a in found)
 
 
 def _register_commands() -> None:
@@ -81,14 +99,20 @@ def _known_errors() -> tuple[type[BaseException], ...]:
 
 def main() -> None:
     """Console-script entry point."""
-    _register_commands()
+    # First of all: SIGTERM and SIGHUP act as Ctrl-C, and none of them prints a traceback, not
+    # even while the commands are still being imported (~1.5 s).
+    INTERRUPTS.install()
     try:
+        _register_commands()
         code = app(standalone_mode=False)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
     except typer.Abort:
         stderr.print("error: aborted")
         sys.exit(130)
+    except Interrupted as exc:
+        stderr.print(f"error: {exc.message}", markup=False)
+        sys.exit(exc.exit_code)
     except KeyboardInterrupt:
         stderr.print("error: interrupted")
         sys.exit(130)

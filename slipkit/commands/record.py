@@ -8,13 +8,13 @@ import signal
 import time
 from datetime import UTC, datetime
 from pathlib import Path
-from types import FrameType
 from typing import Annotated, Any
 
 import typer
 from rich.console import Console
 from rich.live import Live
 
+from recorder.errors import RecorderError
 from recorder.rigfile import RigConfig, load_rig
 from recorder.session import RecorderConfig, RecordingResult, RecordingSession
 from recorder.timing import format_report
@@ -22,13 +22,13 @@ from schemas.metadata import TrialInfo
 from schemas.trial import partial_path
 from slipkit.devices import open_robot, open_takktile
 from slipkit.errors import CliError
+from slipkit.interrupts import INTERRUPTS, Interrupted
 from slipkit.recordview import render_status
 from slipkit.version import git_revision
 
 SURFACES = ("planar", "sphere", "cylinder-x", "cylinder-y")
 SPHERE_RADIUS_M = 1.5 * 0.0254
 CYLINDER_RADIUS_M = 2.0 * 0.0254
-EXIT_ABORTED = 130
 PANEL_PERIOD_S = 0.25
 
 
@@ -51,28 +51,6 @@ def free_trial_name(out_dir: Path, now: datetime | None = None) -> str:
     return name
 
 
-class _Interrupts:
-    """SIGINT/SIGTERM while recording: the first finishes the trial, the second aborts."""
-
-    def __init__(self, session: RecordingSession) -> None:
-        self.session = session
-        self.count = 0
-        self._saved: dict[int, Any] = {}
-
-    def __enter__(self) -> _Interrupts:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._saved[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, handler in self._saved.items():
-            signal.signal(sig, handler)
-
-    def _handle(self, signum: int, frame: FrameType | None) -> None:
-        self.count += 1
-        self.session.request_stop()
-
-
 def _pause_s(started: float, duration_s: float | None) -> float:
     """How long to wait before the next look: 4 Hz for the panel (rendering costs ~5 ms of the
     GIL each time), less to stop on time."""
@@ -81,25 +59,52 @@ def _pause_s(started: float, duration_s: float | None) -> float:
     return max(0.001, min(PANEL_PERIOD_S, started + duration_s - time.monotonic()))
 
 
+class _Signals:
+    """Ctrl-C, SIGTERM and SIGHUP during `record`.
+
+    While the rig and the devices start, a signal stops the start (raises `Interrupted`; nothing
+    is recorded). Once recording, the first finishes the trial (a complete file, exit 0: it is
+    how a recording without --duration ends) and the second makes `_supervise` abandon it as a
+    recoverable `.partial`; after the trial, they change nothing (the third still kills).
+    """
+
+    def __init__(self) -> None:
+        self.session: RecordingSession | None = None
+
+    def _recording(self) -> RecordingSession | None:
+        session = self.session
+        return session if session is not None and (session.running or session.wait(0)) else None
+
+    def first(self, exc: Interrupted) -> None:
+        session = self._recording()
+        if session is None:
+            raise exc
+        session.request_stop()
+
+    def second(self) -> None:
+        if self._recording() is None:
+            raise Interrupted(INTERRUPTS.signum or signal.SIGINT)
+
+
 def _supervise(session: RecordingSession, *, duration_s: float | None, trial: str) -> RecordingResult | None:
     """Show the live panel until the trial ends; None if it was aborted (second Ctrl-C)."""
     console = Console(stderr=True)
     started = time.monotonic()
     hint = "Ctrl-C finishes · twice aborts"
     live = Live(console=console, transient=True, auto_refresh=False) if console.is_terminal else None
-    with _Interrupts(session) as interrupts, live or contextlib.nullcontext():
+    with live or contextlib.nullcontext():
         while not session.wait(_pause_s(started, duration_s)):
             if duration_s is not None and time.monotonic() - started >= duration_s:
                 session.request_stop()
             if session.failed is not None:
                 session.request_stop()
-            if interrupts.count >= 2:
+            if INTERRUPTS.count >= 2:
                 result = session.abort()
                 if not result.complete:
                     return None
                 break
             if live is not None:
-                shown = "finishing… (Ctrl-C again aborts)" if interrupts.count else hint
+                shown = "finishing… (Ctrl-C again aborts)" if INTERRUPTS.count else hint
                 live.update(render_status(session.status(), trial=trial, hint=shown), refresh=True)
     return session.stop()
 
@@ -163,8 +168,8 @@ def register(app: typer.Typer) -> None:
         """Record one trial: every TakkTile frame, every RTDE sample and a 100 Hz /sync/sample stream.
 
         Writes OUT_DIR/NAME.mcap (never overwrites; NAME.mcap.partial while recording). Ctrl-C
-        finishes the trial cleanly; a second Ctrl-C aborts and leaves the .partial for
-        `slipkit recover`. Prints the timing report at the end.
+        (or SIGTERM, SIGHUP) finishes the trial cleanly; a second one aborts and leaves the
+        .partial for `slipkit recover`. Prints the timing report at the end.
         """
         if surface not in SURFACES:
             raise CliError(f"--surface must be one of {', '.join(SURFACES)}, got {surface!r}")
@@ -190,20 +195,27 @@ def register(app: typer.Typer) -> None:
             source="simulated" if sim else "recorded",
             **fields,
         )
-        with contextlib.ExitStack() as stack:
-            if sim:
-                rig = rig.with_overrides(**_start_sim(stack, surface, duration))
-            if not rig.robot_url:
-                raise CliError(
-                    "no robot: pass --robot ur://HOST, set [robot] url in the --rig file, or use --sim"
-                )
-            result = _record(rig, out_dir, info, duration, sim)
+        signals = _Signals()
+        try:
+            with (
+                INTERRUPTS.taken_over(first=signals.first, second=signals.second),
+                contextlib.ExitStack() as stack,
+            ):
+                if sim:
+                    rig = rig.with_overrides(**_start_sim(stack, surface, duration))
+                if not rig.robot_url:
+                    raise CliError(
+                        "no robot: pass --robot ur://HOST, set [robot] url in the --rig file, or use --sim"
+                    )
+                result = _record(rig, out_dir, info, duration, sim=sim, signals=signals)
+        except Interrupted as exc:  # while the rig or the devices were starting
+            raise exc.with_message(f"{exc.message} while starting; nothing was recorded") from exc
         if result is None:
             partial = partial_path(out_dir / f"{name}.mcap")
             typer.echo(
                 f"aborted: the data so far is in {partial}; recover it with `slipkit recover {partial}`"
             )
-            raise typer.Exit(EXIT_ABORTED)
+            raise typer.Exit(INTERRUPTS.exit_code)
         typer.echo(f"recorded {result.path}")
         for line in format_report(result.timing, rig.rate_hz):
             typer.echo(f"  {line}")
@@ -213,14 +225,14 @@ def _start_sim(stack: contextlib.ExitStack, surface: str, duration: float | None
     from sim.launcher import SimRig, SimRigConfig  # only --sim touches the simulation
 
     lifetime = 3600.0 if duration is None else duration + 120.0
-    sim_rig = stack.enter_context(
-        SimRig(SimRigConfig(controller="cb3", surface=surface, lifetime_s=lifetime))
-    )
+    sim_rig = SimRig(SimRigConfig(controller="cb3", surface=surface, lifetime_s=lifetime))
+    stack.callback(sim_rig.stop)  # before starting: a Ctrl-C while it starts must stop it too
+    sim_rig.start()
     return {"robot_url": sim_rig.robot_url, "takktile_url": sim_rig.takktile_url}
 
 
 def _record(
-    rig: RigConfig, out_dir: Path, info: TrialInfo, duration: float | None, sim: bool
+    rig: RigConfig, out_dir: Path, info: TrialInfo, duration: float | None, *, sim: bool, signals: _Signals
 ) -> RecordingResult | None:
     config = RecorderConfig(
         out_dir=out_dir,
@@ -234,5 +246,23 @@ def _record(
         takktile=lambda: open_takktile(rig.takktile_url, rate_hz=rig.rate_hz),
         robot=lambda: open_robot(rig.robot_url, frequency_hz=rig.rtde_frequency_hz),
     )
-    session.start()
+    signals.session = session  # acts on the signals once it records
+    _start(session)
     return _supervise(session, duration_s=duration, trial=info.trial_id)
+
+
+def _start(session: RecordingSession) -> None:
+    """`session.start()`; when it fails (Ctrl-C while the devices connect, a device error) it
+    leaves no `.partial` it had just created (one holds no data yet)."""
+    partial = partial_path(session.config.path)
+    existed = partial.exists()
+    try:
+        session.start()
+    except BaseException:
+        with contextlib.suppress(RecorderError):  # raised when the trial was never opened
+            writer = session.writer
+            with contextlib.suppress(Exception):
+                writer.abort()  # closes the file
+            if not existed and writer.messages_written == 0:
+                partial.unlink(missing_ok=True)
+        raise

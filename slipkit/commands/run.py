@@ -31,6 +31,7 @@ from maneuvers.plan import Plan, SurfaceSpec, TrialSpec, load_plan
 from recorder.rigfile import RigConfig, RigLimits
 from slipkit.devices import open_robot, open_takktile, parse_robot_url
 from slipkit.errors import CliError
+from slipkit.interrupts import INTERRUPTS, Interrupted
 from slipkit.version import git_revision
 
 #: Where the simulated rig's surfaces are: top at z = 0.200 m under the home pose; start 5 mm up.
@@ -67,8 +68,12 @@ def _sim_rigs(plan: Plan) -> RigProvider:
     def provide(surface: SurfaceSpec) -> Iterator[RigEndpoints]:
         _err.print(f"starting the simulated rig with the {surface.name} surface")
         config = SimRigConfig(controller=plan.rig.sim_controller, surface=surface.name, lifetime_s=3600.0)
-        with SimRig(config) as rig:
+        rig = SimRig(config)
+        try:  # not `with`: a Ctrl-C while it starts must stop it too
+            rig.start()
             yield _endpoints(plan, rig.robot_url, rig.takktile_url)
+        finally:
+            rig.stop()
 
     return provide
 
@@ -152,6 +157,8 @@ def _report_line(report: TrialReport) -> str:
         sync = report.messages.get("/sync/sample", 0)
         cycles = report.result.cycles if report.result else 0
         return f"  recorded {name}: {sync} sync samples, {cycles} control cycles"
+    if report.status == "interrupted":
+        return f"  [red]interrupted[/] {name}: the arm was stopped (kept in {report.path})"
     return f"  [red]aborted[/] {name}: {report.message} (kept in {report.path})"
 
 
@@ -180,7 +187,10 @@ def register(app: typer.Typer) -> None:
         ] = False,
         resume: Annotated[
             bool,
-            typer.Option("--resume", help="Skip trials whose OUT/NAME.mcap already exists."),
+            typer.Option(
+                "--resume",
+                help="Skip the trials recorded in OUT (the maneuver completed); record the others again.",
+            ),
         ] = False,
         yes: Annotated[
             bool,
@@ -191,9 +201,10 @@ def register(app: typer.Typer) -> None:
 
         Every value is checked against the safety envelope (force limit, speeds, workspace) before
         anything moves. Each trial records the TakkTile, the robot state, /sync/sample and one
-        /maneuver/state per control cycle. A trial that ends early (force limit, protective stop,
-        lost connection) is kept in OUT/aborted/ and stops the campaign; fix the cause and rerun
-        with --resume.
+        /maneuver/state per control cycle. A trial that does not complete (force limit, protective
+        stop, lost connection, an error, Ctrl-C) is kept in OUT/aborted/ and stops the campaign;
+        fix the cause and rerun with --resume. Ctrl-C, SIGTERM and SIGHUP stop the arm and set the
+        trial aside (exit status 130, 143, 129); a second one stops waiting for its file to finish.
         """
         plan = load_plan(plan_file)
         if sim:
@@ -223,20 +234,58 @@ def register(app: typer.Typer) -> None:
             git_revision=git_revision(),
         )
         rigs = _sim_rigs(plan) if sim else _real_rigs(plan, ask=not yes)
-        reports = _run(plan, config, rigs, todo)
+        runner = CampaignRunner(plan, config, rigs)
+        try:
+            reports = _run(runner, todo)
+        except Interrupted as exc:
+            raise exc.with_message(_interrupted_line(exc, runner, out_dir)) from exc
+        except Exception as exc:
+            if (
+                runner.reports
+                and runner.reports[-1].status == "aborted"
+                and runner.reports[-1].result is None
+            ):
+                raise TrialAbortedError(_failed_line(runner)) from exc  # names where it is now
+            raise
         aborted = [r for r in reports if r.status == "aborted"]
-        recorded = sum(r.status in ("recorded", "skipped") for r in reports)
         if aborted:
             first = aborted[0]
             raise TrialAbortedError(
                 f"trial {first.trial.name} ended early: {first.message} It is kept in "
-                f"{out_dir / ABORTED_DIR}; {recorded} of {len(plan.trials)} trials are recorded. "
+                f"{out_dir / ABORTED_DIR}; {_recorded(runner)} of {len(plan.trials)} trials are recorded. "
                 "Fix the cause, then rerun with --resume."
             )
-        _err.print(f"done: {recorded} of {len(plan.trials)} trials in {out_dir}")
+        _err.print(f"done: {_recorded(runner)} of {len(plan.trials)} trials in {out_dir}")
 
 
-def _run(plan: Plan, config: CampaignConfig, rigs: RigProvider, todo: list[TrialSpec]) -> list[TrialReport]:
+def _recorded(runner: CampaignRunner) -> int:
+    return sum(r.status in ("recorded", "skipped") for r in runner.reports)
+
+
+def _interrupted_line(exc: Interrupted, runner: CampaignRunner, out_dir: Path) -> str:
+    """One line: what the signal stopped and where the campaign stands."""
+    total = len(runner.plan.trials)
+    last = runner.reports[-1] if runner.reports else None
+    what = exc.message
+    if last is not None and last.status == "interrupted":
+        what += f": trial {last.trial.name} was stopped and is kept in {last.path}"
+    return (
+        f"{what}; {_recorded(runner)} of {total} trials are recorded in {out_dir}. "
+        "Rerun with --resume to record the rest."
+    )
+
+
+def _failed_line(runner: CampaignRunner) -> str:
+    last = runner.reports[-1]
+    return (
+        f"trial {last.trial.name} failed: {last.error.rstrip('.')}. It is kept in {last.path}; "
+        f"{_recorded(runner)} of {len(runner.plan.trials)} trials are recorded. Fix the cause, "
+        "then rerun with --resume."
+    )
+
+
+def _run(runner: CampaignRunner, todo: list[TrialSpec]) -> list[TrialReport]:
+    """The campaign with a progress bar; the stop signals go to the runner."""
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=_err, transient=False) as progress:
         task = progress.add_task("trials", total=len(todo))
@@ -249,5 +298,6 @@ def _run(plan: Plan, config: CampaignConfig, rigs: RigProvider, todo: list[Trial
             if report.status != "skipped":
                 progress.advance(task)
 
-        runner = CampaignRunner(plan, config, rigs, on_start=started, on_trial=ended)
-        return runner.run()
+        runner.on_start, runner.on_trial = started, ended
+        with INTERRUPTS.taken_over(first=runner.interrupt, second=runner.abort):
+            return runner.run()

@@ -12,6 +12,7 @@ from rich.console import Console
 from sim.errors import SimError
 from sim.launcher import SimRig, SimRigConfig
 from sim.rig import require_loopback
+from slipkit.interrupts import Interrupted, signal_name
 
 _console = Console(stderr=True, highlight=False)
 
@@ -56,12 +57,14 @@ def register(app: typer.Typer) -> None:
             float, typer.Option("--lifetime-s", help="Stop by itself after this many seconds.")
         ] = 86400.0,
     ) -> None:
-        """Run the simulated rig until Ctrl-C: RTDE 30004, dashboard 29999, script 30001-30003,
-        world feed 30210, fault hooks 30211, all on HOST."""
+        """Run the simulated rig until Ctrl-C (or SIGTERM, SIGHUP): RTDE 30004, dashboard 29999,
+        script 30001-30003, world feed 30210, fault hooks 30211, all on HOST."""
         address = require_loopback(host)
         config = SimRigConfig(host=address, controller=controller.value, surface=surface.value,
                               seed=seed, lifetime_s=lifetime_s)  # fmt: skip
-        with SimRig(config) as rig:
+        rig = SimRig(config)
+        try:  # not `with`: Ctrl-C (or SIGTERM, SIGHUP) while it starts must stop it too
+            rig.start()
             _console.print(f"simulated rig running: {controller.value} on {rig.host}, "
                            f"surface {surface.value}, seed {seed}")  # fmt: skip
             _console.print(f"  robot:    {rig.robot_url}   (ur-rtde: RTDEReceiveInterface({rig.host!r}))")
@@ -70,12 +73,13 @@ def register(app: typer.Typer) -> None:
                 f"  faults:   {rig.host}:30211 (drop, stall S, protective-stop, clear, reset, status)"
             )
             _console.print("press Ctrl-C to stop")
-            try:
-                while rig.alive:
-                    time.sleep(0.2)
-            except KeyboardInterrupt:
-                _console.print("stopping")
-                return
+            while rig.alive:
+                time.sleep(0.2)
+        except Interrupted as exc:  # the way to stop it: exit status 0
+            _console.print(f"stopping ({signal_name(exc.signum)})")
+            return
+        finally:
+            rig.stop()
         raise SimError(
             f"The simulated rig on {address} exited unexpectedly (lifetime {lifetime_s:.0f} s); "
             "run with -v for its log."
