@@ -330,6 +330,8 @@ class CampaignRunner:
                 finished = self._finish(session)
         except BaseException as exc:  # Ctrl-C, SIGTERM, a failure: set the trial aside, go on up
             with self.gate.hold(release=False):
+                if not isinstance(exc, Exception):
+                    self._stop_arm(arm)
                 report = self._abandon(trial, session, result, exc)
             self.reports.append(report)
             self._tell(report)
@@ -341,6 +343,17 @@ class CampaignRunner:
             path = _set_trial_aside(self.config.out_dir, trial)
             return TrialReport(trial=trial, status="aborted", path=path, result=result,
                                messages=finished.messages)  # fmt: skip
+
+    def _stop_arm(self, arm: Arm) -> None:
+        """After a signal, stop the arm once more (speed commands and moves): the executor halts
+        it when the signal lands in its control loop, but not when it lands in an early end's own
+        retract or move back."""
+        decel = self.plan.rig.executor.stop_decel_mps2
+        for stop in (arm.stop, arm.stop_move):
+            try:
+                stop(decel)
+            except Exception as exc:  # the executor's halt has tried the other way already
+                _log.warning("stopping the arm after the interrupt failed: %s", exc)
 
     def _finish(self, session: RecordingSession) -> RecordingResult:
         """Let the loop finish the trial's file; on `abort()` (or when it takes too long) stop

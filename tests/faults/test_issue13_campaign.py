@@ -271,9 +271,9 @@ def test_two_ctrl_c_set_the_trial_aside_and_resume_records_it_again(
     time.sleep(0.8)
     c.signal(signal.SIGINT, signal.SIGINT, gap_s=0.3)
     result = c.finish()
+    kept = interrupted_trial(out)
     assert result.code == 130, result
     assert_one_line(result, f"interrupted (SIGINT): trial {TRIAL} was stopped")
-    kept = interrupted_trial(out)
     if kept.name.endswith(PARTIAL_SUFFIX):  # the second Ctrl-C came before the file was finished
         assert recover(kept, tmp_path / "recovered.mcap").messages > 0
     else:
@@ -363,3 +363,29 @@ def test_moved_aside_names_keep_the_trial_name(tmp_path: Path) -> None:
         (tmp_path / f"{TRIAL}.mcap").write_bytes(b"x" * (n + 1))
         _set_aside(tmp_path / f"{TRIAL}.mcap")
     assert sorted(p.name for p in (tmp_path / "aborted").iterdir()) == [f"{TRIAL}-2.mcap", f"{TRIAL}.mcap"]
+
+
+def test_a_signal_inside_a_write_waits_for_the_write_to_end() -> None:
+    """The runner's gate: an interrupt raised by the CLI's handler never lands mid-write."""
+    from maneuvers.campaign import InterruptGate  # new with issue 13
+
+    gate = InterruptGate()
+    steps: list[str] = []
+
+    def writes() -> None:
+        with gate.hold():
+            with gate.hold():  # nested: only the outermost end raises
+                gate.interrupt(KeyboardInterrupt("first"))
+                gate.interrupt(KeyboardInterrupt("second"))  # one is enough
+                steps.append("inner write done")
+            steps.append("outer write done")
+
+    with pytest.raises(KeyboardInterrupt, match="first"):
+        writes()
+    assert steps == ["inner write done", "outer write done"] and gate.pending is None
+    with gate.hold(release=False):
+        gate.interrupt(KeyboardInterrupt("later"))
+    with pytest.raises(KeyboardInterrupt, match="later"):
+        gate.release()
+    with pytest.raises(KeyboardInterrupt, match="now"):
+        gate.interrupt(KeyboardInterrupt("now"))  # outside every hold: at once
