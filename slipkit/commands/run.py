@@ -240,11 +240,7 @@ def register(app: typer.Typer) -> None:
         except Interrupted as exc:
             raise exc.with_message(_interrupted_line(exc, runner, out_dir)) from exc
         except Exception as exc:
-            if (
-                runner.reports
-                and runner.reports[-1].status == "aborted"
-                and runner.reports[-1].result is None
-            ):
+            if runner.reports and runner.reports[-1].error:  # the trial it ended, set aside
                 raise TrialAbortedError(_failed_line(runner)) from exc  # names where it is now
             raise
         aborted = [r for r in reports if r.status == "aborted"]
