@@ -15,10 +15,10 @@ campaign. ``resume`` skips the recorded trials and records the others again: a s
 ``OUT/NAME.mcap`` without a completed outcome is moved to ``OUT/aborted/`` first, with a warning.
 
 A stop signal must not land in the middle of a write in the main thread (it would tear the
-record being serialised) nor while a trial is being finished or set aside: the runner's
-`InterruptGate` holds it there and raises it when that is done (`CampaignRunner.interrupt`);
-a second signal (`CampaignRunner.abort`) stops waiting for a trial to finish and leaves its
-``.partial`` (in ``OUT/aborted/``).
+record being serialised), of a call to the arm, nor while a trial is being finished or set
+aside: the runner's `maneuvers.interrupts.InterruptGate` holds it there and raises it when that
+is done (`CampaignRunner.interrupt`); a second signal (`CampaignRunner.abort`) stops waiting
+for a trial to finish and leaves its ``.partial`` (in ``OUT/aborted/``).
 """
 
 from __future__ import annotations
@@ -36,6 +36,7 @@ from typing import Any, Protocol
 from maneuvers.arm import Arm
 from maneuvers.errors import ManeuverError
 from maneuvers.executor import CycleRecord, ExecutionResult, ManeuverExecutor
+from maneuvers.interrupts import GatedArm, InterruptGate
 from maneuvers.plan import Plan, SurfaceSpec, TrialSpec
 from maneuvers.surfaces import surface_model
 from recorder.errors import RecorderError
@@ -201,45 +202,6 @@ def _set_aside(path: Path) -> Path:
     return target
 
 
-class InterruptGate:
-    """Where a stop signal's exception may be raised in the main thread.
-
-    The CLI's signal handler calls `interrupt(exc)`: `exc` is raised at once, or, inside a
-    `hold()`, when the outermost hold ends (`hold(release=False)` keeps it for `release()`).
-    Only the main thread holds, and a handler runs between two of its bytecodes, so the plain
-    counter needs no lock.
-    """
-
-    def __init__(self) -> None:
-        self._depth = 0
-        self.pending: BaseException | None = None
-
-    def interrupt(self, exc: BaseException) -> None:
-        """Raise `exc` now, or when the held section ends (call from a signal handler)."""
-        if self._depth:
-            self.pending = self.pending or exc
-            return
-        raise exc
-
-    @contextlib.contextmanager
-    def hold(self, *, release: bool = True) -> Iterator[None]:
-        """No interrupt raised inside; at the end, raise one that came (unless `release` is False
-        or the block raised: that exception goes on, the interrupt waits for `release()`)."""
-        self._depth += 1
-        try:
-            yield
-        finally:
-            self._depth -= 1
-        if release:
-            self.release()
-
-    def release(self) -> None:
-        """Raise the interrupt held back, if any (outside every hold)."""
-        if self._depth == 0 and self.pending is not None:
-            exc, self.pending = self.pending, None
-            raise exc
-
-
 class CampaignRunner:
     """Runs the pending trials of `plan`; `on_trial` hears of each one as it ends (`reports`
     holds them all, also when `run` raises)."""
@@ -286,7 +248,7 @@ class CampaignRunner:
         for report in self.reports:
             self._tell(report)
         for surface, trials in _by_surface(todo):
-            with self.rigs(surface) as endpoints, _closing(endpoints.open_arm()) as arm:
+            with self.rigs(surface) as endpoints, self._connected(endpoints) as arm:
                 for trial in trials:
                     report = self._run_trial(trial, endpoints, arm)
                     self.reports.append(report)
@@ -295,6 +257,17 @@ class CampaignRunner:
                     if report.status != "recorded":
                         return self.reports
         return self.reports
+
+    @contextlib.contextmanager
+    def _connected(self, endpoints: RigEndpoints) -> Iterator[Arm]:
+        """The rig's arm, every call run whole (`GatedArm`); closed at the end, also when a
+        signal comes while it closes (it is raised once the link is shut)."""
+        arm = endpoints.open_arm()
+        try:
+            yield GatedArm(arm, self.gate)
+        finally:
+            with self.gate.hold():
+                arm.close()
 
     def _tell(self, report: TrialReport) -> None:
         if self.on_trial is not None:
@@ -505,11 +478,3 @@ def _by_surface(trials: list[TrialSpec]) -> Iterator[tuple[SurfaceSpec, list[Tri
         group.append(trial)
     if group:
         yield group[0].surface, group
-
-
-@contextlib.contextmanager
-def _closing(arm: ConnectedArm) -> Iterator[ConnectedArm]:
-    try:
-        yield arm
-    finally:
-        arm.close()

@@ -44,7 +44,11 @@ _err = Console(stderr=True, highlight=False)
 def _connected_arm(host: str, rate_hz: float) -> ConnectedArm:
     # ur-rtde runs in a child process: its crash on a lost link cannot take the stopping down.
     arm = ArmLink(ArmLinkConfig(host=host, frequency_hz=rate_hz))
-    arm.connect()
+    try:
+        arm.connect()
+    except BaseException:  # Ctrl-C while it connects: end the arm process now, not at our exit
+        arm.close()
+        raise
     return arm
 
 

@@ -367,7 +367,7 @@ def test_moved_aside_names_keep_the_trial_name(tmp_path: Path) -> None:
 
 def test_a_signal_inside_a_write_waits_for_the_write_to_end() -> None:
     """The runner's gate: an interrupt raised by the CLI's handler never lands mid-write."""
-    from maneuvers.campaign import InterruptGate  # new with issue 13
+    from maneuvers.interrupts import InterruptGate  # new with issue 13
 
     gate = InterruptGate()
     steps: list[str] = []
