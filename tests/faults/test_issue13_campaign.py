@@ -116,6 +116,8 @@ class Cli:
             raise AssertionError(f"`slipkit` did not exit after the signal:\n{self.result()}") from None
         left = wait_gone(self.rigs | rigs_of(self.proc.pid), timeout_s=10.0)
         assert not left, f"simulated rig(s) {sorted(left)} outlived `slipkit`:\n{self.result()}"
+        left = wait_gone(arm_links_of(self.proc.pid), timeout_s=10.0)
+        assert not left, f"arm process(es) {sorted(left)} outlived `slipkit`:\n{self.result()}"
         return self.result()
 
 
@@ -161,6 +163,21 @@ def side_by_side(*jobs: Callable[[], None]) -> None:
     with ThreadPoolExecutor(max_workers=len(jobs)) as pool:
         for future in [pool.submit(job) for job in jobs]:
             future.result()
+
+
+def arm_links_of(parent_pid: int) -> set[int]:
+    """Arm processes (`python -m maneuvers.arm_link --parent PID`) started by `parent_pid`."""
+    found: set[int] = set()
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmd = (entry / "cmdline").read_bytes().decode(errors="replace").split("\0")
+        except OSError:
+            continue
+        if "maneuvers.arm_link" in cmd and "--parent" in cmd and str(parent_pid) in cmd:
+            found.add(int(entry.name))
+    return found
 
 
 def caught(pid: int) -> set[int]:
