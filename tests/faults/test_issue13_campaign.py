@@ -213,6 +213,40 @@ def assert_one_line(result: Result, starts: str) -> str:
     return line
 
 
+#: What the executor logs when a maneuver ends by itself (force limit, lost link): on a heavily
+#: loaded machine the simulated rig sometimes does, before the test's signal; that run is retried.
+ENDED_EARLY = "maneuver ended early"
+ATTEMPTS = 3
+
+
+def interrupt_a_trial(cli: Callable[..., Cli], plan: Path, out: Path, *signums: int) -> Result:
+    """`slipkit run PLAN --sim --out OUT`, `signums` sent (0.3 s apart) mid-trial; retried in a fresh
+    OUT when the trial ended by itself before the signal."""
+    for attempt in range(ATTEMPTS):
+        if out.exists():
+            out.rename(out.with_name(f"{out.name}-faltered-{attempt}"))
+        c = cli("run", str(plan), "--sim", "--out", str(out))
+        c.wait_until((out / f"{TRIAL}.mcap{PARTIAL_SUFFIX}").exists, "trial recording")
+        time.sleep(0.8)  # mid-trial: approaching or holding
+        faltered = ENDED_EARLY in c.err
+        c.signal(*signums, gap_s=0.3)
+        result = c.finish()
+        if not (faltered or ENDED_EARLY in result.err):
+            return result
+    raise AssertionError(f"the simulated rig ended the trial by itself {ATTEMPTS} times:\n{result}")
+
+
+def record_again(cli: Callable[..., Cli], plan: Path, out: Path) -> list[Result]:
+    """`slipkit run PLAN --sim --out OUT --resume` until the trial is recorded (a user reruns it
+    when the rig ended it by itself, as a loaded machine sometimes makes it)."""
+    results: list[Result] = []
+    for _ in range(ATTEMPTS):
+        results.append(cli("run", str(plan), "--sim", "--out", str(out), "--resume").finish())
+        if results[-1].code == 0 or ENDED_EARLY not in results[-1].err:
+            return results
+    return results
+
+
 def interrupted_trial(out: Path) -> Path:
     """The interrupted trial: set aside in OUT/aborted/, nothing of it left in OUT/."""
     assert trial_files(out) == [], f"an interrupted trial is left in {out}: {trial_files(out)}"
@@ -229,11 +263,7 @@ def test_sigterm_and_sighup_stop_a_campaign_like_ctrl_c(tmp_path: Path, cli: Cal
 
     def scenario(signum: int) -> None:
         out = tmp_path / f"out-{signal.Signals(signum).name}"
-        c = cli("run", str(plan), "--sim", "--out", str(out))
-        c.wait_until((out / f"{TRIAL}.mcap{PARTIAL_SUFFIX}").exists, "trial recording")
-        time.sleep(0.8)  # mid-trial: approaching or holding
-        c.signal(signum)
-        result = c.finish()
+        result = interrupt_a_trial(cli, plan, out, signum)
         name = signal.Signals(signum).name
         assert result.code == 128 + signum, result
         line = assert_one_line(result, f"interrupted ({name}): trial {TRIAL} was stopped")
@@ -283,11 +313,7 @@ def test_two_ctrl_c_set_the_trial_aside_and_resume_records_it_again(
 ) -> None:
     plan = plan_file(tmp_path)
     out = tmp_path / "out"
-    c = cli("run", str(plan), "--sim", "--out", str(out))
-    c.wait_until((out / f"{TRIAL}.mcap{PARTIAL_SUFFIX}").exists, "trial recording")
-    time.sleep(0.8)
-    c.signal(signal.SIGINT, signal.SIGINT, gap_s=0.3)
-    result = c.finish()
+    result = interrupt_a_trial(cli, plan, out, signal.SIGINT, signal.SIGINT)
     kept = interrupted_trial(out)
     assert result.code == 130, result
     assert_one_line(result, f"interrupted (SIGINT): trial {TRIAL} was stopped")
@@ -303,11 +329,11 @@ def test_two_ctrl_c_set_the_trial_aside_and_resume_records_it_again(
     stray_bytes = stray.read_bytes()
     refused = cli("run", str(plan), "--sim", "--out", str(out))
     assert_one_line(refused.finish(), f"{stray} records no completed maneuver")
-    again = cli("run", str(plan), "--sim", "--out", str(out), "--resume")
-    result = again.finish()
+    runs = record_again(cli, plan, out)
+    assert f"{stray} records no completed maneuver" in runs[0].err, runs[0]  # the warning
+    result = runs[-1]
     assert result.code == 0, result
     assert "done: 1 of 1 trials" in result.err and "skipped" not in result.err, result
-    assert f"{stray} records no completed maneuver" in result.err, result  # the warning
     assert maneuver_outcome(out / f"{TRIAL}.mcap") == "completed"
     assert [p.read_bytes() == stray_bytes for p in (out / "aborted").glob(f"{TRIAL}*")].count(True) == 1
 
