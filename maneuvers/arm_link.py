@@ -23,6 +23,7 @@ parent, not the child, decides how a maneuver ends (it stops and retracts).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import logging
@@ -44,6 +45,7 @@ from maneuvers.errors import ArmConnectionError
 _log = logging.getLogger(__name__)
 
 _NICE = -10
+_ORPHAN_LIFETIME_S = 5  # how long stopping the arm may take once the parent is gone
 #: The calls the child answers (the `Arm` protocol less `halt`, which never needs the child).
 _FORWARDED = frozenset(
     {"read", "read_new", "speed", "stop", "move", "stop_move", "zero_force_sensor", "prepare"}
@@ -247,9 +249,15 @@ def serve_arm(conn: Connection, config: ArmLinkConfig, parent_pid: int) -> None:
     try:
         arm.connect()
     except ArmConnectionError as exc:
-        conn.send((0, "error", str(exc)))
+        with contextlib.suppress(OSError):
+            conn.send((0, "error", str(exc)))
         return
-    conn.send((0, "ok", None))
+    try:
+        conn.send((0, "ok", None))
+    except OSError:  # the parent went while we connected
+        _emergency_stop(arm, config)
+        arm.close()
+        return
     clean = False
     try:
         clean = _answer(conn, arm, config, parent_pid)
@@ -295,6 +303,9 @@ def _answer(conn: Connection, arm: UrArm, config: ArmLinkConfig, parent_pid: int
 
 
 def _emergency_stop(arm: UrArm, config: ArmLinkConfig) -> None:
+    # ur-rtde blocks (holding the GIL) when the controller is gone too: SIGALRM's default action
+    # ends this process however stuck it is, so it never outlives its parent by long.
+    signal.alarm(_ORPHAN_LIFETIME_S)
     _log.error("the process driving the arm is gone: stopping the arm")
     try:
         arm.stop(config.emergency_decel_mps2)

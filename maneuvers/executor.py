@@ -528,25 +528,33 @@ class ManeuverExecutor:
         self._fresh, self._last_controller_s = None, None
         self._cycles, self._max_force_n, self._target_n = 0, 0.0, target_force_n
         self._deadline_ns = self._clock_ns()
-        first = self._read()
+        try:
+            first = self._read()
+        except _AbortError as abort:
+            nowhere: Vector6 = (math.nan,) * 6  # type: ignore[assignment]
+            return self._result(abort.outcome, abort.message, nowhere, None)
         start: Vector6 = tuple(start_pose) if start_pose is not None else first.tcp_pose  # type: ignore[assignment]
         self.precheck(profile, start)
         contact: ArmState | None = None
         realtime = RealtimeSettings(switch_interval_s=None, freeze_gc=self.config.freeze_gc)
         realtime.apply()
         try:
-            self._prepare()
-            self._check(first)
-            self._move(start, Phase.APPROACH)
-            if self.config.zero_force_sensor:
-                self._zero()
-            contact = self._approach(controller)
-            self._profile(profile, controller, contact)
-            self._retract(start)
-        except _AbortError as abort:
-            return self._aborted(abort, start, contact)
+            try:
+                self._prepare()
+                self._check(first)
+                self._move(start, Phase.APPROACH)
+                if self.config.zero_force_sensor:
+                    self._zero()
+                contact = self._approach(controller)
+                self._profile(profile, controller, contact)
+                self._retract(start)
+            except _AbortError as abort:
+                return self._aborted(abort, start, contact)
         except BaseException:
-            self._halt()  # Ctrl-C, or the cycle callback failed: never leave the arm moving
+            # Ctrl-C, SIGTERM or SIGHUP (the CLI raises them here), or the cycle callback failed,
+            # also inside `_aborted`'s own stopping: never leave the arm moving, then lift it off.
+            self._halt()
+            self._lift_off()
             raise
         finally:
             realtime.restore()
@@ -560,6 +568,20 @@ class ManeuverExecutor:
             self.arm.prepare()
         except (RuntimeError, ConnectionError) as exc:
             raise _AbortError(Outcome.CONNECTION_LOST, f"Preparing the arm failed: {exc}", None) from exc
+
+    def _lift_off(self) -> None:
+        """After an interrupt: lift the fingertip `retract_distance_m` off the surface (best
+        effort; a lost link ends it, and a second interrupt cuts it short after a halt)."""
+        try:
+            state = self._read_arm()
+            lifted = offset_along_normal(state.tcp_pose, -self.config.force.retract_distance_m)
+            self._envelope.check_pose(lifted, "retract target")
+            self._move(lifted, Phase.RETRACT, check_force=False)
+        except (_AbortError, SafetyError) as exc:
+            _log.warning("no retract after the interrupt: %s", exc)
+        except BaseException:
+            self._halt()
+            raise
 
     def _halt(self) -> None:
         """Stop the arm whatever state the link is in: speedStop, else the independent path."""

@@ -123,6 +123,7 @@ class FakeArm:
     def stop(self, decel_mps2: float) -> bool:
         self.commands.append(("stop", ()))
         self.command[:] = 0.0
+        self.target = None  # speedStop ends a moveL too
         return not (self.safety_bits & 0b100)
 
     def move(self, pose: Sequence[float], speed_mps: float, accel_mps2: float) -> bool:

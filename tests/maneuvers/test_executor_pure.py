@@ -180,3 +180,46 @@ def test_pendulum_rotates_about_the_contact_point() -> None:
     assert max(abs(r.commanded_twist[0]) + abs(r.commanded_twist[1]) for r in rot) < 1e-9
     assert max(abs(r.commanded_twist[5]) for r in rot) == pytest.approx(1.0, abs=1e-3)
     assert max(abs(r.measured_force_n - 5.0) for r in rot) < 0.3
+
+
+def _interrupt_mid_slide(arm: FakeArm, second_after: int | None) -> Callable[[CycleRecord], None]:
+    """A cycle callback that raises KeyboardInterrupt (as the CLI raises SIGTERM/SIGHUP/Ctrl-C)
+    mid-slide, and again `second_after` cycles later if given."""
+    seen = {"slide": 0, "after": 0}
+
+    def on_cycle(r: CycleRecord) -> None:
+        if seen["slide"] >= 0 and r.phase is Phase.SLIDE:
+            seen["slide"] += 1
+            if seen["slide"] == 20:
+                seen["slide"] = -1
+                raise KeyboardInterrupt
+        elif seen["slide"] < 0 and second_after is not None:
+            seen["after"] += 1
+            if seen["after"] == second_after:
+                raise KeyboardInterrupt
+
+    return on_cycle
+
+
+def test_an_interrupt_mid_slide_halts_then_lifts_the_fingertip_off() -> None:
+    arm = FakeArm()
+    spec = AsteriskSpec(speed_mps=0.05, stroke_length_m=0.01, directions_deg=(0.0,), pauses=PAUSES)
+    with pytest.raises(KeyboardInterrupt):
+        _run(arm, spec, on_cycle=_interrupt_mid_slide(arm, None))
+    kinds = [kind for kind, _ in arm.commands]
+    halt_at = kinds.index("stop", kinds.index("speed"))
+    assert "move" in kinds[halt_at:]  # the lift came after the halt
+    assert arm.force_n == 0.0 and not arm.command.any()
+    assert arm.position[2] == pytest.approx(0.200 + 0.01 - 0.001, abs=2e-3)  # lifted ~10 mm
+
+
+def test_a_second_interrupt_cuts_the_lift_short_and_halts_again() -> None:
+    arm = FakeArm()
+    spec = AsteriskSpec(speed_mps=0.05, stroke_length_m=0.01, directions_deg=(0.0,), pauses=PAUSES)
+    with pytest.raises(KeyboardInterrupt):
+        _run(arm, spec, on_cycle=_interrupt_mid_slide(arm, 3))
+    kinds = [kind for kind, _ in arm.commands]
+    lift = kinds.index("move", kinds.index("stop", kinds.index("speed")))
+    assert "stop" in kinds[lift:]  # halted again after the second interrupt
+    assert arm.target is None and not arm.command.any()
+    assert arm.position[2] < 0.205  # the lift did not finish
