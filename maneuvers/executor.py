@@ -531,7 +531,7 @@ class ManeuverExecutor:
         try:
             first = self._read()
         except _AbortError as abort:
-            nowhere: Vector6 = (math.nan,) * 6  # type: ignore[assignment]
+            nowhere: Vector6 = (math.nan,) * 6
             return self._result(abort.outcome, abort.message, nowhere, None)
         start: Vector6 = tuple(start_pose) if start_pose is not None else first.tcp_pose  # type: ignore[assignment]
         self.precheck(profile, start)
