@@ -353,13 +353,13 @@ class Reactor:
 
     def serve_until(self, deadline_ns: int, *, parse_budget_ns: int | None = None) -> None:
         """Serve socket events until the monotonic deadline (returns at or just after it),
-        parsing input for at most `parse_budget_ns` of it (None: all of it).
+        parsing input for at most `parse_budget_ns` of CPU time (None: no bound).
 
         With the budget spent the reactor sleeps in select until the deadline: a flood then
         costs the rig part of each cycle, not the whole CPU (a process that never sleeps is
         the scheduler's last pick on a loaded machine), and TCP slows the sender down.
         """
-        budget_ns = deadline_ns if parse_budget_ns is None else parse_budget_ns
+        budget_ns = 2**62 if parse_budget_ns is None else parse_budget_ns
         while True:
             now = time.monotonic_ns()
             if self._paused:
@@ -371,9 +371,7 @@ class Reactor:
             for key, events in self._selector.select(timeout_s):
                 self._dispatch(key.data, events)
             if parse:
-                started = time.monotonic_ns()
-                self._parse(min(deadline_ns, started + budget_ns))
-                budget_ns -= time.monotonic_ns() - started
+                budget_ns = self._parse(deadline_ns, budget_ns)
 
     def _dispatch(self, target: Listener | Connection, events: int) -> None:
         started = time.thread_time_ns()
@@ -390,23 +388,29 @@ class Reactor:
                 self.guard(target, target.read)
         self.step_peak_ns = max(self.step_peak_ns, time.thread_time_ns() - started)
 
-    def _parse(self, until_ns: int) -> None:
-        # Round robin: each connection parses for one slice, then goes to the back.
+    def _parse(self, deadline_ns: int, budget_ns: int) -> int:
+        """One round robin pass: each connection parses for one slice, then goes to the back.
+        The budget is CPU time (a slice preempted by another process costs it nothing); what
+        is left of it is returned."""
         for _ in range(len(self._parsing)):
             now = time.monotonic_ns()
-            if now >= until_ns:
-                return
+            if now >= deadline_ns or budget_ns <= 0:
+                break
             conn = self._parsing.popleft()
             if conn.closed:
                 continue
             started = time.thread_time_ns()
-            more = self.guard(conn, conn.consume, min(until_ns, now + _SLICE_NS))
-            self.step_peak_ns = max(self.step_peak_ns, time.thread_time_ns() - started)
+            until_ns = min(deadline_ns, now + min(_SLICE_NS, budget_ns))
+            more = self.guard(conn, conn.consume, until_ns)
+            spent = time.thread_time_ns() - started
+            budget_ns -= spent
+            self.step_peak_ns = max(self.step_peak_ns, spent)
             if more and not conn.closed:
                 self._parsing.append(conn)
             else:
                 conn.parsing = False
                 self.update(conn)
+        return budget_ns
 
     def guard(self, conn: Connection, action: Callable[..., Any], *args: Any) -> Any:
         """Run one connection's action; an error escaping it closes that connection only."""

@@ -138,6 +138,8 @@ class RtdeConnection(Connection):
     def consume(self, until_ns: int) -> bool:
         inbox = self.inbox
         pos, end = 0, len(inbox)
+        size: int
+        kind: int
         try:
             while end - pos >= _HEADER.size:
                 size, kind = _HEADER.unpack_from(inbox, pos)

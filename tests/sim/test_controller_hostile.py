@@ -199,8 +199,14 @@ _PAYLOADS: dict[str, st.SearchStrategy[bytes]] = {
     "P": st.binary(max_size=2),
     "M": st.binary(max_size=40),
 }
+
+
+def _of_kind(kind: str) -> Callable[[bytes], bytes]:
+    return lambda payload: _package(ord(kind), payload)
+
+
 _ANY_PACKAGE = st.one_of(
-    *(payload.map(lambda p, k=kind: _package(ord(k), p)) for kind, payload in _PAYLOADS.items()),
+    *(payload.map(_of_kind(kind)) for kind, payload in _PAYLOADS.items()),
     st.tuples(st.integers(0, 255), st.binary(max_size=30)).map(lambda t: _package(*t)),
     # A size field that lies: too small (under the header), or more than is sent.
     st.tuples(st.integers(0, 0xFFFF), st.binary(max_size=20)).map(lambda t: _package(ord("U"), t[1], t[0])),
