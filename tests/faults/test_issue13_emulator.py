@@ -144,8 +144,8 @@ def test_a_script_program_without_end_is_cut_off_in_time(rig: SimRig) -> None:
 
 
 def test_closed_script_connections_free_their_buffers(rig: SimRig) -> None:
-    # 1.5 MB of an unfinished program (under the 2 MiB bound) per connection, then a close.
-    partial = b"def unfinished():\n" + b"  sleep(0.01)\n" * 110_000
+    # 0.9 MB of an unfinished program (under the 1 MiB bound) per connection, then a close.
+    partial = b"def unfinished():\n" + b"  sleep(0.01)\n" * 66_000
 
     def send_and_close() -> None:
         with socket.create_connection((rig.host, SCRIPT), timeout=3) as sock:
@@ -155,10 +155,10 @@ def test_closed_script_connections_free_their_buffers(rig: SimRig) -> None:
 
     send_and_close()  # the allocator's first growth
     before_kib = rss_kib(rig)
-    for _ in range(12):
+    for _ in range(16):
         send_and_close()
     grown_mib = (rss_kib(rig) - before_kib) / 1024
-    assert grown_mib < 8, f"{grown_mib:.1f} MiB kept after 12 closed connections of 1.5 MB"
+    assert grown_mib < 6, f"{grown_mib:.1f} MiB kept after 16 closed connections of 0.9 MB"
     status = assert_rig_healthy(rig)
     assert status["connections"]["script30003"] == 0  # type: ignore[index]
     assert status["queued_bytes"]["script30003"] == 0  # type: ignore[index]

@@ -412,7 +412,7 @@ def test_random_dashboard_lines(rig: SimRig, bystander: Any) -> None:
 
 # -- script ports -------------------------------------------------------------------------------
 
-_START = re.compile(rb"^(def|sec) \w+\(\):", re.MULTILINE)
+_START = re.compile(rb"^(def|sec) \w{1,200}\(\):", re.MULTILINE)
 _END = re.compile(rb"^end[ \t\r]*$", re.MULTILINE)
 _SCRIPT_PIECES = st.one_of(
     st.sampled_from([
@@ -426,15 +426,17 @@ _SCRIPT_PIECES = st.one_of(
 
 
 def expected_programs(data: bytes) -> int:
-    """Programs a one-shot parse finds (offsets other than 0 and 24 are refused)."""
+    """Programs a one-shot parse of all the bytes finds and accepts."""
     complete = data.rfind(b"\n") + 1
     count, pos = 0, 0
     while (start := _START.search(data, pos, complete)) is not None:
         end = _END.search(data, start.end(), complete)
         if end is None:
             break
-        program = data[start.start() : end.end()].decode("utf-8", "replace")
+        # Refused: text that is not UTF-8, and offsets other than 0 and 24 (ValueError: an
+        # offset of thousands of digits).
         with contextlib.suppress(ValueError):
+            program = data[start.start() : end.end()].decode("utf-8")
             count += parse_register_offset(program) in (0, 24)
         pos = end.end()
     return count
@@ -467,6 +469,22 @@ def test_random_script_chunks(rig: SimRig, bystander: Any) -> None:
         sockets.close_all()
     assert_rig_healthy(rig)
     assert_buffers_freed(rig)
+
+
+def test_the_costliest_programs_cost_little_per_step(rig: SimRig) -> None:
+    """A line as long as a program may be, a program of binary (not UTF-8: refused) and 500 000
+    empty lines: each step's work stays bounded (`rig_health.STEP_BOUND_MS`)."""
+    rig.faults.reset_stats()
+    before = rig.faults.status()["programs_received"]
+    long_line = b"def long():\n  # " + b"x" * (MAX_PROGRAM_BYTES - 100) + b"\nend\n"
+    binary = b"def binary():\n" + bytes(range(128, 256)) * (MAX_PROGRAM_BYTES // 130) + b"\nend\n"
+    for data in (long_line, binary, b"\n" * 500_000 + b"def short():\nend\n"):
+        with socket.create_connection((rig.host, SCRIPT), timeout=5) as sock:
+            assert send_all(sock, [data])
+            sock.shutdown(socket.SHUT_WR)
+            assert drain(sock, 5.0)[1]
+    assert rig.faults.status()["programs_received"] - before == 2
+    assert_rig_healthy(rig)
 
 
 def test_a_register_offset_out_of_range_is_refused(rig: SimRig) -> None:
