@@ -421,7 +421,7 @@ _SCRIPT_PIECES = st.one_of(
         b"global reg_offset_int = " + b"9" * 5000 + b"\n", b"def bad(:\n", b"\r\n", b"\x00\xff",
     ]),
     st.binary(max_size=200),
-    st.integers(1000, 300_000).map(lambda n: b"x" * n),
+    st.integers(1000, 80_000).map(lambda n: b"x" * n),  # 12 of them stay under the bound
 )  # fmt: skip
 
 
