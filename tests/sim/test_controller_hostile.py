@@ -559,7 +559,7 @@ def test_abrupt_closes_on_every_port(rig: SimRig, bystander: Any) -> None:
         sock = sockets.connect(rig.host, port)
         send_all(sock, [data])
         if read_first:
-            drain(sock, 0.02)
+            drain(sock, 0.02, max_s=0.05)  # the feed never falls quiet
         finish(sock, how)
 
     try:
