@@ -199,8 +199,14 @@ _PAYLOADS: dict[str, st.SearchStrategy[bytes]] = {
     "P": st.binary(max_size=2),
     "M": st.binary(max_size=40),
 }
+
+
+def _of_kind(kind: str) -> Callable[[bytes], bytes]:
+    return lambda payload: _package(ord(kind), payload)
+
+
 _ANY_PACKAGE = st.one_of(
-    *(payload.map(lambda p, k=kind: _package(ord(k), p)) for kind, payload in _PAYLOADS.items()),
+    *(payload.map(_of_kind(kind)) for kind, payload in _PAYLOADS.items()),
     st.tuples(st.integers(0, 255), st.binary(max_size=30)).map(lambda t: _package(*t)),
     # A size field that lies: too small (under the header), or more than is sent.
     st.tuples(st.integers(0, 0xFFFF), st.binary(max_size=20)).map(lambda t: _package(ord("U"), t[1], t[0])),
@@ -406,7 +412,7 @@ def test_random_dashboard_lines(rig: SimRig, bystander: Any) -> None:
 
 # -- script ports -------------------------------------------------------------------------------
 
-_START = re.compile(rb"^(def|sec) \w+\(\):", re.MULTILINE)
+_START = re.compile(rb"^(def|sec) \w{1,200}\(\):", re.MULTILINE)
 _END = re.compile(rb"^end[ \t\r]*$", re.MULTILINE)
 _SCRIPT_PIECES = st.one_of(
     st.sampled_from([
@@ -415,20 +421,22 @@ _SCRIPT_PIECES = st.one_of(
         b"global reg_offset_int = " + b"9" * 5000 + b"\n", b"def bad(:\n", b"\r\n", b"\x00\xff",
     ]),
     st.binary(max_size=200),
-    st.integers(1000, 300_000).map(lambda n: b"x" * n),
+    st.integers(1000, 80_000).map(lambda n: b"x" * n),  # 12 of them stay under the bound
 )  # fmt: skip
 
 
 def expected_programs(data: bytes) -> int:
-    """Programs a one-shot parse finds (offsets other than 0 and 24 are refused)."""
+    """Programs a one-shot parse of all the bytes finds and accepts."""
     complete = data.rfind(b"\n") + 1
     count, pos = 0, 0
     while (start := _START.search(data, pos, complete)) is not None:
         end = _END.search(data, start.end(), complete)
         if end is None:
             break
-        program = data[start.start() : end.end()].decode("utf-8", "replace")
+        # Refused: text that is not UTF-8, and offsets other than 0 and 24 (ValueError: an
+        # offset of thousands of digits).
         with contextlib.suppress(ValueError):
+            program = data[start.start() : end.end()].decode("utf-8")
             count += parse_register_offset(program) in (0, 24)
         pos = end.end()
     return count
@@ -461,6 +469,22 @@ def test_random_script_chunks(rig: SimRig, bystander: Any) -> None:
         sockets.close_all()
     assert_rig_healthy(rig)
     assert_buffers_freed(rig)
+
+
+def test_the_costliest_programs_cost_little_per_step(rig: SimRig) -> None:
+    """A line as long as a program may be, a program of binary (not UTF-8: refused) and 500 000
+    empty lines: each step's work stays bounded (`rig_health.STEP_BOUND_MS`)."""
+    rig.faults.reset_stats()
+    before = rig.faults.status()["programs_received"]
+    long_line = b"def long():\n  # " + b"x" * (MAX_PROGRAM_BYTES - 100) + b"\nend\n"
+    binary = b"def binary():\n" + bytes(range(128, 256)) * (MAX_PROGRAM_BYTES // 130) + b"\nend\n"
+    for data in (long_line, binary, b"\n" * 500_000 + b"def short():\nend\n"):
+        with socket.create_connection((rig.host, SCRIPT), timeout=5) as sock:
+            assert send_all(sock, [data])
+            sock.shutdown(socket.SHUT_WR)
+            assert drain(sock, 5.0)[1]
+    assert rig.faults.status()["programs_received"] - before == 2
+    assert_rig_healthy(rig)
 
 
 def test_a_register_offset_out_of_range_is_refused(rig: SimRig) -> None:
@@ -535,7 +559,7 @@ def test_abrupt_closes_on_every_port(rig: SimRig, bystander: Any) -> None:
         sock = sockets.connect(rig.host, port)
         send_all(sock, [data])
         if read_first:
-            drain(sock, 0.02)
+            drain(sock, 0.02, max_s=0.05)  # the feed never falls quiet
         finish(sock, how)
 
     try:
