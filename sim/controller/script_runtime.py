@@ -61,6 +61,10 @@ class AsyncProgress:
         return word
 
 
+class ScriptFaultError(Exception):
+    """What a URScript runtime error is to the emulated program: it stops."""
+
+
 class RtdeWatchdog:
     """``rtde_set_watchdog(variable, min_frequency, "stop")``: trips after 1/f s without a write.
 
@@ -168,7 +172,10 @@ class ScriptRuntime:
 
     def _in_doubles(self, first: int, count: int) -> np.ndarray:
         base = self.offset + first
-        return np.array(self.state.in_double[base : base + count], dtype=float)
+        values = np.array(self.state.in_double[base : base + count], dtype=float)
+        if not np.isfinite(values).all():
+            raise ScriptFaultError(f"non-finite argument in input_double_register_{base}..{base + count - 1}")
+        return values
 
     def _async_started(self) -> None:
         self._async_running = True
@@ -199,7 +206,14 @@ class ScriptRuntime:
             self._busy = None
             self._finish_command()
             return
-        cmd = self._in_int(0)
+        try:
+            self._dispatch(self._in_int(0))
+        except ScriptFaultError as fault:
+            # URScript raises a runtime error on such an argument, and the program stops.
+            _log.warning("control script runtime error: %s; the program stops", fault)
+            self.stop_program()
+
+    def _dispatch(self, cmd: int) -> None:
         if cmd in REALTIME:
             self._realtime(cmd)
             self._write_int(0, READY)

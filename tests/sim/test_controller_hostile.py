@@ -167,7 +167,7 @@ def assert_buffers_freed(rig: SimRig, rtde_clients: int = 1) -> None:
 # -- RTDE -----------------------------------------------------------------------------------
 
 #: Names of the script's command registers (offsets 0 and 24) are left out: the script runtime
-#: executes what they hold (see test_non_finite_move_arguments_stop_the_controller below).
+#: executes what they hold (see test_non_finite_move_arguments_stop_the_program_not_the_controller).
 _SAFE_INPUTS = [
     *sorted(INPUT_TYPES),
     *(f"input_int_register_{i}" for i in (8, 12, 23, 32, 47, 48)),
@@ -580,22 +580,20 @@ def test_abrupt_closes_on_every_port(rig: SimRig, bystander: Any) -> None:
 # -- beyond the ports: a hook the script runtime needs ----------------------------------------
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the script runtime executes a moveL to an infinite pose and the controller dies "
-    "(ValueError in rotvec_to_matrix); it must refuse non-finite command arguments "
-    "(sim/controller/script_runtime.py, not a port)",
-)
-def test_non_finite_move_arguments_stop_the_controller(make_sim_rig: Callable[..., SimRig]) -> None:
+def test_non_finite_move_arguments_stop_the_program_not_the_controller(
+    make_sim_rig: Callable[..., SimRig],
+) -> None:
     rig = make_sim_rig(lifetime_s=30)
     with socket.create_connection((rig.host, SCRIPT), timeout=2) as sock:
         sock.sendall(b"def rtde_control():\nend\n")
     time.sleep(0.3)
     names = [f"input_int_register_{i}" for i in range(2)] + [f"input_double_register_{i}" for i in range(8)]
+    assert rig.faults.status()["runtime_state"] == 2
     with RawRtdeClient(rig.host) as raw:
         assert raw.negotiate(2)
         recipe_id, _ = raw.setup_inputs(names)
         raw.send_inputs(recipe_id, "2i8d", 3, 0, *([float("inf")] * 8))  # moveL to infinity
         time.sleep(0.2)
     assert rig.alive
+    assert rig.faults.status()["runtime_state"] == 1  # a URScript runtime error stops the program
     assert_receives_at_rate(rig)
