@@ -174,10 +174,11 @@ def _vector6(values: Sequence[float]) -> Vector6:
     return (v[0], v[1], v[2], v[3], v[4], v[5])
 
 
-#: The controller stops the program 1/f s after our last write. 4 Hz: the 0.25 s the envelope
-#: allows without fresh state (`SafetyLimits.stale_after_s`); shorter trips on the 100 ms stalls
-#: a loaded 2-core machine gives a Python process, and ends good trials. It is the last line: a
-#: dead process on either side of the arm link is noticed at once (maneuvers.arm_link).
+#: The controller stops the program 1/f s after our last write. In this process the writes come
+#: from the caller's reads and commands, and a loaded 2-core machine starves a busy Python process
+#: for 100 ms and more: 4 Hz, the 0.25 s the envelope allows without fresh state
+#: (`SafetyLimits.stale_after_s`). The CLI's arm process (`maneuvers.arm_link`) is light, kicks
+#: by itself while its parent talks, and uses 10 Hz.
 DEFAULT_WATCHDOG_HZ = 4.0
 MAX_STOP_DECEL_MPS2 = 10.0  # ur-rtde's own default for speedStop / stopL
 _RUNTIME_PLAYING = 2

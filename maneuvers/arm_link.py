@@ -11,7 +11,7 @@ forwards the `Arm` calls over a socket pair. Three independent ways stop the arm
 * the parent dies (SIGKILL, SIGSEGV, a crash): the pipe closes, and the child stops the arm
   (speedStop, then the dashboard's ``stop``) before it exits;
 * both die, or either hangs: the controller's RTDE watchdog, armed before every maneuver, stops
-  the program 1/`watchdog_hz` s (0.25 s) after the last command or kick (`maneuvers.arm.UrArm`).
+  the program 1/`watchdog_hz` s (0.1 s) after the last command or kick (`maneuvers.arm.UrArm`).
   The child kicks it while the parent keeps talking; a parent silent for `parent_grace_s` (a
   loaded machine starves a busy Python process for 100 ms and more) gets no more kicks, so the
   program stops then too — between trials as well, where `prepare()` starts it again.
@@ -39,12 +39,14 @@ from multiprocessing.connection import Connection
 from types import TracebackType
 from typing import Any, Self
 
-from maneuvers.arm import DEFAULT_WATCHDOG_HZ, ArmState, UrArm, dashboard_stop
+from maneuvers.arm import ArmState, UrArm, dashboard_stop
 from maneuvers.errors import ArmConnectionError
 
 _log = logging.getLogger(__name__)
 
 _NICE = -10
+#: The arm process's watchdog: the controller stops the program 0.1 s after the child's last write.
+LINK_WATCHDOG_HZ = 10.0
 _ORPHAN_LIFETIME_S = 5  # how long stopping the arm may take once the parent is gone
 #: The calls the child answers (the `Arm` protocol less `halt`, which never needs the child).
 _FORWARDED = frozenset(
@@ -58,7 +60,7 @@ class ArmLinkConfig:
 
     host: str
     frequency_hz: float = 125.0
-    watchdog_hz: float = DEFAULT_WATCHDOG_HZ  # the program stops 0.25 s after the child goes quiet
+    watchdog_hz: float = LINK_WATCHDOG_HZ  # the program stops 0.1 s after the child goes quiet
     parent_grace_s: float = 0.5  # the child kicks the watchdog this long after the parent's last call
     connect_timeout_s: float = 30.0  # start the child, connect, upload the program
     call_timeout_s: float = 1.0  # a reply later than this means the link is lost

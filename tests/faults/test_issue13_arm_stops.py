@@ -5,7 +5,7 @@ driving the arm — the CLI with SIGKILL, SIGSEGV or SIGTERM, the arm process th
 with SIGKILL, or both at once — and reads the emulated arm's ground truth from the rig's world
 feed (the simulation's own TCP twist and contact force, stamped on this machine's clock; nothing
 of slipkit's is in that path). The TCP must be at rest within 100 ms of the kill (the controller's
-watchdog, the last line when both processes die at once, within its 250 ms plus braking), and the
+watchdog, the last line when both processes die at once, within its 100 ms plus braking), and the
 contact force must not rise.
 
 Item 1 (an RTDE stall of ≥ 0.6 s killed `record` and `run` with SIGSEGV) is replayed with a 1 s

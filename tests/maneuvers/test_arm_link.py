@@ -17,7 +17,7 @@ from sim.launcher import SimRig
 def test_calls_reach_the_arm_and_an_abandoned_call_never_answers_the_next(sim_rig: SimRig) -> None:
     with ArmLink(ArmLinkConfig(host=sim_rig.robot_host)) as link:
         link.prepare()
-        assert sim_rig.faults.status()["watchdog_hz"] == 4.0
+        assert sim_rig.faults.status()["watchdog_hz"] == 10.0
         state = link.read()
         assert isinstance(state, ArmState) and state.connected and state.program_running
         fresh = link.read_new(state.controller_time_s, time.monotonic_ns() + 100_000_000, 0.0002)
