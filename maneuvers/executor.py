@@ -31,6 +31,7 @@ from maneuvers.arm import (
     rotation_matrix,
     sensor_to_base,
 )
+from maneuvers.ceilings import check_executor, check_profile
 from maneuvers.errors import ManeuverError, SafetyError
 from maneuvers.force import ContactPhase, ForceConfig, ForceController
 from maneuvers.paths import Phase, Profile
@@ -604,8 +605,11 @@ class ManeuverExecutor:
 
 def check_maneuver(config: ExecutorConfig, profile: Profile, start_pose: Sequence[float] | None) -> None:
     """Raise `SafetyError` (`ManeuverError`) if `profile` could leave the envelope (or the arm
-    could not follow it): speeds, accelerations and, given `start_pose`, the start pose and the
+    could not follow it): the settings' and the profile's ceilings (the approach speed among
+    them: docs/safety.md), speeds, accelerations and, given `start_pose`, the start pose and the
     stroke reach at the start height and at the deepest approach."""
+    check_executor(config)
+    check_profile(profile)
     lim = config.safety
     envelope = SafetyEnvelope(lim, config.period_s)
     if profile.peak_linear_speed_mps > lim.max_speed_mps:

@@ -16,7 +16,20 @@ import math
 from dataclasses import dataclass, field
 from enum import Enum
 
+from maneuvers.ceilings import MAX_APPROACH_TRAVEL_M, MAX_RETRACT_DISTANCE_M, MAX_SETTLE_S
 from maneuvers.errors import ManeuverError
+from recorder.limits import FORCE_CEILING_N, SPEED_CEILING_MPS, ceiling_message
+
+#: Hard ceilings of the fields (unit, ceiling, why); the approach speed's physical ceiling depends
+#: on the executor's timing too and is checked with it (`maneuvers.executor.check_maneuver`).
+_CEILINGS: dict[str, tuple[str, float, str]] = {
+    "max_force_n": ("N", FORCE_CEILING_N, "DESIGN §4: never above 10 N"),
+    "approach_max_travel_m": ("m", MAX_APPROACH_TRAVEL_M, "a surface is a few mm below the start"),
+    "retract_distance_m": ("m", MAX_RETRACT_DISTANCE_M, "a few mm clear the surface"),
+    "retract_speed_mps": ("m/s", SPEED_CEILING_MPS, "the speed ceiling"),
+    "settle_hold_s": ("s", MAX_SETTLE_S, "settling takes a second or two"),
+    "settle_timeout_s": ("s", MAX_SETTLE_S, "settling takes a second or two"),
+}
 
 
 def _check(name: str, value: float, *, positive: bool = False) -> None:
@@ -24,6 +37,10 @@ def _check(name: str, value: float, *, positive: bool = False) -> None:
     if not ok:
         kind = "positive" if positive else "zero or positive"
         raise ManeuverError(f"{name} must be {kind}, got {value!r}.")
+    ceiling = _CEILINGS.get(name.split(".", 1)[1])
+    if ceiling is not None and value > ceiling[1]:
+        unit, limit, why = ceiling
+        raise ManeuverError(ceiling_message(name, value, unit, limit, why) + ".")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -34,7 +51,7 @@ class PidConfig:
     ki_mps_per_ns: float = 0.05  # (m/s) per (N s)
     kd_mps_per_nps: float = 0.0  # (m/s) per (N/s), on the measurement only
     derivative_filter_s: float = 0.02  # first-order low-pass on the measured force rate
-    output_limit_mps: float = 0.05  # bound on the commanded normal speed
+    output_limit_mps: float = 0.03  # bound on the commanded normal speed (under the approach ceiling)
     integral_limit_mps: float = 0.04  # bound on the integral term's contribution
 
     def __post_init__(self) -> None:

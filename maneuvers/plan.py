@@ -4,7 +4,13 @@ A plan sweeps surfaces × maneuvers × speeds × forces × repeats. Each (surfac
 speed, force, repeat) is one trial: asterisk strokes are recorded as maneuver "translation" (the
 stroke directions travel in /maneuver/state), pendulums as "rotation", holds as "static". Every
 value is checked, including against the safety envelope, before anything moves; a mistake names
-its key and value: ``plan.forces[2]: 12.0 N exceeds the force limit 10.0 N``.
+its key and value: ``plan.forces[2]: 12.0 N exceeds the force limit 10.0 N``. Every motion
+parameter also has a hard ceiling (`maneuvers.ceilings`, `recorder.limits`; docs/safety.md),
+the approach speed a physical one: the force limit must still stop the arm in time.
+
+A relative path in a plan (``output.directory``, and the default ``trials/NAME``) is relative to
+the plan file's folder, not to the current directory. Trial names (``output.name``) must be safe
+file names (`maneuvers.plannames`). The file itself is read with `recorder.configfile` bounds.
 
 Layout (see examples/thesis_campaign.toml)::
 
@@ -20,14 +26,25 @@ Layout (see examples/thesis_campaign.toml)::
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 import typing
 from dataclasses import dataclass, field
-from functools import cached_property
 from pathlib import Path
 from typing import Any, Literal
 
 from maneuvers.arm import Vector6
+from maneuvers.ceilings import (
+    MAX_AMPLITUDE_RAD,
+    MAX_CAMPAIGN_S,
+    MAX_DIRECTIONS,
+    MAX_FRAME_RATE_HZ,
+    MAX_HOLD_S,
+    MAX_REPEATS,
+    MAX_STROKE_LENGTH_M,
+    MAX_SWINGS,
+    MAX_TRIAL_S,
+    MAX_TRIALS,
+    check_executor,
+)
 from maneuvers.errors import ManeuverError, PlanError
 from maneuvers.executor import ExecutorConfig, check_maneuver
 from maneuvers.force import ForceConfig, PidConfig
@@ -44,7 +61,9 @@ from maneuvers.paths import (
     trapezoid,
 )
 from maneuvers.planfile import Table, at_most, boolean, convert, dataclass_from, number, pose, positive, url
+from maneuvers.plannames import check_name, fill, path_problem
 from maneuvers.safety import SafetyLimits
+from recorder.configfile import ConfigFileError, read_toml
 from schemas.errors import MetadataError
 from schemas.metadata import TrialInfo
 
@@ -64,12 +83,7 @@ DIRECTION_SETS = {
     "oblique": OBLIQUE_DIRECTIONS_DEG,
     "all": PRIMARY_DIRECTIONS_DEG + OBLIQUE_DIRECTIONS_DEG,
 }
-#: Hard bounds (not tunables): DESIGN §4 says never above 10 N; the rest keep a dry run finite.
-FORCE_CEILING_N = 10.0
-MAX_FRAME_RATE_HZ = 1000.0
-MAX_DURATION_S = 3600.0  # any one hold or pause
-MAX_REPEATS = 1000
-MAX_TRIALS = 10_000
+MAX_FINGERTIP_RADIUS_M = 0.1  # the TakkTile dome is 25 mm
 DEFAULT_NAME = "{plan}-{index:03d}-{surface}-{maneuver}-{speed}-{force}-r{repeat}"
 
 
@@ -133,11 +147,8 @@ class TrialSpec:
     repeat: int
     entry: int  # index into the plan's [[maneuvers]]
     info: TrialInfo
-
-    @cached_property
-    def profile(self) -> Profile:
-        """The maneuver's velocity profile."""
-        return build_profile(self.maneuver)
+    #: The maneuver's velocity profile (built once per maneuver, shared by its trials).
+    profile: Profile = field(repr=False, compare=False)
 
     @property
     def speed_label(self) -> str:
@@ -184,29 +195,38 @@ class Plan:
 # ---- parsing -----------------------------------------------------------------------------------
 
 
-def load_plan(path: Path | str) -> Plan:
-    """Read and validate a campaign plan file."""
+def load_plan(path: Path | str, *, default_start_pose: Vector6 | None = None) -> Plan:
+    """Read and validate a campaign plan file (its relative paths are relative to its folder).
+    `default_start_pose` stands in for a plan without one (the simulated rig's), so its reach
+    is checked too."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError as exc:
-        raise PlanError(f"{path}: no such plan file") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise PlanError(f"{path}: not valid TOML: {exc}") from exc
-    except (OSError, UnicodeDecodeError) as exc:
-        raise PlanError(f"{path}: cannot read the plan: {exc}") from exc
-    return parse_plan(data, default_name=path.stem, source=str(path))
+        data = read_toml(path, "plan")
+    except ConfigFileError as exc:
+        raise PlanError(str(exc)) from exc
+    return parse_plan(
+        data,
+        default_name=path.stem,
+        source=str(path),
+        base_dir=path.parent,
+        default_start_pose=default_start_pose,
+    )
 
 
-def parse_plan(data: dict[str, Any], *, default_name: str = "plan", source: str = "") -> Plan:
-    """Validate a decoded plan."""
+def parse_plan(
+    data: dict[str, Any],
+    *,
+    default_name: str = "plan",
+    source: str = "",
+    base_dir: Path | None = None,
+    default_start_pose: Vector6 | None = None,
+) -> Plan:
+    """Validate a decoded plan; relative paths are taken relative to `base_dir` when given."""
     top = Table(data, "plan")
-    name = top.string("name", default_name)
-    if not name or "/" in name:
-        raise PlanError(f"plan.name: {name!r} must be a non-empty name without '/'")
-    rig = _rig(top.table("rig"))
+    name = check_name(top.string("name", default_name), "plan.name", "the plan's name")
+    rig = _rig(top.table("rig"), default_start_pose)
     output = top.table("output")
-    output_dir = Path(output.string("directory", f"trials/{name}"))
+    output_dir = _directory(output, f"trials/{name}", base_dir)
     template = output.string("name", DEFAULT_NAME)
     output.finish()
     material = top.string("material", "plastic")
@@ -244,9 +264,39 @@ def parse_plan(data: dict[str, Any], *, default_name: str = "plan", source: str 
                     )
                 )
     _unique(trials)
-    return Plan(
+    plan = Plan(
         name=name, source=source, output_dir=output_dir, name_template=template, rig=rig, trials=tuple(trials)
     )
+    _check_durations(plan)
+    return plan
+
+
+def _directory(table: Table, default: str, base_dir: Path | None) -> Path:
+    """``output.directory``: a relative one is relative to the plan file's folder."""
+    raw = table.string("directory", default)
+    problem = path_problem(raw) if raw else "it is empty"
+    if problem is not None:
+        raise PlanError(f"{table.key('directory')}: {raw[:60]!r} cannot be a directory: {problem}")
+    path = Path(raw).expanduser()
+    return path if base_dir is None or path.is_absolute() else base_dir / path
+
+
+def _check_durations(plan: Plan) -> None:
+    """Each trial, and the whole campaign, within its duration ceiling."""
+    total = 0.0
+    for trial in plan.trials:
+        duration = plan.estimate(trial).duration_s
+        if duration > MAX_TRIAL_S:
+            raise PlanError(
+                f"plan.maneuvers[{trial.entry}]: trial {trial.name} would take {duration:.4g} s, above the "
+                f"per-trial ceiling of {MAX_TRIAL_S:g} s (its approach, holds, strokes and pauses)"
+            )
+        total += duration
+    if total > MAX_CAMPAIGN_S:
+        raise PlanError(
+            f"plan: the campaign would take {total / 3600:.1f} h, above the ceiling of "
+            f"{MAX_CAMPAIGN_S / 3600:g} h; split it into several plans"
+        )
 
 
 def _check_count(entries: list[_Entry]) -> None:
@@ -256,11 +306,8 @@ def _check_count(entries: list[_Entry]) -> None:
         raise PlanError(f"plan: {count} trials exceed the limit of {MAX_TRIALS}; split the campaign")
 
 
-def _rig(table: Table) -> RigSettings:
+def _rig(table: Table, default_start_pose: Vector6 | None) -> RigSettings:
     safety = dataclass_from(SafetyLimits, table.table("safety"))
-    at_most(
-        safety.max_force_n, f"{table.key('safety')}.max_force_n", "N", FORCE_CEILING_N, "the hard ceiling"
-    )
     force_table = table.table("force")
     pid = dataclass_from(PidConfig, force_table.table("pid"))
     if force_table.has("max_force_n"):
@@ -275,17 +322,26 @@ def _rig(table: Table) -> RigSettings:
             ex_kwargs[f.name] = convert(table.raw(f.name), hints[f.name], table.key(f.name))
     try:
         executor = ExecutorConfig(**ex_kwargs)
+        check_executor(executor, "plan.rig")
+    except PlanError:
+        raise
     except ManeuverError as exc:
-        raise PlanError(f"plan.rig: {exc}") from exc
+        message = str(exc)
+        raise PlanError(message if message.startswith("plan.") else f"plan.rig: {exc}") from exc
     start = table.raw("start_pose")
+    gap_key = table.key("contact_gap_m")
+    gap = positive(table.number("contact_gap_m", 0.005), gap_key, "m")
+    at_most(
+        gap, gap_key, "m", force.approach_max_travel_m, "the approach's travel (force.approach_max_travel_m)"
+    )
+    radius_key = table.key("fingertip_radius_m")
+    radius = positive(table.number("fingertip_radius_m", 0.025), radius_key, "m")
     rig = RigSettings(
         robot_url=url(table, "robot", "ur://127.0.0.1", "ur://", "ur://127.0.0.1"),
         takktile_url=url(table, "takktile", "takktile://usb", "takktile://", "takktile://usb"),
-        start_pose=None if start is None else pose(start, table.key("start_pose")),
-        contact_gap_m=positive(table.number("contact_gap_m", 0.005), table.key("contact_gap_m"), "m"),
-        fingertip_radius_m=positive(
-            table.number("fingertip_radius_m", 0.025), table.key("fingertip_radius_m"), "m"
-        ),
+        start_pose=default_start_pose if start is None else pose(start, table.key("start_pose")),
+        contact_gap_m=gap,
+        fingertip_radius_m=at_most(radius, radius_key, "m", MAX_FINGERTIP_RADIUS_M, "the ceiling"),
         surface_feedforward=boolean(table, "surface_feedforward", True),
         frame_rate_hz=_frame_rate(table),
         sim_controller=_controller(table),
@@ -295,7 +351,8 @@ def _rig(table: Table) -> RigSettings:
     if rig.start_pose is not None:
         where = safety.outside(rig.start_pose[:3])
         if where is not None:
-            raise PlanError(f"plan.rig.start_pose: outside the workspace: {where}")
+            whose = "" if start is not None else " (the rig's default: the plan gives none)"
+            raise PlanError(f"plan.rig.start_pose{whose}: outside the workspace: {where}")
     return rig
 
 
@@ -306,8 +363,8 @@ def _frame_rate(table: Table) -> float:
 
 
 def _duration(table: Table, key: str, default: float) -> float:
-    """A hold or pause in s: finite (checked on read) and at most MAX_DURATION_S."""
-    return at_most(table.number(key, default, "s"), table.key(key), "s", MAX_DURATION_S, "the limit")
+    """A hold or pause in s: finite (checked on read) and at most MAX_HOLD_S."""
+    return at_most(table.number(key, default, "s"), table.key(key), "s", MAX_HOLD_S, "the ceiling")
 
 
 def _controller(table: Table) -> Literal["cb3", "e-series"]:
@@ -390,7 +447,13 @@ def _directions(table: Table) -> tuple[float, ...]:
             out.extend(DIRECTION_SETS[item])
         else:
             out.append(number(item, where, "degrees") % 360.0)
-    return tuple(dict.fromkeys(out))
+    unique = tuple(dict.fromkeys(out))
+    if len(unique) > MAX_DIRECTIONS:
+        raise PlanError(
+            f"{table.key('directions')}: {len(unique)} directions exceed the ceiling of {MAX_DIRECTIONS} "
+            "(one per degree)"
+        )
+    return unique
 
 
 def _pauses(table: Table) -> Pauses:
@@ -405,18 +468,25 @@ def _pauses(table: Table) -> Pauses:
 
 
 @dataclass(frozen=True)
+class _Spec:
+    spec: ManeuverSpec
+    key: str  # its key, for envelope errors
+    profile: Profile
+
+
+@dataclass(frozen=True)
 class _Entry:
     index: int
     kind: str
-    specs: list[tuple[ManeuverSpec, str]]  # spec and its key (for envelope errors)
+    specs: list[_Spec]
     surfaces: list[SurfaceSpec]
     forces: list[float]
     repeats: int
 
-    def combinations(self, surface: SurfaceSpec) -> list[tuple[ManeuverSpec, float, int]]:
+    def combinations(self, surface: SurfaceSpec) -> list[tuple[_Spec, float, int]]:
         if surface.name not in {s.name for s in self.surfaces}:
             return []
-        return [(spec, f, r) for spec, _ in self.specs for f in self.forces for r in range(self.repeats)]
+        return [(spec, f, r) for spec in self.specs for f in self.forces for r in range(self.repeats)]
 
 
 @dataclass(frozen=True)
@@ -447,6 +517,7 @@ def _entry(table: Table, index: int, ctx: _Context) -> _Entry:
     try:
         if kind == "asterisk":
             length = positive(table.number("stroke_length_m", 0.02), table.key("stroke_length_m"), "m")
+            at_most(length, table.key("stroke_length_m"), "m", MAX_STROKE_LENGTH_M, "the ceiling")
             accel = positive(table.number("accel_mps2", 0.5), table.key("accel_mps2"), "m/s²")
             directions, pauses = _directions(table), _pauses(table)
             if not table.has("speeds"):
@@ -470,10 +541,13 @@ def _entry(table: Table, index: int, ctx: _Context) -> _Entry:
                 )
         elif kind == "pendulum":
             amplitude = positive(table.number("amplitude_rad", 0.5), table.key("amplitude_rad"), "rad")
+            at_most(amplitude, table.key("amplitude_rad"), "rad", MAX_AMPLITUDE_RAD, "the ceiling")
             accel = positive(table.number("accel_radps2", 5.0), table.key("accel_radps2"), "rad/s²")
             swings, pauses = table.integer("swings", 1), _pauses(table)
             if swings < 1:
                 raise PlanError(f"{table.key('swings')}: {swings} must be at least 1")
+            if swings > MAX_SWINGS:  # before any profile is built: each swing is four segments
+                raise PlanError(f"{table.key('swings')}: {swings} exceeds the ceiling of {MAX_SWINGS} swings")
             for i, w in enumerate(table.numbers("angular_speeds", [1.0], "rad/s")):
                 key = f"{table.key('angular_speeds')}[{i}]"
                 positive(w, key, "rad/s")
@@ -505,7 +579,7 @@ def _entry(table: Table, index: int, ctx: _Context) -> _Entry:
     entry = _Entry(
         index=index,
         kind=kind,
-        specs=specs,
+        specs=[_Spec(spec, key, build_profile(spec)) for spec, key in specs],
         surfaces=own or ctx.surfaces,
         forces=_forces(table, "forces", rig, ctx.forces),
         repeats=_repeats(table, "repeats", ctx.repeats),
@@ -516,15 +590,15 @@ def _entry(table: Table, index: int, ctx: _Context) -> _Entry:
 
 
 def _check_reach(table: Table, entry: _Entry, rig: RigSettings) -> None:
-    """Each maneuver keeps to the speed limits and, from each known start pose, to the workspace
-    (a start pose read from the arm at run time is checked then)."""
+    """Each maneuver keeps to the speed limits and ceilings and, from each known start pose, to
+    the workspace (a start pose read from the arm at run time is checked then)."""
     for surface in entry.surfaces:
         start = surface.start_pose or rig.start_pose
-        for spec, key in entry.specs:
+        for spec in entry.specs:
             try:
-                check_maneuver(rig.executor, build_profile(spec), start)
+                check_maneuver(rig.executor, spec.profile, start)
             except ManeuverError as exc:
-                raise PlanError(f"{key}: on {surface.name}: {exc}") from exc
+                raise PlanError(f"{spec.key}: on {surface.name}: {exc}") from exc
 
 
 def _ordered_surfaces(entries: list[_Entry]) -> list[SurfaceSpec]:
@@ -541,7 +615,7 @@ def _trial(
     index: int,
     surface: SurfaceSpec,
     entry: _Entry,
-    spec: ManeuverSpec,
+    spec: _Spec,
     force: float,
     repeat: int,
 ) -> TrialSpec:
@@ -552,11 +626,12 @@ def _trial(
         name="",
         surface=surface,
         kind=entry.kind,
-        maneuver=spec,
+        maneuver=spec.spec,
         target_force_n=force,
         repeat=repeat,
         entry=entry.index,
         info=TrialInfo(trial_id="probe"),
+        profile=spec.profile,
     )
     fields = {
         "plan": plan,
@@ -569,12 +644,8 @@ def _trial(
         "repeat": repeat,
         "entry": entry.index,
     }
-    try:
-        name = template.format(**fields)
-    except (KeyError, IndexError, ValueError) as exc:
-        raise PlanError(
-            f"plan.output.name: {template!r} cannot be filled ({exc}); known fields: {', '.join(fields)}"
-        ) from exc
+    name = check_name(fill(template, fields, "plan.output.name"), "plan.output.name", f"trial {index}'s name")
+    spec = probe.maneuver
     directions = spec.directions_deg if isinstance(spec, AsteriskSpec) else ()
     try:
         info = TrialInfo(

@@ -11,12 +11,14 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum, IntFlag
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from maneuvers.arm import ArmState, normal_force_n
 from maneuvers.errors import SafetyError
+from recorder.limits import LimitError, MotionLimits, ceiling_message
 
 
 class SafetyStatus(IntFlag):
@@ -65,14 +67,19 @@ class Violation:
     message: str
 
 
-def _triple(name: str, value: Sequence[float]) -> None:
-    if len(value) != 3 or not all(math.isfinite(v) for v in value):
-        raise SafetyError(f"safety.{name} must be 3 finite numbers [m], got {list(value)!r}.")
+#: Longest silence of the controller before the link counts as lost (the arm keeps its last
+#: speedL meanwhile: at the speed ceiling 0.25 m/s, 0.5 s is 125 mm).
+STALE_CEILING_S = 0.5
 
 
 @dataclass(frozen=True, kw_only=True)
-class SafetyLimits:
-    """The envelope. The workspace is a box in the base frame that the TCP must stay inside."""
+class SafetyLimits(MotionLimits):
+    """The envelope. The workspace is a box in the base frame that the TCP must stay inside.
+
+    Force, speeds and workspace are validated by `recorder.limits.MotionLimits`, the validator
+    rig files use too, against the same hard ceilings (docs/safety.md)."""
+
+    prefix: ClassVar[str] = "safety"
 
     max_force_n: float = 10.0
     max_speed_mps: float = 0.25
@@ -82,28 +89,24 @@ class SafetyLimits:
     stale_after_s: float = 0.25  # no new controller state this long: treat the link as lost
 
     def __post_init__(self) -> None:
-        for name in ("max_force_n", "max_speed_mps", "max_angular_speed_radps", "stale_after_s"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise SafetyError(f"safety.{name} must be positive, got {value!r}.")
-        _triple("workspace_min_m", self.workspace_min_m)
-        _triple("workspace_max_m", self.workspace_max_m)
-        if any(lo >= hi for lo, hi in zip(self.workspace_min_m, self.workspace_max_m, strict=True)):
+        try:
+            super().__post_init__()
+        except LimitError as exc:
+            raise SafetyError(str(exc)) from exc
+        stale = self.stale_after_s
+        if not (math.isfinite(stale) and stale > 0):
+            raise SafetyError(f"safety.stale_after_s must be positive, got {stale!r}.")
+        if stale > STALE_CEILING_S:
             raise SafetyError(
-                f"safety.workspace_min_m {list(self.workspace_min_m)} must be below "
-                f"safety.workspace_max_m {list(self.workspace_max_m)} on every axis."
+                ceiling_message(
+                    "safety.stale_after_s",
+                    stale,
+                    "s",
+                    STALE_CEILING_S,
+                    "the arm keeps its last speed meanwhile",
+                )
+                + "."
             )
-
-    def outside(self, position_m: Sequence[float]) -> str | None:
-        """A description of how `position_m` leaves the workspace, or None if inside."""
-        for axis, value, lo, hi in zip(
-            "xyz", position_m, self.workspace_min_m, self.workspace_max_m, strict=False
-        ):
-            if value < lo:
-                return f"{axis} = {value:.4f} m is below the workspace minimum {lo:.4f} m"
-            if value > hi:
-                return f"{axis} = {value:.4f} m is above the workspace maximum {hi:.4f} m"
-        return None
 
 
 class SafetyEnvelope:

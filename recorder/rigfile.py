@@ -19,32 +19,35 @@ Example (every key optional; command-line flags override the file)::
     [force]
     source = "tcp"                          # the controller's TCP wrench
 
-    [limits]
-    max_force_n = 10.0
-    max_speed_mps = 0.1
-    max_angular_speed_radps = 1.0
-    workspace_min_m = [-1.5, -1.5, -0.5]    # base frame box the TCP must stay in
-    workspace_max_m = [1.5, 1.5, 1.5]
+    [limits]                                # each at most its ceiling (docs/safety.md)
+    max_force_n = 10.0                      # ceiling 10 N
+    max_speed_mps = 0.1                     # ceiling 0.25 m/s
+    max_angular_speed_radps = 1.0           # ceiling pi rad/s
+    workspace_min_m = [-1.3, -1.3, -0.5]    # base frame box the TCP must stay in (within ±1.3 m)
+    workspace_max_m = [1.3, 1.3, 1.3]
+
+The file must be a regular file of at most 1 MiB nesting at most 16 levels (`recorder.configfile`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from recorder.configfile import ConfigFileError, read_toml
 from recorder.errors import RecorderConfigError
 from recorder.force import FORCE_SOURCES
+from recorder.limits import MotionLimits
 from recorder.sync import SYNC_MODES, SyncMode
 
 Pose6 = tuple[float, float, float, float, float, float]
-Vec3 = tuple[float, float, float]
 ZERO_POSE: Pose6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 URL_SCHEMES = {"robot": ("ur://",), "takktile": ("takktile://",)}
+_STRING_FIELDS = {"robot_url", "takktile_url", "sync", "force_source"}
 
 
 def _vector(name: str, value: Sequence[float], n: int) -> None:
@@ -53,24 +56,9 @@ def _vector(name: str, value: Sequence[float], n: int) -> None:
 
 
 @dataclass(frozen=True, kw_only=True)
-class RigLimits:
-    """Safety limits the maneuvers respect (the recorder only stores them)."""
-
-    max_force_n: float = 10.0
-    max_speed_mps: float = 0.1
-    max_angular_speed_radps: float = 1.0
-    workspace_min_m: Vec3 = (-1.5, -1.5, -0.5)
-    workspace_max_m: Vec3 = (1.5, 1.5, 1.5)
-
-    def __post_init__(self) -> None:
-        for name in ("max_force_n", "max_speed_mps", "max_angular_speed_radps"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise RecorderConfigError(f"limits.{name} must be > 0, got {value}")
-        _vector("limits.workspace_min_m", self.workspace_min_m, 3)
-        _vector("limits.workspace_max_m", self.workspace_max_m, 3)
-        if any(lo >= hi for lo, hi in zip(self.workspace_min_m, self.workspace_max_m, strict=True)):
-            raise RecorderConfigError("limits.workspace_min_m must be below workspace_max_m on every axis")
+class RigLimits(MotionLimits):
+    """Safety limits the maneuvers respect (the recorder only stores them), validated against the
+    same ceilings as a plan's ``[rig.safety]`` (`recorder.limits.MotionLimits`)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -156,6 +144,8 @@ def parse_rig(data: Mapping[str, Any], *, source: str = "rig file") -> RigConfig
                 raise RecorderConfigError(
                     f"{source}: unknown key {table}.{key} (known: {', '.join(sorted(keys))})"
                 )
+            if keys[key] in _STRING_FIELDS and not isinstance(value, str):
+                raise RecorderConfigError(f"{source}: {table}.{key} must be a string, got {value!r}")
             kwargs[keys[key]] = _value(keys[key], value)
     try:
         return RigConfig(**kwargs)
@@ -176,9 +166,13 @@ def _limits(content: Mapping[str, Any], source: str) -> RigLimits:
         raise RecorderConfigError(f"{source}: {exc}") from exc
 
 
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
 def _value(name: str, value: Any) -> Any:
     if name in _TUPLE_FIELDS:
-        if not isinstance(value, list) or not all(isinstance(v, int | float) for v in value):
+        if not isinstance(value, list) or not all(_is_number(v) for v in value):
             raise RecorderConfigError(f"{name} must be a list of numbers, got {value!r}")
         return tuple(float(v) for v in value)
     if name in ("rate_hz", "rtde_frequency_hz") or name.startswith("max_"):
@@ -191,16 +185,10 @@ def _value(name: str, value: Any) -> Any:
 
 
 def load_rig(path: Path | str) -> RigConfig:
-    """Read and validate a rig file."""
+    """Read and validate a rig file (a regular file, bounded in size and depth)."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise RecorderConfigError(f"cannot read rig file {p}: {exc.strerror or exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise RecorderConfigError(f"{p} is not a rig file: it is not UTF-8 text (a TOML file).") from exc
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise RecorderConfigError(f"{p} is not valid TOML: {exc}") from exc
+        data = read_toml(p, "rig")
+    except ConfigFileError as exc:
+        raise ConfigFileError(f"cannot read rig file {exc}") from exc
     return parse_rig(data, source=str(p))

@@ -11,6 +11,7 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
@@ -26,6 +27,7 @@ from maneuvers.campaign import (
     check_outputs,
     finished_path,
 )
+from maneuvers.ceilings import approach_model
 from maneuvers.errors import TrialAbortedError
 from maneuvers.plan import Plan, SurfaceSpec, TrialSpec, load_plan
 from recorder.rigfile import RigConfig, RigLimits
@@ -102,7 +104,7 @@ def _for_sim(plan: Plan) -> Plan:
 def _dry_run(plan: Plan, out_dir: Path, *, resume: bool, sim: bool) -> None:
     console = Console(highlight=False, width=max(Console().width, 110), soft_wrap=True)  # long names
     done = {t.name for t in plan.trials if finished_path(out_dir, t).exists()}
-    table = Table(title=f"plan {plan.name}: {len(plan.trials)} trials → {out_dir}")
+    table = Table(title=escape(f"plan {plan.name}: {len(plan.trials)} trials → {out_dir}"))
     table.add_column("#", justify="right")
     table.add_column("trial", no_wrap=True)
     table.add_column("strokes", justify="right")
@@ -119,7 +121,7 @@ def _dry_run(plan: Plan, out_dir: Path, *, resume: bool, sim: bool) -> None:
             samples += est.sync_samples
         table.add_row(
             str(trial.index),
-            trial.name + (" (recorded: skip)" if skipped else ""),
+            escape(trial.name) + (" (recorded: skip)" if skipped else ""),
             str(trial.profile.stroke_count),
             f"{est.duration_s:.1f}",
             str(est.sync_samples),
@@ -127,13 +129,16 @@ def _dry_run(plan: Plan, out_dir: Path, *, resume: bool, sim: bool) -> None:
         )
     console.print(table)
     lim = plan.rig.executor.safety
+    approach = plan.rig.executor.force.approach_speed_mps
     console.print(
         f"total: {total_s:.0f} s of maneuvers, {samples} sync samples at {plan.rig.frame_rate_hz:g} Hz"
     )
     console.print(
         f"envelope: force ≤ {lim.max_force_n:g} N, speed ≤ {lim.max_speed_mps:g} m/s, "
-        f"ω ≤ {lim.max_angular_speed_radps:g} rad/s, workspace {list(lim.workspace_min_m)} … "
-        f"{list(lim.workspace_max_m)} m: every parameter checked"
+        f"ω ≤ {lim.max_angular_speed_radps:g} rad/s, approach {approach:g} m/s ≤ "
+        f"{approach_model(plan.rig.executor).ceiling_mps:.4f} m/s, workspace {list(lim.workspace_min_m)} … "
+        f"{list(lim.workspace_max_m)} m: every parameter checked against its ceiling (docs/safety.md)",
+        markup=False,
     )
     start = plan.rig.start_pose or (SIM_START_POSE if sim else None)
     if start is None and not all(t.surface.start_pose for t in plan.trials):
@@ -194,7 +199,8 @@ def register(app: typer.Typer) -> None:
         lost connection) is kept in OUT/aborted/ and stops the campaign; fix the cause and rerun
         with --resume.
         """
-        plan = load_plan(plan_file)
+        # Under --sim the rig's start pose stands in for a plan's missing one, reach checked.
+        plan = load_plan(plan_file, default_start_pose=SIM_START_POSE if sim else None)
         if sim:
             plan = _for_sim(plan)
         out_dir = out if out is not None else plan.output_dir

@@ -127,6 +127,16 @@ def test_examples_load() -> None:
         ),
         (
             {"maneuvers": [{"kind": "asterisk", "speeds": [0.05], "stroke_length_m": 0.5}]},
+            r"^plan\.maneuvers\[0\]\.stroke_length_m: 0\.5 m exceeds the ceiling 0\.1 m$",
+        ),
+        (
+            {
+                "rig": {
+                    "start_pose": list(START),
+                    "safety": {"workspace_min_m": [0.35, -0.5, 0.17], "workspace_max_m": [0.6, -0.1, 0.45]},
+                },
+                "maneuvers": [{"kind": "asterisk", "speeds": [0.05], "stroke_length_m": 0.08}],
+            },
             r"^plan\.maneuvers\[0\]\.speeds\[0\]: on planar: The maneuver's reach lies outside the workspace",
         ),
         (

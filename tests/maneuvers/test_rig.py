@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from maneuvers.executor import CycleRecord, ExecutorConfig, ManeuverExecutor, Outcome
-from maneuvers.force import ForceConfig
+from maneuvers.force import ForceConfig, PidConfig
 from maneuvers.paths import AsteriskSpec, Phase, StaticSpec, asterisk, static_hold
 from tests.conftest import SimRigPool
 from tests.maneuvers.rigtools import (
@@ -79,11 +79,13 @@ def test_force_and_path_follow_the_plan(
 def test_force_limit_stops_and_retracts_within_one_cycle(sim_rig_pool: SimRigPool) -> None:
     rig = sim_rig_pool.get(surface="planar")
     rig.faults.reset()
-    # Approaching at 10 cm/s (0.8 mm per cycle) overshoots a 3 N set-point past a 4 N limit.
-    config = ExecutorConfig(safety=dataclasses.replace(SAFETY, max_force_n=4.0),
-                            force=ForceConfig(approach_speed_mps=0.10))  # fmt: skip
+    # A set-point stepped (1000 N/s) to 3.5 N overshoots a 4 N limit; the approach itself is
+    # under its ceiling (docs/safety.md), which no longer lets one drive into the surface.
+    force = ForceConfig(approach_speed_mps=0.02, settle_force_rate_nps=1000.0,
+                        pid=PidConfig(kp_mps_per_n=0.05, output_limit_mps=0.02))  # fmt: skip
+    config = ExecutorConfig(safety=dataclasses.replace(SAFETY, max_force_n=4.0), force=force)
     with ur_arm(rig.robot_host) as arm:
-        result, records = run(arm, static_hold(StaticSpec(hold_s=1.0)), 3.0, config=config)
+        result, records = run(arm, static_hold(StaticSpec(hold_s=1.0)), 3.5, config=config)
     assert result.outcome is Outcome.FORCE_LIMIT
     assert "exceeds the limit 4.0 N" in result.message
     breach = next(i for i, r in enumerate(records) if r.measured_force_n > 4.0)

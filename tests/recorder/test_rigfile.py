@@ -66,7 +66,7 @@ def test_flags_override_the_file_and_none_means_not_given() -> None:
         ({"recording": {"sync": "nearest"}}, "interpolate, last"),
         ({"robot": {"tcp_offset": [0, 0, 0]}}, "6 finite numbers"),
         ({"force": {"source": "wrist"}}, "force source"),
-        ({"limits": {"max_force_n": -1}}, "max_force_n must be > 0"),
+        ({"limits": {"max_force_n": -1}}, "max_force_n must be positive"),
         ({"limits": {"workspace_min_m": [1, 0, 0], "workspace_max_m": [0, 1, 1]}}, "below"),
         ({"limits": {"speed": 1}}, "unknown key"),
     ],
