@@ -20,14 +20,14 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Final, Protocol
+from typing import TYPE_CHECKING, Final
 
 from maneuvers.errors import SafetyError
 from maneuvers.paths import Profile
 from recorder.limits import FORCE_CEILING_N, SPEED_CEILING_MPS, ceiling_message
 
-if TYPE_CHECKING:
-    from maneuvers.force import ForceConfig
+if TYPE_CHECKING:  # the executor imports this module
+    from maneuvers.executor import ExecutorConfig
 
 # -- the contact model: the stiffest supported contact -------------------------------------------
 
@@ -67,7 +67,7 @@ MAX_FRAME_RATE_HZ: Final = 1000.0
 
 def contact_stiffness_n_per_m(force_n: float) -> float:
     """dF/dd of the stiffest contact where it presses with `force_n`: ``1.5 K^(2/3) F^(1/3)``."""
-    return 1.5 * HERTZ_K_N_PER_M15 ** (2.0 / 3.0) * force_n ** (1.0 / 3.0)
+    return float(1.5 * HERTZ_K_N_PER_M15 ** (2.0 / 3.0) * force_n ** (1.0 / 3.0))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -121,24 +121,7 @@ class ApproachModel:
         )
 
 
-class _Executor(Protocol):
-    """The executor settings the ceilings look at (`maneuvers.executor.ExecutorConfig`)."""
-
-    control_rate_hz: float
-    command_latency_cycles: int
-    speed_accel_mps2: float
-    stop_decel_mps2: float
-    move_accel_mps2: float
-    move_timeout_s: float
-    zero_settle_s: float
-    move_tolerance_m: float
-    position_gain_per_s: float
-    position_correction_mps: float
-    poll_s: float
-    force: ForceConfig
-
-
-def approach_model(config: _Executor) -> ApproachModel:
+def approach_model(config: ExecutorConfig) -> ApproachModel:
     """The approach model of an executor configuration (it brakes at the slower of its speedL
     acceleration and its stop deceleration)."""
     return ApproachModel(
@@ -150,7 +133,7 @@ def approach_model(config: _Executor) -> ApproachModel:
     )
 
 
-def check_executor(config: _Executor, where: str = "executor") -> None:
+def check_executor(config: ExecutorConfig, where: str = "executor") -> None:
     """Raise `SafetyError` naming ``WHERE.field`` if a setting lies above its ceiling; `where` is
     ``executor`` (code) or ``plan.rig`` (a plan's keys)."""
     rate_lo, rate_hi = CONTROL_RATE_RANGE_HZ

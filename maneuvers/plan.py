@@ -645,8 +645,8 @@ def _trial(
         "entry": entry.index,
     }
     name = check_name(fill(template, fields, "plan.output.name"), "plan.output.name", f"trial {index}'s name")
-    spec = probe.maneuver
-    directions = spec.directions_deg if isinstance(spec, AsteriskSpec) else ()
+    maneuver_spec = probe.maneuver
+    directions = maneuver_spec.directions_deg if isinstance(maneuver_spec, AsteriskSpec) else ()
     try:
         info = TrialInfo(
             trial_id=name,
@@ -655,11 +655,15 @@ def _trial(
             surface_radius_m=surface.radius_m,
             surface_axis=surface.axis,
             material=surface.material,
-            speed_mps=spec.speed_mps if isinstance(spec, AsteriskSpec) else None,
-            angular_speed_radps=spec.angular_speed_radps if isinstance(spec, PendulumSpec) else None,
+            speed_mps=maneuver_spec.speed_mps if isinstance(maneuver_spec, AsteriskSpec) else None,
+            angular_speed_radps=(
+                maneuver_spec.angular_speed_radps if isinstance(maneuver_spec, PendulumSpec) else None
+            ),
             direction_deg=directions[0] if len(directions) == 1 else None,
             target_force_n=force,
-            stroke_length_m=spec.stroke_length_m if isinstance(spec, AsteriskSpec) else None,
+            stroke_length_m=maneuver_spec.stroke_length_m
+            if isinstance(maneuver_spec, AsteriskSpec)
+            else None,
             repeat=repeat,
             operator=ctx.operator,
             notes=ctx.notes,

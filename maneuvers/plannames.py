@@ -33,9 +33,10 @@ def check_template(template: str, fields: Collection[str], key: str) -> None:
         parts = list(string.Formatter().parse(template))
     except ValueError as exc:
         raise PlanError(f"{key}: {template!r} cannot be filled ({exc}); known fields: {known}") from exc
-    for _, name, spec, conversion in parts:
+    for _, name, format_spec, conversion in parts:
         if name is None:
             continue
+        spec = format_spec or ""
         if name not in fields:
             what = "a positional field" if name == "" or name.isdigit() else f"{{{name}}} is not a field"
             raise PlanError(f"{key}: {template!r} cannot be filled ({what}); known fields: {known}")
