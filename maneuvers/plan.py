@@ -522,7 +522,7 @@ def _entry(table: Table, index: int, ctx: _Context) -> _Entry:
             directions, pauses = _directions(table), _pauses(table)
             if not table.has("speeds"):
                 raise PlanError(f"{table.key('speeds')}: missing; give stroke speeds in m/s")
-            for i, v in enumerate(table.numbers("speeds", [], "m/s")):
+            for i, v in enumerate(_listed(table, "speeds", [], "m/s")):
                 key = f"{table.key('speeds')}[{i}]"
                 positive(v, key, "m/s")
                 if v > lim.max_speed_mps:
@@ -548,7 +548,7 @@ def _entry(table: Table, index: int, ctx: _Context) -> _Entry:
                 raise PlanError(f"{table.key('swings')}: {swings} must be at least 1")
             if swings > MAX_SWINGS:  # before any profile is built: each swing is four segments
                 raise PlanError(f"{table.key('swings')}: {swings} exceeds the ceiling of {MAX_SWINGS} swings")
-            for i, w in enumerate(table.numbers("angular_speeds", [1.0], "rad/s")):
+            for i, w in enumerate(_listed(table, "angular_speeds", [1.0], "rad/s")):
                 key = f"{table.key('angular_speeds')}[{i}]"
                 positive(w, key, "rad/s")
                 if w > lim.max_angular_speed_radps:
@@ -575,18 +575,25 @@ def _entry(table: Table, index: int, ctx: _Context) -> _Entry:
         if isinstance(exc, PlanError):
             raise
         raise PlanError(f"{table.path}: {exc}") from exc
-    own = _surfaces(table, "surfaces", ctx.material, required=False)
-    entry = _Entry(
-        index=index,
-        kind=kind,
-        specs=[_Spec(spec, key, build_profile(spec)) for spec, key in specs],
-        surfaces=own or ctx.surfaces,
-        forces=_forces(table, "forces", rig, ctx.forces),
-        repeats=_repeats(table, "repeats", ctx.repeats),
-    )
+    surfaces = _surfaces(table, "surfaces", ctx.material, required=False) or ctx.surfaces
+    forces = _forces(table, "forces", rig, ctx.forces)
+    repeats = _repeats(table, "repeats", ctx.repeats)
     table.finish()
+    count = len(specs) * len(forces) * repeats * len(surfaces)
+    if count > MAX_TRIALS:  # before any profile is built
+        raise PlanError(f"{table.path}: {count} trials exceed the limit of {MAX_TRIALS}; split the campaign")
+    built = [_Spec(spec, key, build_profile(spec)) for spec, key in specs]
+    entry = _Entry(index=index, kind=kind, specs=built, surfaces=surfaces, forces=forces, repeats=repeats)
     _check_reach(table, entry, rig)
     return entry
+
+
+def _listed(table: Table, key: str, default: list[float], unit: str) -> list[float]:
+    """A list of set-points, each one at least a trial: refused early when it alone is too many."""
+    values = table.numbers(key, default, unit)
+    if len(values) > MAX_TRIALS:
+        raise PlanError(f"{table.key(key)}: {len(values)} values exceed the limit of {MAX_TRIALS} trials")
+    return values
 
 
 def _check_reach(table: Table, entry: _Entry, rig: RigSettings) -> None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import subprocess
 import sys
 import time
@@ -23,7 +24,9 @@ from typing import Any
 
 import pytest
 
+from maneuvers.errors import PlanError
 from maneuvers.plan import load_plan
+from slipkit.commands.run import SIM_START_POSE
 from tests.faults.procs import WORKERS, Result, assert_clean_error
 from tests.faults.test_malformed_inputs import to_toml
 
@@ -201,6 +204,23 @@ JOBS = [
 ]
 
 
+#: Plans the dry run refuses in its first milliseconds: checked in-process through `load_plan` (what
+#: the dry run calls; the CLI turns its `PlanError` into the one `error:` line, shown by the others).
+IN_PROCESS = {
+    "3-pid-push-0.25",
+    "4-speed-limit-50",
+    "4-angular-500",
+    "4-workspace-1000-m",
+    "4-amplitude-1e12",
+    "4-36000-directions",
+    "4-swings-3e6",
+    "4-swings-1e11",
+    "4-campaign-24-h",
+}
+CLI_JOBS = [job for job in JOBS if job.id not in IN_PROCESS]
+PLAN_JOBS = [job for job in JOBS if job.id in IN_PROCESS]
+
+
 def slipkit_limited(args: Sequence[str], *, cwd: Path, timeout: float) -> Result:
     """`python -m slipkit ARGS` under `ulimit -v` (set in the child's shell: no preexec_fn in a
     threaded parent)."""
@@ -225,7 +245,7 @@ def outcomes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Outcome]:
     """Every job of `JOBS`, run side by side once."""
     root = tmp_path_factory.mktemp("issue13-plans")
     prepared: list[tuple[str, list[str], Path]] = []
-    for job in JOBS:
+    for job in CLI_JOBS:
         folder = root / job.id
         folder.mkdir()
         for name, content in job.files.items():
@@ -242,8 +262,20 @@ def outcomes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Outcome]:
     return {i: Outcome(r, folder) for (i, _, folder), r in zip(prepared, results, strict=True)}
 
 
+@pytest.mark.parametrize("job", PLAN_JOBS, ids=lambda j: j.id)
+def test_plan_refused_at_once(job: Job, tmp_path: Path) -> None:
+    path = tmp_path / "plan.toml"
+    content = job.files["plan.toml"]
+    assert isinstance(content, str)
+    path.write_text(content, encoding="utf-8")
+    started = time.monotonic()
+    with pytest.raises(PlanError, match=re.escape(job.match)):
+        load_plan(path, default_start_pose=SIM_START_POSE)  # as `run --sim --dry-run` loads it
+    assert time.monotonic() - started < 5.0  # swings = 3e6 ran > 120 s and 4.8 GB
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("job", JOBS, ids=lambda j: j.id)
+@pytest.mark.parametrize("job", CLI_JOBS, ids=lambda j: j.id)
 def test_refused_before_anything_starts(job: Job, outcomes: dict[str, Outcome]) -> None:
     outcome = outcomes[job.id]
     assert_clean_error(outcome.result, job.match.replace("{dir}", str(outcome.folder)), usage_ok=False)
