@@ -20,7 +20,7 @@ _FLAGS = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | getattr(os, "O_C
 def create_new(path: Path, hint: str = "") -> BinaryIO:
     """Open a new file for writing; TrialExistsError (ending with `hint`) if anything is at `path`."""
     try:
-        fd = os.open(path, _FLAGS, 0o644)
+        fd = os.open(path, _FLAGS, 0o666)  # less the umask, as open() would
     except FileExistsError as exc:
         kind = "a symbolic link" if path.is_symlink() else "a directory" if path.is_dir() else "a file"
         raise TrialExistsError(

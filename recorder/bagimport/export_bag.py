@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -59,7 +60,7 @@ def export_trial(
     if not out_dir.is_dir():
         raise ExportError(f"output directory {out_dir} does not exist")
     target = bag_dir_for(trial, out_dir)
-    if target.exists():
+    if os.path.lexists(target):  # a dangling symlink too: the bag is never written through one
         raise ExportError(f"{target} already exists; refusing to overwrite a bag")
     with TrialReader(trial) as reader:
         writer = Writer(target, version=ROSBAG2_VERSION, storage_plugin=StoragePlugin.MCAP)
