@@ -145,14 +145,15 @@ def mid_stroke(feed: FeedClient, proc: subprocess.Popen[str]) -> WorldSample:
     return wait_until(feed, proc, lambda s: s.in_contact and tangential_mps(s) > 0.8 * STROKE_MPS)
 
 
-#: (whom to kill, with what, how soon the TCP must rest)
+#: (whom to kill, with what, how soon the TCP must rest [ms], how far the force may rise [N])
 KILLS = {
-    "cli-sigkill": ("cli", signal.SIGKILL, 100.0),
-    "cli-sigsegv": ("cli", signal.SIGSEGV, 100.0),
-    "cli-sigterm": ("cli", signal.SIGTERM, 100.0),
-    "arm-sigkill": ("arm", signal.SIGKILL, 100.0),
-    # Both at once: only the controller's watchdog is left (0.1 s) plus its braking.
-    "both-sigkill": ("group", signal.SIGKILL, 200.0),
+    "cli-sigkill": ("cli", signal.SIGKILL, 100.0, 0.5),
+    "cli-sigsegv": ("cli", signal.SIGSEGV, 100.0, 0.5),
+    "cli-sigterm": ("cli", signal.SIGTERM, 100.0, 0.5),
+    "arm-sigkill": ("arm", signal.SIGKILL, 100.0, 0.5),
+    # Both at once: only the controller's watchdog is left (0.1 s of the last command, which
+    # carries the force PID's last height correction) plus its braking.
+    "both-sigkill": ("group", signal.SIGKILL, 200.0, 1.0),
 }
 
 
@@ -161,7 +162,7 @@ KILLS = {
 def test_killing_the_driver_mid_stroke_stops_the_arm(
     make_sim_rig: Callable[..., SimRig], tmp_path: Path, procs: list[subprocess.Popen[str]], case: str
 ) -> None:
-    target, sig, budget_ms = KILLS[case]
+    target, sig, budget_ms, rise_limit_n = KILLS[case]
     rig = make_sim_rig(lifetime_s=120)
     proc = start_run(rig, tmp_path, procs)
     with FeedClient(*rig.feed_address) as feed:
@@ -177,7 +178,7 @@ def test_killing_the_driver_mid_stroke_stops_the_arm(
         stopped_ms, rise_n = stop_after_kill(feed, killed_ns)
     print(f"{target} {sig.name}: at rest {stopped_ms:.1f} ms after the kill, force rise {rise_n:+.2f} N")
     assert stopped_ms <= budget_ms, f"the TCP came to rest {stopped_ms:.0f} ms after the kill"
-    assert rise_n <= 0.5, f"the contact force rose {rise_n:.2f} N after the kill"
+    assert rise_n <= rise_limit_n, f"the contact force rose {rise_n:.2f} N after the kill"
     proc.wait(timeout=30)
     if target == "arm":
         _, err = proc.communicate()
