@@ -39,7 +39,6 @@ from maneuvers.executor import CycleRecord, ExecutionResult, ManeuverExecutor
 from maneuvers.interrupts import GatedArm, InterruptGate
 from maneuvers.plan import Plan, SurfaceSpec, TrialSpec
 from maneuvers.surfaces import surface_model
-from recorder.errors import RecorderError
 from recorder.rigfile import RigConfig
 from recorder.session import RecorderConfig, RecordingResult, RecordingSession
 from recorder.sources import RobotSample, Source, TakkTileDevice
@@ -294,7 +293,7 @@ class CampaignRunner:
         if self.on_start is not None:
             self.on_start(trial)
         session = self._session(trial, endpoints)
-        _start(session)
+        session.start()
         result: ExecutionResult | None = None
         try:
             result = self._execute(trial, arm, session)
@@ -433,27 +432,6 @@ def _outcome_entry(result: ExecutionResult) -> DiagnosticEntry:
             ("max_cycle_gap_ms", f"{result.max_cycle_gap_s * 1e3:.1f}"),
         ),
     )
-
-
-def _start(session: RecordingSession) -> None:
-    """`session.start()`; when it fails (a device, Ctrl-C while connecting) leave nothing in
-    OUT/: a `.partial` it had just opened holds no data yet and is removed (one with data, which
-    cannot happen, would be set aside)."""
-    partial = partial_path(session.config.path)
-    existed = partial.exists()
-    try:
-        session.start()
-    except BaseException:
-        with contextlib.suppress(RecorderError):  # raised when the trial was never opened
-            writer = session.writer
-            with contextlib.suppress(Exception):
-                writer.abort()  # closes the file
-            if not existed and partial.exists():
-                if writer.messages_written == 0:
-                    partial.unlink()
-                else:
-                    _set_aside(partial)
-        raise
 
 
 def _trial_config(trial: TrialSpec) -> dict[str, Any]:

@@ -230,6 +230,7 @@ class RecordingSession:
         except BaseException:
             self._state = "failed"
             self._teardown_devices()
+            self._discard_trial()
             self._realtime.restore()
             raise
         assert self._loop is not None
@@ -237,6 +238,19 @@ class RecordingSession:
         self._state = "recording"
         self._thread = threading.Thread(target=self._main, name="sync-loop", daemon=True)
         self._thread.start()
+
+    def _discard_trial(self) -> None:
+        """A start cut short (Ctrl-C, a device error) once the trial was opened: close it and
+        remove its `.partial`, which holds no data yet."""
+        writer = self._writer
+        if writer is None:
+            return
+        try:
+            writer.abort()
+        except Exception as exc:
+            log.warning("closing %s after a failed start: %s", writer.partial, exc)
+        if writer.messages_written == 0:
+            writer.partial.unlink(missing_ok=True)
 
     def _connect(self) -> None:
         takktile = self._takktile_spec() if callable(self._takktile_spec) else self._takktile_spec

@@ -14,7 +14,6 @@ import typer
 from rich.console import Console
 from rich.live import Live
 
-from recorder.errors import RecorderError
 from recorder.rigfile import RigConfig, load_rig
 from recorder.session import RecorderConfig, RecordingResult, RecordingSession
 from recorder.timing import format_report
@@ -247,22 +246,5 @@ def _record(
         robot=lambda: open_robot(rig.robot_url, frequency_hz=rig.rtde_frequency_hz),
     )
     signals.session = session  # acts on the signals once it records
-    _start(session)
+    session.start()
     return _supervise(session, duration_s=duration, trial=info.trial_id)
-
-
-def _start(session: RecordingSession) -> None:
-    """`session.start()`; when it fails (Ctrl-C while the devices connect, a device error) it
-    leaves no `.partial` it had just created (one holds no data yet)."""
-    partial = partial_path(session.config.path)
-    existed = partial.exists()
-    try:
-        session.start()
-    except BaseException:
-        with contextlib.suppress(RecorderError):  # raised when the trial was never opened
-            writer = session.writer
-            with contextlib.suppress(Exception):
-                writer.abort()  # closes the file
-            if not existed and writer.messages_written == 0:
-                partial.unlink(missing_ok=True)
-        raise
