@@ -29,3 +29,7 @@ class InvalidSamplesError(LabellerError, ValueError):
 
 class DatasetExistsError(LabellerError, FileExistsError):
     """Refusing to write a dataset into a directory that already holds files."""
+
+
+class DatasetWriteError(LabellerError, OSError):
+    """The dataset cannot be written: the disk is full, the folder is read-only or not there."""

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import polars as pl
 
+from labeller.errors import DatasetWriteError
+
 COMPRESSION_LEVEL = 3
 ROW_GROUP_SIZE = 65_536
 
@@ -24,13 +26,16 @@ ROW_GROUP_SIZE = 65_536
 def write_table(frame: pl.DataFrame, path: Path) -> None:
     """Write one parquet file with the dataset's fixed settings."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    frame.write_parquet(
-        path,
-        compression="zstd",
-        compression_level=COMPRESSION_LEVEL,
-        statistics=True,
-        row_group_size=ROW_GROUP_SIZE,
-    )
+    try:
+        frame.write_parquet(
+            path,
+            compression="zstd",
+            compression_level=COMPRESSION_LEVEL,
+            statistics=True,
+            row_group_size=ROW_GROUP_SIZE,
+        )
+    except pl.exceptions.ComputeError as exc:  # polars reports a failed write (a full disk) this way
+        raise DatasetWriteError(f"{path}: cannot write: {exc}") from exc
 
 
 def partition(root: Path, table: str, split: str) -> Path:

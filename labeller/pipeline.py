@@ -26,6 +26,7 @@ from labeller.card import CardInputs, build_card, card_json, render_readme
 from labeller.config import SPLITS, ExportConfig, Format
 from labeller.errors import (
     DatasetExistsError,
+    DatasetWriteError,
     InvalidSamplesError,
     LabelConfigError,
     LabellerError,
@@ -208,9 +209,12 @@ def export_dataset(
         log.info("left out %d trials set aside in %s", len(found.set_aside), "/".join(SET_ASIDE_DIRS))
     _check_output(output)
     build = output.parent / f".{output.name}.exporting"
-    if build.exists():
-        shutil.rmtree(build)  # left by an export that was killed
-    build.mkdir(parents=True)
+    try:
+        if build.exists():
+            shutil.rmtree(build)  # left by an export that was killed
+        build.mkdir(parents=True)
+    except OSError as exc:
+        raise DatasetWriteError(f"{output}: cannot create the dataset: {exc.strerror or exc}") from exc
     try:
         started = time.perf_counter()
         indexed, skipped = index_trials(paths, build / STAGING, config, progress)
@@ -240,6 +244,11 @@ def export_dataset(
         build.rename(output)
         seconds["write"] = time.perf_counter() - started
         log.info("exported %d trials in %.2f s + %.2f s", len(indexed), seconds["label"], seconds["write"])
+    except OSError as exc:
+        shutil.rmtree(build, ignore_errors=True)
+        if isinstance(exc, LabellerError):
+            raise
+        raise DatasetWriteError(f"{output}: cannot write the dataset: {exc.strerror or exc}") from exc
     except BaseException:
         shutil.rmtree(build, ignore_errors=True)
         raise

@@ -18,6 +18,8 @@ import numpy as np
 import numpy.typing as npt
 import zstandard
 
+from schemas.errors import TrialError
+
 MESSAGE_OPCODE = 0x05
 CHUNK_OPCODE = 0x06
 MESSAGE_INDEX_OPCODE = 0x07
@@ -26,7 +28,7 @@ MESSAGE_DATA_OFFSET = 1 + 8 + 2 + 4 + 8 + 8
 MESSAGE_FIXED_CONTENT = 2 + 4 + 8 + 8
 
 
-class IndexReadError(Exception):
+class IndexReadError(TrialError):
     """The indexes do not describe the file; read it linearly instead."""
 
 

@@ -1,6 +1,8 @@
 """The `slipkit` console script: assembles each package's commands and owns the terminal.
 
-Every known failure becomes one line `error: …` on stderr and a non-zero exit; a traceback is a bug.
+Every error of one of our packages (their error bases, listed in `_known_errors`) becomes one line
+`error: …` on stderr and a non-zero exit. Anything else is a bug: it says so in one line, exit code
+70, and `-v` prints its traceback.
 """
 
 from __future__ import annotations
@@ -9,6 +11,7 @@ import errno
 import importlib
 import logging
 import sys
+import traceback
 from collections.abc import Sequence
 from typing import Annotated
 
@@ -104,12 +107,7 @@ def _register_commands(argv: Sequence[str] | None = None) -> None:
     for name in COMMAND_MODULES:
         if (only is not None and name != only) or name in _registered:
             continue
-        try:
-            module = importlib.import_module(f"slipkit.commands.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"slipkit.commands.{name}":
-                continue  # command not built yet
-            raise
+        module = importlib.import_module(f"slipkit.commands.{name}")
         module.register(app)
         _registered.add(name)
 
@@ -120,7 +118,7 @@ def _known_errors() -> tuple[type[BaseException], ...]:
     Only the packages already imported count: an error of a package that was never imported
     cannot have been raised (and importing them here would cost `slipkit` a second of start-up).
     """
-    bases: list[type[BaseException]] = [TrialError, CliError, OSError, ValueError]
+    bases: list[type[BaseException]] = [TrialError, CliError]
     for module_name, attr in (
         ("recorder.errors", "RecorderError"),
         ("maneuvers.errors", "ManeuverError"),
@@ -132,6 +130,19 @@ def _known_errors() -> tuple[type[BaseException], ...]:
         if isinstance(base, type) and issubclass(base, BaseException):
             bases.append(base)
     return tuple(bases)
+
+
+#: sysexits.h EX_SOFTWARE: an internal error, told apart from a user's error (1, 2).
+BUG_EXIT_CODE = 70
+
+
+def _report_bug(exc: BaseException) -> None:
+    """An exception no package turned into its own error: a bug in slipkit, never hidden."""
+    if logging.getLogger().isEnabledFor(logging.DEBUG):
+        traceback.print_exception(exc, file=sys.stderr)
+    where = "" if logging.getLogger().isEnabledFor(logging.DEBUG) else " (-v shows the traceback)"
+    stderr.print(f"error: internal error, a bug in slipkit{where}: {type(exc).__name__}: {exc}", markup=False)
+    sys.exit(BUG_EXIT_CODE)
 
 
 def main() -> None:
@@ -161,5 +172,5 @@ def main() -> None:
             code = getattr(exc, "exit_code", 1)
             stderr.print(f"error: {exc}", markup=False)
             sys.exit(code if isinstance(code, int) and code > 0 else 1)
-        raise
+        _report_bug(exc)
     sys.exit(code if isinstance(code, int) else 0)

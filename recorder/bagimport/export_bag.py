@@ -86,9 +86,11 @@ def export_trial(
                 if progress is not None and written % 1000 == 0:
                     progress(1000)
             writer.close()
-        except BaseException:
+        except BaseException as exc:
             writer.abort()
             shutil.rmtree(target, ignore_errors=True)  # ours (it did not exist): no half-written bag
+            if isinstance(exc, OSError):  # a full disk, a read-only folder: not a bug
+                raise ExportError(f"cannot write {target}: {exc.strerror or exc}") from exc
             raise
     if progress is not None:
         progress(written % 1000)
