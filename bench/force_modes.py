@@ -40,12 +40,12 @@ from maneuvers.paths import AsteriskSpec, Pauses, Phase, asterisk
 from maneuvers.safety import SafetyLimits
 from maneuvers.sensor_arm import SensorArm
 from maneuvers.surfaces import surface_model
+from schemas.vocabulary import SURFACES, standard_radius_m
 from sim.feed import FeedClient, WorldSample
 from sim.launcher import SimRig, SimRigConfig
 from slipkit.devices import open_ft300, sim_ft300_mount, sim_ft300_url
 
 START = (0.40, -0.30, 0.205, math.pi, 0.0, 0.0)
-RADII = {"planar": None, "sphere": 0.0381, "cylinder-x": 0.0508, "cylinder-y": 0.0508}
 SAFETY = SafetyLimits(workspace_min_m=(0.2, -0.5, 0.17), workspace_max_m=(0.6, -0.1, 0.45))
 BASE = ExecutorConfig(safety=SAFETY, force=ForceConfig(approach_speed_mps=0.01), move_speed_mps=0.1)
 MODES = ("regulated", "pid only", "fixed height")
@@ -75,7 +75,7 @@ def one_run(arm: Arm, feed: FeedClient, surface: str, speed_mps: float, force_n:
             ) -> tuple[float, float, float, float]:  # fmt: skip
     """RMS and max error along the surface normal, then along the fingertip axis [N]."""
     config = dataclasses.replace(BASE, hold_height=mode == "fixed height")
-    model = surface_model(surface, RADII[surface], 0.025) if mode == "regulated" else None
+    model = surface_model(surface, standard_radius_m(surface), 0.025) if mode == "regulated" else None
     records: list[CycleRecord] = []
     executor = ManeuverExecutor(arm, config, on_cycle=records.append)
     since = time.monotonic_ns()
@@ -95,7 +95,7 @@ def main() -> int:
     parser.add_argument("--force-n", type=float, default=5.0, help="normal-force set-point [N]")
     parser.add_argument("--repeats", type=int, default=1, help="runs per case (medians reported)")
     args = parser.parse_args()
-    surfaces = ("planar", "sphere") if args.quick else tuple(RADII)
+    surfaces = ("planar", "sphere") if args.quick else SURFACES
     speeds = (0.05, 0.10) if args.quick else (0.05, 0.075, 0.10)
     figures: dict[str, float | int | str] = {}
     rms: dict[str, list[float]] = {m: [] for m in MODES}

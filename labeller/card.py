@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
 from labeller.annotate import CURVATURES
@@ -17,20 +16,13 @@ from labeller.contact import RULES, ContactBasis
 from labeller.label import SLIP_TYPES
 from labeller.rates import RATE_TOLERANCE
 from labeller.validity import INVALID_FIELDS, describe
+from schemas.version import slipkit_version
 
 CARD_FORMAT = "slipkit-dataset"
 #: 2: frame rate, window duration and invalid samples; status "non_finite" first. 3: how contact is
 #: decided, per trial and flagged disagreements; .mat files of a single window dropped (issue 14).
 CARD_VERSION = 3
 CLASSES = ("no_slip", "slip")
-
-
-def slipkit_version() -> str:
-    """The installed slipkit distribution's version."""
-    try:
-        return version("slipkit")
-    except PackageNotFoundError:
-        return "0.0.0+unknown"
 
 
 @dataclass(frozen=True, kw_only=True)

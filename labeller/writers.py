@@ -18,13 +18,14 @@ import polars as pl
 
 from labeller import export_mat, export_npy, export_parquet
 from labeller.balance import select, trial_rng
-from labeller.card import TrialEntry, slipkit_version
+from labeller.card import TrialEntry
 from labeller.config import SPLITS, ExportConfig, Format
 from labeller.errors import LabellerError
 from labeller.frames import vector_columns
 from labeller.index import TrialIndex
 from labeller.label import SLIP_TYPES
 from labeller.windows import gather, window_ends
+from schemas.version import slipkit_version
 
 log = logging.getLogger(__name__)
 

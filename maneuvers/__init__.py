@@ -40,7 +40,6 @@ from maneuvers.paths import (
     AsteriskSpec,
     Pauses,
     PendulumSpec,
-    Phase,
     Profile,
     Segment,
     StaticSpec,
@@ -52,6 +51,7 @@ from maneuvers.paths import (
 from maneuvers.plan import Plan, RigSettings, SurfaceSpec, TrialEstimate, TrialSpec, load_plan, parse_plan
 from maneuvers.safety import SafetyEnvelope, SafetyLimits, SafetyStatus, Violation, ViolationKind
 from maneuvers.surfaces import SurfaceModel, surface_model
+from schemas.vocabulary import Phase
 
 __all__ = [
     "Arm",

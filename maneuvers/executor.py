@@ -34,11 +34,12 @@ from maneuvers.arm import (
 from maneuvers.ceilings import check_executor, check_profile
 from maneuvers.errors import ManeuverError, SafetyError
 from maneuvers.force import ContactPhase, ForceConfig, ForceController
-from maneuvers.paths import Phase, Profile
+from maneuvers.paths import Profile
 from maneuvers.safety import SafetyEnvelope, SafetyLimits, ViolationKind
 from maneuvers.surfaces import SurfaceModel
 from maneuvers.zeroing import ZEROED_BY, ForceZero
 from recorder.runtime import RealtimeSettings
+from schemas.vocabulary import Phase
 
 _log = logging.getLogger(__name__)
 

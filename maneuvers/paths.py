@@ -12,12 +12,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from enum import IntEnum
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from maneuvers.errors import ManeuverError
+from schemas.vocabulary import Phase
 
 #: Stroke directions in the sensor frame, degrees from +x toward +y.
 PRIMARY_DIRECTIONS_DEG: tuple[float, ...] = (0.0, 90.0, 180.0, 270.0)
@@ -25,19 +25,6 @@ OBLIQUE_DIRECTIONS_DEG: tuple[float, ...] = (45.0, 135.0, 225.0, 315.0)
 ALL_DIRECTIONS_DEG: tuple[float, ...] = tuple(sorted(PRIMARY_DIRECTIONS_DEG + OBLIQUE_DIRECTIONS_DEG))
 
 Twist = tuple[float, float, float, float, float, float]
-
-
-class Phase(IntEnum):
-    """Maneuver phases; values match the PHASE_* constants of slipkit_msgs/msg/ManeuverState."""
-
-    IDLE = 0
-    APPROACH = 1
-    SETTLE = 2
-    STATIC = 3
-    SLIDE = 4
-    ROTATE = 5
-    RETRACT = 6
-    ABORT = 7
 
 
 def _positive(name: str, value: float) -> None:

@@ -75,10 +75,8 @@ from recorder.ft_mount import FtMount
 from recorder.rigfile import URL_SCHEMES
 from schemas.errors import MetadataError
 from schemas.metadata import TrialInfo
+from schemas.vocabulary import SURFACES, standard_radius_m
 
-#: Default radii (DESIGN §7): sphere 1.5 in, cylinders 2 in.
-DEFAULT_RADIUS_M = {"sphere": 0.0381, "cylinder-x": 0.0508, "cylinder-y": 0.0508}
-SURFACES = ("planar", "sphere", "cylinder-x", "cylinder-y")
 KIND_ALIASES = {
     "asterisk": "asterisk",
     "translation": "asterisk",
@@ -438,7 +436,7 @@ def _surfaces(table: Table, key: str, material: str, *, required: bool) -> list[
         name = entry.string("name", "")
         if name not in SURFACES:
             raise PlanError(f"{where}: {name!r} is not a surface; use one of {', '.join(SURFACES)}")
-        default_r = DEFAULT_RADIUS_M.get(name)
+        default_r = standard_radius_m(name)
         radius = entry.number("radius_m", default_r or 0.0, "m") if default_r else None
         if radius is not None:
             positive(radius, entry.key("radius_m"), "m")

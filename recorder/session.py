@@ -36,7 +36,6 @@ import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Self
@@ -60,6 +59,7 @@ from schemas import topics
 from schemas.errors import TrialError
 from schemas.metadata import ContactInfo, RigInfo, SoftwareInfo, TimingReport, TrialInfo
 from schemas.types import message_class, schema_text
+from schemas.version import slipkit_version
 from schemas.writer import TrialWriter, WriterConfig
 
 log = logging.getLogger(__name__)
@@ -425,12 +425,8 @@ class RecordingSession:
             },
             **self.config.configuration,
         }
-        try:
-            slipkit_version = version("slipkit")
-        except PackageNotFoundError:
-            slipkit_version = "0.0.0+unknown"
         return SoftwareInfo(
-            slipkit_version=slipkit_version,
+            slipkit_version=slipkit_version(),
             git_revision=self.config.git_revision,
             python=sys.version.split()[0],
             configuration=configuration,

@@ -15,9 +15,8 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar, Self, Union, get_args, get_origin, get_type_hints
 
 from schemas.errors import MetadataError
+from schemas.vocabulary import CYLINDER_AXES, SURFACE_KINDS
 
-SURFACE_KINDS = ("planar", "sphere", "cylinder")
-CYLINDER_AXES = ("x", "y")
 MANEUVERS = ("static", "translation", "rotation", "asterisk", "pendulum", "imported", "free")
 
 

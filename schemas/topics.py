@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Final
 
+from schemas import vocabulary as v
+
 TAKKTILE_RAW: Final = "/takktile/raw"
 TAKKTILE_PRESSURE: Final = "/takktile/pressure"
 ROBOT_STATE: Final = "/robot/state"
@@ -14,11 +16,11 @@ DIAGNOSTICS: Final = "/diagnostics"
 
 #: The type each slipkit topic carries. The writer refuses any other type on these topics.
 TOPIC_TYPES: Final[dict[str, str]] = {
-    TAKKTILE_RAW: "slipkit_msgs/msg/TakkTileRaw",
-    TAKKTILE_PRESSURE: "slipkit_msgs/msg/TakkTilePressure",
-    ROBOT_STATE: "slipkit_msgs/msg/RobotState",
-    SYNC_SAMPLE: "slipkit_msgs/msg/SyncSample",
-    MANEUVER_STATE: "slipkit_msgs/msg/ManeuverState",
-    FT_WRENCH: "slipkit_msgs/msg/FtWrench",
-    DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+    TAKKTILE_RAW: v.TAKKTILE_RAW_TYPE,
+    TAKKTILE_PRESSURE: v.TAKKTILE_PRESSURE_TYPE,
+    ROBOT_STATE: v.ROBOT_STATE_TYPE,
+    SYNC_SAMPLE: v.SYNC_SAMPLE_TYPE,
+    MANEUVER_STATE: v.MANEUVER_STATE_TYPE,
+    FT_WRENCH: v.FT_WRENCH_TYPE,
+    DIAGNOSTICS: v.DIAGNOSTIC_ARRAY_TYPE,
 }

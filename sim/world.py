@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from schemas.vocabulary import STANDARD_RADIUS_M
 from sim.world_friction import ContactPatch, FrictionConfig
 from sim.world_geometry import SURFACES, ContactGeometry, Surface, Texture
 from sim.world_rotations import Mat, Vec, cross3, matrix_to_pose
@@ -29,7 +30,6 @@ from sim.world_taxels import PatchLoads, TaxelField
 
 __all__ = ["SURFACES", "World", "WorldConfig", "WorldState"]
 
-_RADII = {"sphere": 0.0381, "cylinder-x": 0.0508, "cylinder-y": 0.0508}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -72,7 +72,7 @@ class WorldConfig:
 
     @property
     def radius_m(self) -> float:
-        return self.surface_radius_m or _RADII.get(self.surface, 0.0)
+        return self.surface_radius_m or STANDARD_RADIUS_M.get(self.surface, 0.0)
 
 
 @dataclass

@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import subprocess
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-try:
-    __version__ = version("slipkit")
-except PackageNotFoundError:  # running from a source tree without installing
-    __version__ = "0.0.0+unknown"
+from schemas.version import slipkit_version
+
+__version__ = slipkit_version()
 
 
 def git_revision() -> str:

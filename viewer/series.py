@@ -20,7 +20,7 @@ import rerun as rr
 from labeller.augment import to_image
 from labeller.config import LabelConfig
 from labeller.frames import vector
-from schemas.types import message_class
+from schemas.vocabulary import phase_names
 from viewer import entities as ent
 from viewer.columns import F64, I64, scalar_columns, state_columns, tensor_column, time_columns
 
@@ -40,16 +40,6 @@ _PHASE_COLORS: Final = {
     "slide": 0xE53935FF, "rotate": 0xFB8C00FF, "retract": 0x7E57C2FF, "abort": 0x212121FF,
 }  # fmt: skip
 _TAXEL_COLORS: Final = (0x1F77B4FF, 0xFF7F0EFF, 0x2CA02CFF, 0xD62728FF, 0x9467BDFF, 0x8C564BFF)
-
-
-def phase_names() -> dict[int, str]:
-    """ManeuverState phase codes → names (`PHASE_SLIDE` → "slide"), from the message definition."""
-    cls = message_class("slipkit_msgs/msg/ManeuverState")
-    return {
-        int(getattr(cls, name)): name.removeprefix("PHASE_").lower()
-        for name in dir(cls)
-        if name.startswith("PHASE_")
-    }
 
 
 @dataclass(frozen=True, kw_only=True)

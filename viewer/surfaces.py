@@ -19,13 +19,12 @@ import numpy as np
 import numpy.typing as npt
 import rerun as rr
 
-from schemas.metadata import CYLINDER_AXES, SURFACE_KINDS, TrialInfo
+from schemas.metadata import TrialInfo
+from schemas.vocabulary import CYLINDER_AXES, STANDARD_RADIUS_M, SURFACE_KINDS
 from viewer.errors import ViewerError
 
 #: The simulator's default surface top (sim.world.WorldConfig.surface_top_m), base frame.
 SIM_SURFACE_TOP_M: Final = (0.40, -0.30, 0.200)
-#: The standard radii of the lab's curved surfaces (1.5 in sphere, 2 in cylinder).
-STANDARD_RADIUS_M: Final = {"sphere": 0.0381, "cylinder": 0.0508}
 SOURCES: Final = ("metadata", "contact", "default")
 _COLOR: Final = (150, 160, 175, 110)
 _PLATE_THICKNESS_M: Final = 0.004

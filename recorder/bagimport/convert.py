@@ -23,7 +23,6 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any, Literal, Protocol
 
@@ -49,15 +48,16 @@ from recorder.rigfile import RigConfig
 from recorder.session import RecorderConfig, RecordingResult, RecordingSession
 from recorder.sources import TakkTileInfo
 from recorder.sync import SYNC_MODES, SyncConfig, SyncMode
-from schemas.metadata import CYLINDER_AXES, SURFACE_KINDS, Calibration, RigInfo, SoftwareInfo, TrialInfo
+from schemas.metadata import Calibration, RigInfo, SoftwareInfo, TrialInfo
 from schemas.trial import TrialWriter, partial_path
+from schemas.version import slipkit_version
+from schemas.vocabulary import CYLINDER_AXES, STANDARD_RADIUS_M, SURFACE_KINDS
 
 log = logging.getLogger(__name__)
 
 TrialPer = Literal["bag", "segment"]
 TRIAL_PER: tuple[TrialPer, ...] = ("bag", "segment")
 #: The prior rig's surfaces (DESIGN §7): sphere r = 1.5 in, cylinder r = 2 in.
-DEFAULT_RADIUS_M = {"sphere": 0.0381, "cylinder": 0.0508}
 ROBOT_MARGIN_NS = 500_000_000  # robot data kept around a segment, for interpolation brackets
 
 
@@ -120,7 +120,7 @@ class ImportOptions:
     def radius_m(self) -> float | None:
         if self.surface == "planar":
             return None
-        return self.surface_radius_m or DEFAULT_RADIUS_M[self.surface]
+        return self.surface_radius_m or STANDARD_RADIUS_M[self.surface]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -488,12 +488,8 @@ def _notes(
 
 
 def _software(recording: _Recording, k: int, options: ImportOptions, rate_hz: float) -> SoftwareInfo:
-    try:
-        slipkit_version = version("slipkit")
-    except PackageNotFoundError:
-        slipkit_version = "0.0.0+unknown"
     return SoftwareInfo(
-        slipkit_version=slipkit_version,
+        slipkit_version=slipkit_version(),
         git_revision=options.git_revision,
         python=sys.version.split()[0],
         configuration={

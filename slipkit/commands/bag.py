@@ -22,6 +22,7 @@ from recorder.bagimport import (
 from recorder.bagimport.columns import VELOCITY_FRAMES
 from recorder.bagimport.convert import TRIAL_PER
 from recorder.sync import SYNC_MODES
+from schemas.vocabulary import radii_text
 from slipkit.errors import CliError
 from slipkit.outdir import output_directory
 from slipkit.version import git_revision
@@ -115,7 +116,7 @@ def register(app: typer.Typer) -> None:
         surface: Annotated[str, typer.Option("--surface", help="planar, sphere or cylinder.")] = "planar",
         surface_radius_m: Annotated[
             float | None,
-            typer.Option("--surface-radius-m", help="Radius [m] (default: sphere 0.0381, cylinder 0.0508)."),
+            typer.Option("--surface-radius-m", help=f"Radius [m] (default: {radii_text()})."),
         ] = None,
         surface_axis: Annotated[
             str | None, typer.Option("--surface-axis", help="Cylinder axis: x or y.")

@@ -15,6 +15,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from schemas.vocabulary import standard_radius_m
 from slipkit.errors import CliError
 from slipkit.interrupts import INTERRUPTS, Interrupted
 from slipkit.outdir import output_directory
@@ -26,7 +27,6 @@ if TYPE_CHECKING:  # imported where used: `slipkit --help` and the other command
 
 #: Where the simulated rig's surfaces are: top at z = 0.200 m under the home pose; start 5 mm up.
 SIM_START_POSE = (0.40, -0.30, 0.205, math.pi, 0.0, 0.0)
-SIM_RADIUS_M = {"sphere": 0.0381, "cylinder-x": 0.0508, "cylinder-y": 0.0508}
 
 _err = Console(stderr=True, highlight=False)
 
@@ -114,7 +114,7 @@ def _real_rigs(plan: Plan, *, ask: bool) -> RigProvider:
 def _for_sim(plan: Plan) -> Plan:
     """Check the plan fits the simulated rig; give it the rig's start pose where it has none."""
     for trial in plan.trials:
-        expected = SIM_RADIUS_M.get(trial.surface.name)
+        expected = standard_radius_m(trial.surface.name)
         if expected is not None and trial.surface.radius_m != expected:
             raise CliError(
                 f"--sim models the {trial.surface.name} with radius {expected} m, but the plan "

@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from schemas.vocabulary import CYLINDER_RADIUS_M, SPHERE_RADIUS_M
 from slipkit.interrupts import Interrupted, signal_name
 
 _console = Console(stderr=True, highlight=False)
@@ -38,8 +39,8 @@ def register(app: typer.Typer) -> None:
         surface: Annotated[
             SurfaceChoice,
             typer.Option(
-                help="Surface under the fingertip: planar, sphere (r 38.1 mm) or cylinder "
-                "(r 50.8 mm) with its axis along the sensor's x or y."
+                help=f"Surface under the fingertip: planar, sphere (r {SPHERE_RADIUS_M * 1000:.1f} mm) "
+                f"or cylinder (r {CYLINDER_RADIUS_M * 1000:.1f} mm) with its axis along the sensor's x or y."
             ),
         ] = SurfaceChoice.PLANAR,
         host: Annotated[

@@ -22,6 +22,7 @@ from schemas.metadata import ContactInfo, RigInfo, TrialInfo
 from schemas.topics import MANEUVER_STATE, SYNC_SAMPLE
 from schemas.trial import TrialWriter
 from schemas.types import message_class, serialize
+from schemas.vocabulary import standard_radius_m
 
 PERIOD_NS = 10_000_000
 HOME_POSE = (0.4, -0.2, 0.3, math.pi, 0.0, 0.0)
@@ -134,7 +135,7 @@ class TrialSpec:
 
 def trial_info(spec: TrialSpec) -> TrialInfo:
     """The trial metadata of a spec."""
-    radius = None if spec.surface == "planar" else (0.0381 if spec.surface == "sphere" else 0.0508)
+    radius = standard_radius_m(spec.surface)
     return TrialInfo(
         trial_id=spec.trial_id,
         maneuver=spec.maneuver,

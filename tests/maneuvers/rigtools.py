@@ -17,11 +17,11 @@ from maneuvers.paths import AsteriskSpec, Pauses, Phase, Profile, Segment, aster
 from maneuvers.safety import SafetyLimits
 from maneuvers.sensor_arm import SensorArm
 from maneuvers.surfaces import surface_model
+from schemas.vocabulary import standard_radius_m
 from sim.launcher import SimRig
 from slipkit.devices import open_ft300, sim_ft300_mount, sim_ft300_url
 
 START = (0.40, -0.30, 0.205, math.pi, 0.0, 0.0)  # 5 mm above the simulated surfaces' top
-RADII = {"planar": None, "sphere": 0.0381, "cylinder-x": 0.0508, "cylinder-y": 0.0508}
 SAFETY = SafetyLimits(workspace_min_m=(0.2, -0.5, 0.17), workspace_max_m=(0.6, -0.1, 0.45))
 CONFIG = ExecutorConfig(safety=SAFETY, force=ForceConfig(approach_speed_mps=0.01), move_speed_mps=0.1)
 SHORT = Pauses(before_s=0.3, turn_s=0.1, between_s=0.2, after_s=0.2)
@@ -55,7 +55,7 @@ def run(arm: Arm, profile: Profile, target_n: float, surface: str = "planar",
         config: ExecutorConfig = CONFIG) -> tuple[ExecutionResult, list[CycleRecord]]:  # fmt: skip
     records: list[CycleRecord] = []
     executor = ManeuverExecutor(arm, config, on_cycle=records.append)
-    model = surface_model(surface, RADII[surface], 0.025)
+    model = surface_model(surface, standard_radius_m(surface), 0.025)
     return executor.run(profile, target_n, start_pose=START, surface=model), records
 
 

@@ -21,6 +21,7 @@ from schemas.metadata import RigInfo, SoftwareInfo, TrialInfo
 from schemas.topics import MANEUVER_STATE, SYNC_SAMPLE
 from schemas.trial import TrialWriter
 from schemas.types import message_class
+from schemas.vocabulary import standard_radius_m
 
 PERIOD_NS = 10_000_000
 STATE_LEAD_NS = 500_000  # each maneuver state precedes its sample
@@ -95,7 +96,7 @@ def sample_arrays(s: Script, force_n: float = 5.0, seed: int = 0) -> dict[str, F
 
 
 def trial_info(trial_id: str, surface: str = "planar", axis: str | None = None) -> TrialInfo:
-    radius = {"planar": None, "sphere": 0.0381, "cylinder": 0.0508}[surface]
+    radius = standard_radius_m(surface)
     return TrialInfo(
         trial_id=trial_id, maneuver="translation", surface=surface, surface_radius_m=radius,
         surface_axis=axis, speed_mps=0.05, target_force_n=5.0, source="simulated",
