@@ -11,7 +11,7 @@
   `campaign`: runs and records them.
 """
 
-from maneuvers.arm import Arm, ArmState, UrArm, normal_force_n, rotation_matrix, sensor_to_base
+from maneuvers.arm import Arm, ArmState, UrArm, normal_force_n, sensor_to_base
 from maneuvers.campaign import (
     CampaignConfig,
     CampaignRunner,
@@ -103,7 +103,6 @@ __all__ = [
     "normal_force_n",
     "parse_plan",
     "pendulum",
-    "rotation_matrix",
     "sensor_to_base",
     "static_hold",
     "surface_model",

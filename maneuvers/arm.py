@@ -32,6 +32,7 @@ import rtde_receive
 from numpy.typing import NDArray
 
 from maneuvers.errors import ArmConnectionError
+from schemas.rotations import rotvec_to_matrix
 
 _log = logging.getLogger(__name__)
 
@@ -50,23 +51,11 @@ RECEIVE_VARIABLES = (
 )
 
 
-def rotation_matrix(rotvec: Sequence[float] | NDArray[np.float64]) -> NDArray[np.float64]:
-    """Rodrigues: the rotation matrix of a rotation vector [rad]."""
-    r = np.asarray(rotvec[:3], dtype=np.float64)
-    angle = float(np.linalg.norm(r))
-    if angle < 1e-12:
-        return np.eye(3)
-    k = r / angle
-    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    rot: NDArray[np.float64] = np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * (kx @ kx)
-    return rot
-
-
 def sensor_to_base(
     twist: Sequence[float] | NDArray[np.float64], pose: Sequence[float]
 ) -> NDArray[np.float64]:
     """A sensor-frame twist [v w] expressed in the base frame (the TCP is the reference point)."""
-    rot = rotation_matrix(pose[3:6])
+    rot = rotvec_to_matrix(pose[3:6])
     t = np.asarray(twist, dtype=np.float64)
     return np.concatenate([rot @ t[:3], rot @ t[3:6]])
 
@@ -75,20 +64,20 @@ def base_to_sensor(
     twist: Sequence[float] | NDArray[np.float64], pose: Sequence[float]
 ) -> NDArray[np.float64]:
     """A base-frame twist expressed in the sensor frame."""
-    rot = rotation_matrix(pose[3:6])
+    rot = rotvec_to_matrix(pose[3:6])
     t = np.asarray(twist, dtype=np.float64)
     return np.concatenate([rot.T @ t[:3], rot.T @ t[3:6]])
 
 
 def normal_force_n(pose: Sequence[float], force: Sequence[float]) -> float:
     """The pressing force along the fingertip's normal (positive when in contact)."""
-    normal = rotation_matrix(pose[3:6])[:, 2]
+    normal = rotvec_to_matrix(pose[3:6])[:, 2]
     return -float(normal @ np.asarray(force[:3], dtype=np.float64))
 
 
 def offset_along_normal(pose: Sequence[float], distance_m: float) -> Vector6:
     """The pose moved by `distance_m` along the sensor normal (negative: away from the surface)."""
-    normal = rotation_matrix(pose[3:6])[:, 2]
+    normal = rotvec_to_matrix(pose[3:6])[:, 2]
     p = np.asarray(pose[:3], dtype=np.float64) + distance_m * normal
     return (float(p[0]), float(p[1]), float(p[2]), float(pose[3]), float(pose[4]), float(pose[5]))
 

@@ -28,7 +28,6 @@ from maneuvers.arm import (
     Vector6,
     normal_force_n,
     offset_along_normal,
-    rotation_matrix,
     sensor_to_base,
 )
 from maneuvers.ceilings import check_executor, check_profile
@@ -39,6 +38,7 @@ from maneuvers.safety import SafetyEnvelope, SafetyLimits, ViolationKind
 from maneuvers.surfaces import SurfaceModel
 from maneuvers.zeroing import ZEROED_BY, ForceZero
 from recorder.runtime import RealtimeSettings
+from schemas.rotations import rotvec_to_matrix
 from schemas.vocabulary import Phase
 
 _log = logging.getLogger(__name__)
@@ -349,7 +349,7 @@ class ManeuverExecutor:
 
     def _arrived(self, state: ArmState, pose: Sequence[float]) -> bool:
         dist = float(np.linalg.norm(np.subtract(state.tcp_pose[:3], pose[:3])))
-        rot = rotation_matrix(state.tcp_pose[3:]).T @ rotation_matrix(pose[3:])
+        rot = rotvec_to_matrix(state.tcp_pose[3:]).T @ rotvec_to_matrix(pose[3:])
         angle = math.acos(max(-1.0, min(1.0, (float(np.trace(rot)) - 1.0) / 2.0)))
         still = float(np.linalg.norm(state.tcp_speed[:3])) < 1e-3
         return dist < self.config.move_tolerance_m and angle < 2e-3 and still
@@ -435,7 +435,7 @@ class ManeuverExecutor:
         cfg = self.config
         dt = cfg.period_s
         origin = np.asarray(contact.tcp_pose[:3])
-        rot0 = rotation_matrix(contact.tcp_pose[3:])
+        rot0 = rotvec_to_matrix(contact.tcp_pose[3:])
         self._origin = origin
         steps = math.ceil(profile.duration_s / dt) + 1
         twists = profile.sample(np.arange(steps) * dt)
@@ -460,7 +460,7 @@ class ManeuverExecutor:
             moved = np.asarray(state.tcp_pose[:3]) - origin
             twist[:2] += self._path_correction(planned[k], (rot0.T @ moved)[:2])
             if self._surface is not None and not cfg.hold_height:
-                rot = rotation_matrix(state.tcp_pose[3:])
+                rot = rotvec_to_matrix(state.tcp_pose[3:])
                 velocity = rot @ twists[k][:3]
                 # Evaluate where the TCP will be when the command takes effect.
                 ahead = moved + lag * dt * velocity
@@ -509,7 +509,7 @@ class ManeuverExecutor:
         up = np.array([0.0, 0.0, -cfg.force.retract_speed_mps, 0.0, 0.0, 0.0])
         sent = self._send(breach, up)
         self._emit(breach, Phase.ABORT, sent)
-        normal = rotation_matrix(breach.tcp_pose[3:])[:, 2]
+        normal = rotvec_to_matrix(breach.tcp_pose[3:])[:, 2]
         origin = np.asarray(breach.tcp_pose[:3])
         limit_s = 3.0 * cfg.force.retract_distance_m / cfg.force.retract_speed_mps + 1.0
         start_ns = self._clock_ns()
@@ -698,7 +698,7 @@ def check_maneuver(config: ExecutorConfig, profile: Profile, start_pose: Sequenc
     if start_pose is None:
         return
     envelope.check_pose(start_pose, "start pose")
-    rot = rotation_matrix(start_pose[3:])
+    rot = rotvec_to_matrix(start_pose[3:])
     excursion = profile.max_excursion_m
     origin = np.asarray(start_pose[:3], dtype=np.float64)
     for depth in (0.0, config.force.approach_max_travel_m):

@@ -28,10 +28,9 @@ import numpy as np
 
 from recorder.errors import RecorderConfigError
 from recorder.interp import Vector6
+from schemas.rotations import Mat3, Vec3, apply3, apply3_transposed, compose3, matrix3
 
 GRAVITY_MPS2 = 9.80665
-
-Vec3 = tuple[float, float, float]
 
 
 def _finite(name: str, values: Sequence[float], n: int) -> None:
@@ -39,46 +38,7 @@ def _finite(name: str, values: Sequence[float], n: int) -> None:
         raise RecorderConfigError(f"{name} must be {n} finite numbers, got {list(values)!r}")
 
 
-# Plain-float 3-vector maths: the sync loop maps a reading per robot sample (125-500 Hz), and
-# numpy's per-call overhead on 3-vectors is ten times the arithmetic.
-Mat3 = tuple[Vec3, Vec3, Vec3]
-
-
-def rotation_matrix(rotvec: Sequence[float]) -> Mat3:
-    """Rodrigues: the rotation matrix (rows) of a rotation vector [rad]."""
-    x, y, z = float(rotvec[0]), float(rotvec[1]), float(rotvec[2])
-    angle = math.sqrt(x * x + y * y + z * z)
-    if angle < 1e-12:
-        return ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
-    kx, ky, kz = x / angle, y / angle, z / angle
-    c, s_, v = math.cos(angle), math.sin(angle), 1.0 - math.cos(angle)
-    return (
-        (c + kx * kx * v, kx * ky * v - kz * s_, kx * kz * v + ky * s_),
-        (ky * kx * v + kz * s_, c + ky * ky * v, ky * kz * v - kx * s_),
-        (kz * kx * v - ky * s_, kz * ky * v + kx * s_, c + kz * kz * v),
-    )
-
-
-def _mul(a: Mat3, b: Mat3) -> Mat3:
-    return (_apply_transposed(b, a[0]), _apply_transposed(b, a[1]), _apply_transposed(b, a[2]))
-
-
-def _apply(m: Mat3, v: Sequence[float]) -> Vec3:
-    return (
-        m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
-        m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
-        m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2],
-    )
-
-
-def _apply_transposed(m: Mat3, v: Sequence[float]) -> Vec3:
-    return (
-        m[0][0] * v[0] + m[1][0] * v[1] + m[2][0] * v[2],
-        m[0][1] * v[0] + m[1][1] * v[1] + m[2][1] * v[2],
-        m[0][2] * v[0] + m[1][2] * v[1] + m[2][2] * v[2],
-    )
-
-
+# Plain floats: the sync loop maps a reading per robot sample (125-500 Hz).
 def _cross(a: Sequence[float], b: Sequence[float]) -> Vec3:
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
@@ -101,17 +61,17 @@ class FtMount:
 
     @functools.cached_property
     def _rotation_matrix(self) -> Mat3:
-        return rotation_matrix(self.rotation)
+        return matrix3(self.rotation)
 
     def sensor_rotation(self, tcp_pose: Sequence[float]) -> Mat3:
         """The sensor's orientation in the base frame at this TCP pose."""
-        tcp = rotation_matrix(tcp_pose[3:6])
-        return tcp if self.rotation == (0.0, 0.0, 0.0) else _mul(tcp, self._rotation_matrix)
+        tcp = matrix3(tcp_pose[3:6])
+        return tcp if self.rotation == (0.0, 0.0, 0.0) else compose3(tcp, self._rotation_matrix)
 
     def weight(self, rotation: Mat3) -> Vector6:
         """The tool's weight as the sensor reads it (sensor frame, about its origin)."""
         m = self.tool_mass_kg
-        force = _apply_transposed(rotation, (0.0, 0.0, -m * GRAVITY_MPS2))
+        force = apply3_transposed(rotation, (0.0, 0.0, -m * GRAVITY_MPS2))
         return (*force, *_cross(self.tool_cog_m, force))
 
 
@@ -161,4 +121,4 @@ def fingertip_wrench(
     force_s = load[:3]
     arm = _cross(mount.tip_m, force_s)
     moment_tip_s = (load[3] - arm[0], load[4] - arm[1], load[5] - arm[2])
-    return (*_apply(rot, force_s), *_apply(rot, moment_tip_s))
+    return (*apply3(rot, force_s), *apply3(rot, moment_tip_s))

@@ -10,9 +10,9 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from maneuvers.arm import ArmState, Vector6, rotation_matrix
+from maneuvers.arm import ArmState, Vector6
+from schemas.rotations import integrate_rotation, matrix_to_rotvec, rotvec_to_matrix
 
 
 class VirtualClock:
@@ -47,7 +47,7 @@ class FakeArm:
         self.surface_z_m = surface_z_m
         self.k = stiffness_npm
         self.position = np.array(pose[:3], dtype=np.float64)
-        self.rot = rotation_matrix(pose[3:])
+        self.rot = rotvec_to_matrix(pose[3:])
         self.velocity = np.zeros(6)
         self.command = np.zeros(6)
         self.target: np.ndarray | None = None
@@ -84,7 +84,7 @@ class FakeArm:
         self.position += self.velocity[:3] * self.dt_s
         w = self.velocity[3:]
         if np.linalg.norm(w) > 0:
-            self.rot = rotation_matrix(w * self.dt_s) @ self.rot
+            self.rot = integrate_rotation(self.rot, w, self.dt_s)
 
     @property
     def force_n(self) -> float:
@@ -92,7 +92,7 @@ class FakeArm:
 
     # the Arm protocol
     def read(self) -> ArmState:
-        p = (*self.position.tolist(), *_rotvec(self.rot).tolist())
+        p = (*self.position.tolist(), *matrix_to_rotvec(self.rot).tolist())
         f = (0.0, 0.0, self.force_n + self.offset_n - self.zero_ref_n, 0.0, 0.0, 0.0)
         v = self.velocity.tolist()
         return ArmState(
@@ -156,8 +156,3 @@ class FakeArm:
 def _v6(values: Sequence[float]) -> Vector6:
     v = [float(x) for x in values]
     return (v[0], v[1], v[2], v[3], v[4], v[5])
-
-
-def _rotvec(rot: np.ndarray) -> np.ndarray:
-    vec: np.ndarray = Rotation.from_matrix(rot).as_rotvec()
-    return vec

@@ -8,7 +8,6 @@ about z), so interpolated values at any instant are known exactly.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -20,6 +19,8 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
+
+from schemas.rotations import rotvec_to_quat
 
 Variant = Literal["int32", "float32", "header"]
 VelocityType = Literal["TwistStamped", "Twist"]
@@ -109,15 +110,6 @@ def recording(
 
 
 # -- message construction -----------------------------------------------------------------------
-def _quat_from_rotvec(r: npt.NDArray[np.float64]) -> tuple[float, float, float, float]:
-    angle = float(np.linalg.norm(r))
-    if angle < 1e-12:
-        return (1.0, 0.0, 0.0, 0.0)
-    axis = r / angle
-    s = math.sin(angle / 2)
-    return (math.cos(angle / 2), float(axis[0] * s), float(axis[1] * s), float(axis[2] * s))
-
-
 class _Messages:
     """Message builders over one typestore (ROS 1 or ROS 2 flavour)."""
 
@@ -144,7 +136,7 @@ class _Messages:
         )
 
     def pose_stamped(self, stamp_ns: int, p: Any, seq: int) -> Any:
-        w, x, y, z = _quat_from_rotvec(np.asarray(p[3:]))
+        w, x, y, z = rotvec_to_quat(p[3:].tolist())
         pose = self.t["geometry_msgs/msg/Pose"](
             position=self.t["geometry_msgs/msg/Point"](x=float(p[0]), y=float(p[1]), z=float(p[2])),
             orientation=self.t["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w),
