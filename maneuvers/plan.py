@@ -66,13 +66,25 @@ from maneuvers.paths import (
     build_profile,
     trapezoid,
 )
-from maneuvers.planfile import Table, at_most, boolean, convert, dataclass_from, number, pose, positive, url
+from maneuvers.planfile import (
+    Table,
+    at_most,
+    boolean,
+    convert,
+    dataclass_from,
+    number,
+    plan_table,
+    pose,
+    positive,
+    url,
+)
 from maneuvers.plannames import check_name, fill, path_problem
+from maneuvers.planrig import with_rig_file
 from maneuvers.safety import SafetyLimits
 from recorder.configfile import ConfigFileError, read_toml
 from recorder.errors import RecorderConfigError
 from recorder.ft_mount import FtMount
-from recorder.rigfile import URL_SCHEMES
+from recorder.rigfile import URL_SCHEMES, RigFile
 from schemas.errors import MetadataError
 from schemas.metadata import TrialInfo
 from schemas.vocabulary import SURFACES, standard_radius_m
@@ -206,10 +218,13 @@ class Plan:
 # ---- parsing -----------------------------------------------------------------------------------
 
 
-def load_plan(path: Path | str, *, default_start_pose: Vector6 | None = None) -> Plan:
+def load_plan(
+    path: Path | str, *, default_start_pose: Vector6 | None = None, rig_file: RigFile | None = None
+) -> Plan:
     """Read and validate a campaign plan file (its relative paths are relative to its folder).
     `default_start_pose` stands in for a plan without one (the simulated rig's), so its reach
-    is checked too."""
+    is checked too. With a `rig_file`, its values fill the plan's ``[rig]`` wherever the plan
+    gives none (`maneuvers.planrig`)."""
     path = Path(path)
     try:
         data = read_toml(path, "plan")
@@ -221,6 +236,7 @@ def load_plan(path: Path | str, *, default_start_pose: Vector6 | None = None) ->
         source=str(path),
         base_dir=path.parent,
         default_start_pose=default_start_pose,
+        rig_file=rig_file,
     )
 
 
@@ -231,9 +247,11 @@ def parse_plan(
     source: str = "",
     base_dir: Path | None = None,
     default_start_pose: Vector6 | None = None,
+    rig_file: RigFile | None = None,
 ) -> Plan:
-    """Validate a decoded plan; relative paths are taken relative to `base_dir` when given."""
-    top = Table(data, "plan")
+    """Validate a decoded plan; relative paths are taken relative to `base_dir` when given; a
+    `rig_file`'s values stand in for the plan's missing ``[rig]`` keys."""
+    top = plan_table(data if rig_file is None else with_rig_file(data, rig_file), "plan")
     name = check_name(top.string("name", default_name), "plan.name", "the plan's name")
     rig = _rig(top.table("rig"), default_start_pose)
     output = top.table("output")
@@ -262,7 +280,7 @@ def parse_plan(
     top.finish()
 
     trials: list[TrialSpec] = []
-    expanded = [_entry(Table(e, f"plan.maneuvers[{i}]"), i, ctx) for i, e in enumerate(entries)]
+    expanded = [_entry(plan_table(e, f"plan.maneuvers[{i}]"), i, ctx) for i, e in enumerate(entries)]
     _check_count(expanded)
     for surface in _ordered_surfaces(expanded):
         for entry in expanded:
@@ -432,7 +450,7 @@ def _surfaces(table: Table, key: str, material: str, *, required: bool) -> list[
     out: list[SurfaceSpec] = []
     for i, item in enumerate(table.array(key, [])):
         where = f"{table.key(key)}[{i}]"
-        entry = Table({"name": item} if isinstance(item, str) else item, where)
+        entry = plan_table({"name": item} if isinstance(item, str) else item, where)
         name = entry.string("name", "")
         if name not in SURFACES:
             raise PlanError(f"{where}: {name!r} is not a surface; use one of {', '.join(SURFACES)}")

@@ -2,23 +2,32 @@
 
 Pure checks over an `ArmState` and a commanded base-frame twist. The executor acts on what they
 return: a force-limit breach stops and retracts in the same cycle; a protective stop or a lost
-connection ends the maneuver (the control interface is never asked to reconnect).
+connection ends the maneuver (the control interface is never asked to reconnect). The limits
+themselves (`SafetyLimits`, one model for plans and rig files) live in `recorder.limits`.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum, IntFlag
-from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from maneuvers.arm import ArmState, normal_force_n
 from maneuvers.errors import SafetyError
-from recorder.limits import LimitError, MotionLimits, ceiling_message
+from recorder.limits import STALE_CEILING_S, SafetyLimits
+
+__all__ = [
+    "STALE_CEILING_S",
+    "STOPPED_BITS",
+    "SafetyEnvelope",
+    "SafetyLimits",
+    "SafetyStatus",
+    "Violation",
+    "ViolationKind",
+]
 
 
 class SafetyStatus(IntFlag):
@@ -65,48 +74,6 @@ class Violation:
 
     kind: ViolationKind
     message: str
-
-
-#: Longest silence of the controller before the link counts as lost (the arm keeps its last
-#: speedL meanwhile: at the speed ceiling 0.25 m/s, 0.5 s is 125 mm).
-STALE_CEILING_S = 0.5
-
-
-@dataclass(frozen=True, kw_only=True)
-class SafetyLimits(MotionLimits):
-    """The envelope. The workspace is a box in the base frame that the TCP must stay inside.
-
-    Force, speeds and workspace are validated by `recorder.limits.MotionLimits`, the validator
-    rig files use too, against the same hard ceilings (docs/safety.md)."""
-
-    prefix: ClassVar[str] = "safety"
-
-    max_force_n: float = 10.0
-    max_speed_mps: float = 0.25
-    max_angular_speed_radps: float = 2.0
-    workspace_min_m: tuple[float, float, float] = (-1.3, -1.3, 0.0)
-    workspace_max_m: tuple[float, float, float] = (1.3, 1.3, 1.3)
-    stale_after_s: float = 0.25  # no new controller state this long: treat the link as lost
-
-    def __post_init__(self) -> None:
-        try:
-            super().__post_init__()
-        except LimitError as exc:
-            raise SafetyError(str(exc)) from exc
-        stale = self.stale_after_s
-        if not (math.isfinite(stale) and stale > 0):
-            raise SafetyError(f"safety.stale_after_s must be positive, got {stale!r}.")
-        if stale > STALE_CEILING_S:
-            raise SafetyError(
-                ceiling_message(
-                    "safety.stale_after_s",
-                    stale,
-                    "s",
-                    STALE_CEILING_S,
-                    "the arm keeps its last speed meanwhile",
-                )
-                + "."
-            )
 
 
 class SafetyEnvelope:

@@ -1,10 +1,16 @@
-"""The motion limits and their hard ceilings: one validator for rig files and campaign plans.
+"""The safety limits and their hard ceilings: one class, one set of defaults, for rig files and plans.
 
-A rig file's ``[limits]`` (`recorder.rigfile.RigLimits`) and a plan's ``[rig.safety]``
-(`maneuvers.safety.SafetyLimits`) both subclass `MotionLimits`, so the same ``__post_init__``
-checks both (the dependency direction is maneuvers → recorder → schemas, so the shared part lives
-here). A limit can be lowered freely; it can never be raised past its ceiling. docs/safety.md
-lists every ceiling and why it is where it is.
+A rig file's ``[limits]`` and a plan's ``[rig.safety]`` are both `SafetyLimits`; `slipkit run
+--rig` starts from the rig file's and lets the plan override them key by key. It lives in the
+recorder because the dependency direction is maneuvers → recorder → schemas (the recorder only
+stores the limits; the maneuvers enforce them). A limit can be lowered freely; it can never be
+raised past its ceiling. docs/safety.md lists every ceiling and why it is where it is.
+
+Where the two former models disagreed, the default is the more conservative one: 0.1 m/s (not
+0.25), 1 rad/s (not 2: the thesis's pendulum speed, so its maneuvers fit), and a workspace whose
+floor is the base's plane z = 0 (not −0.5 m: nothing we record happens below the table the base
+stands on). A plan or rig file that needs more says so (examples/thesis_campaign.toml does).
+Messages name the field alone (``max_speed_mps: …``); the TOML reader puts the key path in front.
 """
 
 from __future__ import annotations
@@ -12,7 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import ClassVar, Final
+from typing import Final
 
 from recorder.errors import RecorderConfigError
 
@@ -29,7 +35,13 @@ REACH_M: Final = 1.3
 
 
 class LimitError(RecorderConfigError):
-    """A motion limit is not a positive finite number, or lies above its hard ceiling."""
+    """A safety limit is not a positive finite number, or lies above its hard ceiling.
+
+    `field` names the offending field, so a file reader can name its key path instead."""
+
+    def __init__(self, message: str, *, field: str = "") -> None:
+        super().__init__(message)
+        self.field = field
 
 
 def ceiling_message(name: str, value: float, unit: str, ceiling: float, why: str) -> str:
@@ -37,42 +49,46 @@ def ceiling_message(name: str, value: float, unit: str, ceiling: float, why: str
     return f"{name}: {value:g} {unit} exceeds the ceiling {ceiling:g} {unit} ({why})"
 
 
+#: Longest silence of the controller before the link counts as lost (the arm keeps its last
+#: speedL meanwhile: at the speed ceiling 0.25 m/s, 0.5 s is 125 mm).
+STALE_CEILING_S: Final = 0.5
+
 _SCALARS: Final = (
     ("max_force_n", "N", FORCE_CEILING_N, "DESIGN §4: never above 10 N"),
     ("max_speed_mps", "m/s", SPEED_CEILING_MPS, "the labeller's 0.3 m/s validity bound"),
     ("max_angular_speed_radps", "rad/s", ANGULAR_SPEED_CEILING_RADPS, "the UR10 wrist's 180 °/s"),
+    ("stale_after_s", "s", STALE_CEILING_S, "the arm keeps its last speed meanwhile"),
 )
 
 
 @dataclass(frozen=True, kw_only=True)
-class MotionLimits:
-    """Force, speed, angular speed and a base-frame workspace box, each under its ceiling."""
-
-    #: How messages name the fields: ``limits.max_force_n`` (rig file), ``safety.…`` (plans).
-    prefix: ClassVar[str] = "limits"
+class SafetyLimits:
+    """Force, speeds, a base-frame workspace box the TCP must stay inside, and how long the
+    controller may stay silent; each under its ceiling."""
 
     max_force_n: float = 10.0
     max_speed_mps: float = 0.1
     max_angular_speed_radps: float = 1.0
-    workspace_min_m: Vec3 = (-1.3, -1.3, -0.5)
+    workspace_min_m: Vec3 = (-1.3, -1.3, 0.0)
     workspace_max_m: Vec3 = (1.3, 1.3, 1.3)
+    stale_after_s: float = 0.25  # no new controller state this long: treat the link as lost
 
     def __post_init__(self) -> None:
-        p = self.prefix
         for name, unit, ceiling, why in _SCALARS:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float):
-                raise LimitError(f"{p}.{name} must be a number, got {value!r}.")
+                raise LimitError(f"{name} must be a number, got {value!r}.", field=name)
             if not (math.isfinite(value) and value > 0):
-                raise LimitError(f"{p}.{name} must be positive, got {value!r}.")
+                raise LimitError(f"{name} must be positive, got {value!r}.", field=name)
             if value > ceiling:
-                raise LimitError(ceiling_message(f"{p}.{name}", value, unit, ceiling, why) + ".")
+                raise LimitError(ceiling_message(name, value, unit, ceiling, why) + ".", field=name)
         for name in ("workspace_min_m", "workspace_max_m"):
-            _check_corner(f"{p}.{name}", getattr(self, name))
+            _check_corner(name, getattr(self, name))
         lo, hi = self.workspace_min_m, self.workspace_max_m
         if any(a >= b for a, b in zip(lo, hi, strict=True)):
             raise LimitError(
-                f"{p}.workspace_min_m {list(lo)} must be below {p}.workspace_max_m {list(hi)} on every axis."
+                f"workspace_min_m {list(lo)} must be below workspace_max_m {list(hi)} on every axis.",
+                field="workspace_min_m",
             )
 
     def outside(self, position_m: Sequence[float]) -> str | None:
@@ -90,10 +106,11 @@ class MotionLimits:
 def _check_corner(name: str, value: Sequence[float]) -> None:
     numbers = all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
     if len(value) != 3 or not numbers or not all(math.isfinite(v) for v in value):
-        raise LimitError(f"{name} must be 3 finite numbers [m], got {list(value)!r}.")
+        raise LimitError(f"{name} must be 3 finite numbers [m], got {list(value)!r}.", field=name)
     far = max(value, key=abs)
     if abs(far) > REACH_M:
         raise LimitError(
             f"{name} {list(value)}: {far:g} m lies beyond the ceiling ±{REACH_M:g} m "
-            "(the UR10's reach from its base)."
+            "(the UR10's reach from its base).",
+            field=name,
         )

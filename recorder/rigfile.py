@@ -25,19 +25,24 @@ Example (every key optional; command-line flags override the file)::
     tool_mass_kg = 0.30                     # ft300: what hangs below the sensor (0: tare only)
     tool_cog_m = [0, 0, 0.03]               # ft300: its centre of mass in the sensor frame [m]
 
-    [limits]                                # each at most its ceiling (docs/safety.md)
+    [limits]                                # recorder.limits.SafetyLimits, each under its ceiling
     max_force_n = 10.0                      # ceiling 10 N
     max_speed_mps = 0.1                     # ceiling 0.25 m/s
     max_angular_speed_radps = 1.0           # ceiling pi rad/s
-    workspace_min_m = [-1.3, -1.3, -0.5]    # base frame box the TCP must stay in (within ±1.3 m)
+    workspace_min_m = [-1.3, -1.3, 0.0]     # base frame box the TCP must stay in (within ±1.3 m)
     workspace_max_m = [1.3, 1.3, 1.3]
+    stale_after_s = 0.25                    # ceiling 0.5 s: controller silence = link lost
 
-The file must be a regular file of at most 1 MiB nesting at most 16 levels (`recorder.configfile`).
+`slipkit run PLAN --rig rig.toml` takes the rig from this file and lets the plan's ``[rig]`` and
+``[rig.safety]`` override it key by key (`RigFile.given` says which keys the file set). The file
+is read with `recorder.tomltable` (a typo is an error naming the closest key) and must be a
+regular file of at most 1 MiB nesting at most 16 levels (`recorder.configfile`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -48,8 +53,9 @@ from recorder.configfile import ConfigFileError, read_toml
 from recorder.errors import RecorderConfigError
 from recorder.force import FORCE_SOURCES
 from recorder.ft_mount import FtMount
-from recorder.limits import MotionLimits
+from recorder.limits import SafetyLimits
 from recorder.sync import SYNC_MODES, SyncMode
+from recorder.tomltable import Table, dataclass_from
 
 Pose6 = tuple[float, float, float, float, float, float]
 ZERO_POSE: Pose6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -58,18 +64,11 @@ URL_SCHEMES = {
     "takktile": ("takktile://",),
     "force": ("ft300+serial://", "ft300+urcap://"),
 }
-_STRING_FIELDS = {"robot_url", "takktile_url", "sync", "force_source", "force_url"}
 
 
 def _vector(name: str, value: Sequence[float], n: int) -> None:
     if len(value) != n or not all(math.isfinite(v) for v in value):
         raise RecorderConfigError(f"{name} must be {n} finite numbers, got {list(value)!r}")
-
-
-@dataclass(frozen=True, kw_only=True)
-class RigLimits(MotionLimits):
-    """Safety limits the maneuvers respect (the recorder only stores them), validated against the
-    same ceilings as a plan's ``[rig.safety]`` (`recorder.limits.MotionLimits`)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -88,7 +87,7 @@ class RigConfig:
     force_source: str = "tcp"
     force_url: str = ""  # the wrist sensor (force_source ft300)
     force_mount: FtMount = field(default_factory=FtMount)
-    limits: RigLimits = field(default_factory=RigLimits)
+    limits: SafetyLimits = field(default_factory=SafetyLimits)
     source: str = ""  # the file it came from, for messages
 
     def __post_init__(self) -> None:
@@ -143,113 +142,98 @@ class RigConfig:
         return dataclasses.asdict(self)
 
 
-# table -> {key in the file: field name}
-_KEYS: dict[str, dict[str, str]] = {
-    "robot": {"url": "robot_url", "rtde_frequency_hz": "rtde_frequency_hz", "tcp_offset": "tcp_offset"},
-    "takktile": {
-        "url": "takktile_url",
-        "unit": "unit",
-        "sensor_to_tcp": "sensor_to_tcp",
-        "sample_delay_us": "sample_delay_us",
-    },
-    "recording": {"rate_hz": "rate_hz", "sync": "sync"},
-    "force": {"source": "force_source", "url": "force_url"},
-}
-#: [force] keys that describe the sensor's mounting (fields of FtMount).
-_MOUNT_KEYS = {"mount_rotation": "rotation", "tip_m": "tip_m", "tool_mass_kg": "tool_mass_kg",
-               "tool_cog_m": "tool_cog_m"}  # fmt: skip
-_LIMIT_KEYS = {f.name for f in dataclasses.fields(RigLimits)}
-_TUPLE_FIELDS = {"tcp_offset", "sensor_to_tcp", "workspace_min_m", "workspace_max_m"}
+@dataclass(frozen=True, kw_only=True)
+class RigFile:
+    """A rig file read: the rig, and which keys the file set (``"limits.max_speed_mps"``, ...)."""
+
+    config: RigConfig
+    given: frozenset[str] = frozenset()
+
+
+#: The tables of a rig file.
+TABLES = ("robot", "takktile", "recording", "force", "limits")
 
 
 def parse_rig(data: Mapping[str, Any], *, source: str = "rig file") -> RigConfig:
-    """A RigConfig from parsed TOML; unknown tables or keys are errors (typos never pass)."""
-    kwargs: dict[str, Any] = {"source": source}
-    for table, content in data.items():
-        if not isinstance(content, Mapping):
-            raise RecorderConfigError(f"{source}: [{table}] must be a table")
-        if table == "limits":
-            kwargs["limits"] = _limits(content, source)
-            continue
-        if table == "force":
-            kwargs["force_mount"] = _mount(content, source)
-        keys = _KEYS.get(table)
-        if keys is None:
-            known = ", ".join(sorted([*_KEYS, "limits"]))
-            raise RecorderConfigError(f"{source}: unknown table [{table}] (known: {known})")
-        for key, value in content.items():
-            if table == "force" and key in _MOUNT_KEYS:
-                continue  # read by _mount
-            if key not in keys:
-                known_keys = sorted({*keys, *(_MOUNT_KEYS if table == "force" else ())})
-                raise RecorderConfigError(
-                    f"{source}: unknown key {table}.{key} (known: {', '.join(known_keys)})"
-                )
-            if keys[key] in _STRING_FIELDS and not isinstance(value, str):
-                raise RecorderConfigError(f"{source}: {table}.{key} must be a string, got {value!r}")
-            kwargs[keys[key]] = _value(keys[key], value)
-    try:
-        return RigConfig(**kwargs)
-    except (TypeError, ValueError) as exc:
-        raise RecorderConfigError(f"{source}: {exc}") from exc
+    """A RigConfig from parsed TOML; unknown tables or keys are errors naming the likely key."""
+    return read_rig_data(data, source=source).config
 
 
-def _mount(content: Mapping[str, Any], source: str) -> FtMount:
-    values: dict[str, Any] = {}
-    for key, name in _MOUNT_KEYS.items():
-        if key not in content:
-            continue
-        value = content[key]
-        if name == "tool_mass_kg":
-            if not _is_number(value):
-                raise RecorderConfigError(f"{source}: force.{key} must be a number, got {value!r}")
-            values[name] = float(value)
-        elif isinstance(value, list) and len(value) == 3 and all(_is_number(v) for v in value):
-            values[name] = tuple(float(v) for v in value)
-        else:
-            raise RecorderConfigError(f"{source}: force.{key} must be a list of 3 numbers, got {value!r}")
+def read_rig_data(data: Mapping[str, Any], *, source: str = "rig file") -> RigFile:
+    """`parse_rig`, also telling which keys the file set."""
     try:
-        return FtMount(**values)
+        return _read(dict(data), source)
     except RecorderConfigError as exc:
         raise RecorderConfigError(f"{source}: {exc}") from exc
 
 
-def _limits(content: Mapping[str, Any], source: str) -> RigLimits:
-    unknown = set(content) - _LIMIT_KEYS
-    if unknown:
-        raise RecorderConfigError(
-            f"{source}: unknown key(s) limits.{', limits.'.join(sorted(unknown))} "
-            f"(known: {', '.join(sorted(_LIMIT_KEYS))})"
-        )
-    try:
-        return RigLimits(**{k: _value(k, v) for k, v in content.items()})
-    except (TypeError, ValueError) as exc:
-        raise RecorderConfigError(f"{source}: {exc}") from exc
+def _read(data: dict[str, Any], source: str) -> RigFile:
+    top = Table(data, "")
+    for name in data:
+        if name not in TABLES:
+            close = difflib.get_close_matches(name, TABLES, n=1)
+            hint = f"; did you mean [{close[0]}]?" if close else f" (known: {', '.join(sorted(TABLES))})"
+            top.fail(f"unknown table [{name}]{hint}")
+    robot, takktile, recording = top.table("robot"), top.table("takktile"), top.table("recording")
+    force, limits = top.table("force"), top.table("limits")
+    kwargs: dict[str, Any] = {
+        "source": source,
+        "robot_url": robot.string("url", ""),
+        "rtde_frequency_hz": robot.number("rtde_frequency_hz", -1.0, "Hz"),
+        "tcp_offset": _pose(robot, "tcp_offset"),
+        "takktile_url": takktile.string("url", "takktile://usb"),
+        # raw() first: a key read only when given must still count as known for typo hints
+        "unit": takktile.integer("unit", -1) if takktile.raw("unit") is not None else None,
+        "sensor_to_tcp": _pose(takktile, "sensor_to_tcp"),
+        "sample_delay_us": (
+            takktile.number("sample_delay_us", 0.0, "us")
+            if takktile.raw("sample_delay_us") is not None
+            else None
+        ),
+        "rate_hz": recording.number("rate_hz", 100.0, "Hz"),
+        "sync": recording.string("sync", "interpolate"),
+        "force_source": force.string("source", "tcp"),
+        "force_url": force.string("url", ""),
+    }
+    mount: dict[str, Any] = {}
+    for key, name in _MOUNT_KEYS.items():
+        if force.has(key):
+            mount[name] = force.vector(key, 3, "rad" if key == "mount_rotation" else "m")
+        else:
+            force.raw(key)  # known, not given
+    if force.has("tool_mass_kg"):
+        mount["tool_mass_kg"] = force.number("tool_mass_kg", 0.0, "kg")
+    force.raw("tool_mass_kg")
+    kwargs["force_mount"] = force.build(FtMount, **mount)
+    kwargs["limits"] = dataclass_from(SafetyLimits, limits)
+    for table in (robot, takktile, recording, force):
+        table.finish()
+    given = frozenset(f"{name}.{key}" for name in TABLES for key in top.table(name).data)
+    return RigFile(config=top.build(RigConfig, **kwargs), given=given)
 
 
-def _is_number(value: object) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
+def _pose(table: Table, key: str) -> Pose6:
+    if not table.has(key):
+        table.raw(key)
+        return ZERO_POSE
+    v = table.vector(key, 6, "m, rad")
+    return (v[0], v[1], v[2], v[3], v[4], v[5])
 
 
-def _value(name: str, value: Any) -> Any:
-    if name in _TUPLE_FIELDS:
-        if not isinstance(value, list) or not all(_is_number(v) for v in value):
-            raise RecorderConfigError(f"{name} must be a list of numbers, got {value!r}")
-        return tuple(float(v) for v in value)
-    if name in ("rate_hz", "rtde_frequency_hz", "sample_delay_us") or name.startswith("max_"):
-        if not isinstance(value, int | float) or isinstance(value, bool):
-            raise RecorderConfigError(f"{name} must be a number, got {value!r}")
-        return float(value)
-    if name == "unit" and (not isinstance(value, int) or isinstance(value, bool)):
-        raise RecorderConfigError(f"unit must be an integer row 0..7, got {value!r}")
-    return value
+#: [force] keys that describe the sensor's mounting (fields of FtMount), but its mass.
+_MOUNT_KEYS = {"mount_rotation": "rotation", "tip_m": "tip_m", "tool_cog_m": "tool_cog_m"}
 
 
 def load_rig(path: Path | str) -> RigConfig:
     """Read and validate a rig file (a regular file, bounded in size and depth)."""
+    return read_rig(path).config
+
+
+def read_rig(path: Path | str) -> RigFile:
+    """`load_rig`, also telling which keys the file set."""
     p = Path(path)
     try:
         data = read_toml(p, "rig")
     except ConfigFileError as exc:
         raise ConfigFileError(f"cannot read rig file {exc}") from exc
-    return parse_rig(data, source=str(p))
+    return read_rig_data(data, source=str(p))

@@ -98,7 +98,7 @@ def interpolate_rotvec(r0: Sequence[float], r1: Sequence[float], u: float) -> Ve
     return closest_rotvec(quat_to_rotvec(q), r0)
 
 
-def matrix3(rotvec: Sequence[float]) -> Mat3:
+def matrix3(rotvec: Sequence[float] | F64) -> Mat3:
     """Rodrigues: the rotation matrix (rows of plain floats) of a rotation vector [rad]."""
     x, y, z = float(rotvec[0]), float(rotvec[1]), float(rotvec[2])
     theta2 = x * x + y * y + z * z
@@ -141,7 +141,7 @@ def compose3(a: Mat3, b: Mat3) -> Mat3:
 # -- one numpy matrix --------------------------------------------------------------------------------
 def rotvec_to_matrix(rotvec: Sequence[float] | F64) -> F64:
     """The 3 × 3 rotation matrix of a rotation vector (the first three values) [rad]."""
-    return np.array(matrix3(rotvec))
+    return np.array(matrix3(rotvec), dtype=np.float64)
 
 
 def matrix_to_rotvec(rot: F64) -> F64:

@@ -235,6 +235,15 @@ def register(app: typer.Typer) -> None:
             bool,
             typer.Option("--yes", "-y", help="Real rig: do not ask before each surface."),
         ] = False,
+        rig_path: Annotated[
+            Path | None,
+            typer.Option(
+                "--rig",
+                metavar="RIG.toml",
+                help="Rig file: devices, force sensor and mounting, rate, limits; the plan's [rig] and "
+                "[rig.safety] keys override it. The merged rig is stored in each trial.",
+            ),
+        ] = None,
     ) -> None:
         """Run a campaign plan: surfaces x maneuvers x speeds x forces x repeats, one trial file each.
 
@@ -248,11 +257,13 @@ def register(app: typer.Typer) -> None:
         from maneuvers.campaign import ABORTED_DIR, CampaignConfig, CampaignRunner, check_outputs
         from maneuvers.errors import TrialAbortedError
         from maneuvers.plan import load_plan
-        from recorder.rigfile import RigConfig, RigLimits
+        from maneuvers.planrig import recorder_rig
+        from recorder.rigfile import read_rig
         from slipkit.version import git_revision
 
+        rig_file = read_rig(rig_path) if rig_path is not None else None
         # Under --sim the rig's start pose stands in for a plan's missing one, reach checked.
-        plan = load_plan(plan_file, default_start_pose=SIM_START_POSE if sim else None)
+        plan = load_plan(plan_file, default_start_pose=SIM_START_POSE if sim else None, rig_file=rig_file)
         if sim:
             plan = _for_sim(plan)
         out_dir = out if out is not None else plan.output_dir
@@ -261,23 +272,11 @@ def register(app: typer.Typer) -> None:
             _dry_run(plan, out_dir, resume=resume, sim=sim)
             return
         todo = check_outputs(plan, out_dir, resume=resume)
-        lim = plan.rig.executor.safety
         config = CampaignConfig(
             out_dir=out_dir,
             resume=resume,
             source="simulated" if sim else "recorded",
-            recorder_rig=RigConfig(
-                robot_url=plan.rig.robot_url,
-                takktile_url=plan.rig.takktile_url,
-                rate_hz=plan.rig.frame_rate_hz,
-                limits=RigLimits(
-                    max_force_n=lim.max_force_n,
-                    max_speed_mps=lim.max_speed_mps,
-                    max_angular_speed_radps=lim.max_angular_speed_radps,
-                    workspace_min_m=lim.workspace_min_m,
-                    workspace_max_m=lim.workspace_max_m,
-                ),
-            ),
+            recorder_rig=recorder_rig(plan, rig_file.config if rig_file is not None else None),
             git_revision=git_revision(),
         )
         rigs = _sim_rigs(plan) if sim else _real_rigs(plan, ask=not yes)

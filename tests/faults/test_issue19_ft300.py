@@ -216,7 +216,7 @@ def test_a_rig_file_chooses_the_ft300(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="ft300 needs its URL"):
         load_rig(rig_toml)
     rig_toml.write_text('[force]\nsource = "ft300"\nurl = "ft300+urcap://h"\ntip = [0, 0, 0.08]\n')
-    with pytest.raises(ValueError, match=r"unknown key force\.tip .*tip_m"):
+    with pytest.raises(ValueError, match=r"force\.tip: unknown key; did you mean 'tip_m'"):
         load_rig(rig_toml)
 
 

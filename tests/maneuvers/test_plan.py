@@ -119,7 +119,7 @@ def test_examples_load() -> None:
         ({"maneuvers": [{"kind": "asterisk"}]}, r"^plan\.maneuvers\[0\]\.speeds: missing"),
         (
             {"maneuvers": [{"kind": "asterisk", "speeds": [0.05, 0.5]}]},
-            r"^plan\.maneuvers\[0\]\.speeds\[1\]: 0\.5 m/s exceeds the speed limit 0\.25 m/s$",
+            r"^plan\.maneuvers\[0\]\.speeds\[1\]: 0\.5 m/s exceeds the speed limit 0\.1 m/s$",  # the default
         ),
         (
             {"maneuvers": [{"kind": "asterisk", "speeds": [0.05], "directions": ["diagonal"]}]},
@@ -176,7 +176,7 @@ def test_bad_plans_name_the_key_and_value(overrides: dict[str, Any], message: st
             {"safety": {"max_force_n": "ten"}},
             r"^plan\.rig\.safety\.max_force_n: expected a number, got 'ten'$",
         ),
-        ({"safety": {"max_force_n": -1.0}}, r"^plan\.rig\.safety: safety\.max_force_n must be positive"),
+        ({"safety": {"max_force_n": -1.0}}, r"^plan\.rig\.safety\.max_force_n must be positive"),
         ({"safety": {"workspace_min_m": [0, 0]}}, r"^plan\.rig\.safety\.workspace_min_m: expected 3 numbers"),
         ({"force": {"max_force_n": 12.0}}, r"^plan\.rig\.force\.max_force_n: set the force limit as"),
         ({"force": {"pid": {"kp_mps_per_n": -1.0}}}, r"^plan\.rig\.force\.pid: pid\.kp_mps_per_n must be"),

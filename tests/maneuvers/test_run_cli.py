@@ -62,7 +62,7 @@ def one_error_line(result: Result) -> str:
         ),
         (
             ("speeds = [0.05]", "speeds = [0.05, 0.4]"),
-            "error: plan.maneuvers[0].speeds[1]: 0.4 m/s exceeds the speed limit 0.25 m/s",
+            "error: plan.maneuvers[0].speeds[1]: 0.4 m/s exceeds the speed limit 0.1 m/s",
         ),
         (
             ('surfaces = ["planar"]', 'surfaces = ["planer"]'),
