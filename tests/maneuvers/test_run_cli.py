@@ -123,3 +123,72 @@ def test_sim_run_records_then_resume_skips(tmp_path: Path) -> None:
     resumed = slipkit("run", str(plan), "--sim", "--out", str(out), "--resume")
     assert resumed.code == 0, resumed.err
     assert "skipped cli-000-planar-translation-5cmps-5N-r0" in resumed.err
+
+
+RIG = """
+[robot]
+tcp_offset = [0, 0, 0.05, 0, 0, 0]   # the recorder's alone: kept in the trial's rig
+
+[limits]
+max_force_n = 9.0
+max_speed_mps = 0.08
+max_angular_speed_radps = 0.8
+"""
+
+
+def test_run_uses_the_rig_files_values_and_the_plan_overrides_them(tmp_path: Path) -> None:
+    plan, rig = tmp_path / "p.toml", tmp_path / "rig.toml"
+    plan.write_text(PLAN)
+    rig.write_text(RIG)
+    from_rig = slipkit(
+        "run", str(plan), "--rig", str(rig), "--dry-run", "--sim", "--out", str(tmp_path / "o")
+    )
+    assert from_rig.code == 0, from_rig.err
+    assert "envelope: force ≤ 9 N, speed ≤ 0.08 m/s, ω ≤ 0.8 rad/s" in from_rig.out
+    plan.write_text(PLAN + "\n[rig.safety]\nmax_speed_mps = 0.06\n")
+    overridden = slipkit(
+        "run", str(plan), "--rig", str(rig), "--dry-run", "--sim", "--out", str(tmp_path / "o")
+    )
+    assert overridden.code == 0, overridden.err
+    assert "envelope: force ≤ 9 N, speed ≤ 0.06 m/s, ω ≤ 0.8 rad/s" in overridden.out
+    rig.write_text("[limits]\nmax_speed_mps = 0.04\n")  # below the plan's 0.05 m/s strokes
+    bounded = slipkit("run", str(slow_moves_plan(tmp_path)), "--rig", str(rig), "--dry-run", "--sim")
+    assert "0.05 m/s exceeds the speed limit 0.04 m/s" in one_error_line(bounded)
+
+
+def slow_moves_plan(tmp_path: Path) -> Path:
+    """PLAN with moves to the start pose below 0.04 m/s (the default 0.05 m/s would trip first)."""
+    path = tmp_path / "slow-moves.toml"
+    path.write_text(PLAN.replace("[rig.force]", "[rig]\nmove_speed_mps = 0.03\n\n[rig.force]"))
+    return path
+
+
+def test_a_typo_in_the_rig_files_safety_key_is_one_error_with_a_suggestion(tmp_path: Path) -> None:
+    plan, rig = tmp_path / "p.toml", tmp_path / "rig.toml"
+    plan.write_text(PLAN)
+    rig.write_text("[limits]\nmax_sped_mps = 0.05\n")
+    result = slipkit("run", str(plan), "--rig", str(rig), "--dry-run", "--sim")
+    assert (
+        one_error_line(result)
+        == f"error: {rig}: limits.max_sped_mps: unknown key; did you mean 'max_speed_mps'?"
+    )
+
+
+@pytest.mark.slow
+def test_a_sim_run_records_the_merged_rig_in_the_trial(tmp_path: Path) -> None:
+    plan, rig = tmp_path / "p.toml", tmp_path / "rig.toml"
+    plan.write_text(PLAN + "\n[rig.safety]\nmax_force_n = 8.0\n")  # the plan's beats the file's 9 N
+    rig.write_text(RIG)
+    out = tmp_path / "out"
+    result = slipkit("run", str(plan), "--rig", str(rig), "--sim", "--out", str(out))
+    assert result.code == 0, result.err
+    with TrialReader(out / "cli-000-planar-translation-5cmps-5N-r0.mcap") as reader:
+        software, info = reader.software, reader.rig
+    assert software is not None and info is not None
+    stored = software.configuration["rig"]
+    assert stored["limits"]["max_force_n"] == 8.0  # the plan's
+    assert stored["limits"]["max_speed_mps"] == 0.08 and stored["limits"]["max_angular_speed_radps"] == 0.8
+    assert stored["limits"]["workspace_min_m"] == [-1.3, -1.3, 0.0]  # neither sets it: the default
+    assert stored["source"] == str(rig)
+    assert stored["tcp_offset"] == [0.0, 0.0, 0.05, 0.0, 0.0, 0.0]
+    assert info.tcp_offset == (0.0, 0.0, 0.05, 0.0, 0.0, 0.0)
