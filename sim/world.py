@@ -31,7 +31,6 @@ from sim.world_taxels import PatchLoads, TaxelField
 __all__ = ["SURFACES", "World", "WorldConfig", "WorldState"]
 
 
-
 @dataclass(frozen=True, kw_only=True)
 class WorldConfig:
     """Geometry, rubber, friction and sensor parameters of the simulated fingertip and surface."""

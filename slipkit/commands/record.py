@@ -16,6 +16,7 @@ from rich.console import Console
 from rich.live import Live
 
 from schemas.metadata import ContactInfo, TrialInfo
+from schemas.vocabulary import SURFACES, standard_radius_m
 from slipkit.errors import CliError
 from slipkit.interrupts import INTERRUPTS, Interrupted
 from slipkit.outdir import output_directory
@@ -25,25 +26,21 @@ if TYPE_CHECKING:  # imported where used: `slipkit --help` and the other command
     from recorder.session import RecordingResult, RecordingSession
 
 _log = logging.getLogger(__name__)
-SURFACES = ("planar", "sphere", "cylinder-x", "cylinder-y")
 #: How a recording without a maneuver decides contact (its `contact` record; issue 14).
 CONTACT = ContactInfo(
     rule="barometers",
     force_zeroed=False,
     note="no force zeroing (slipkit record drives no maneuver): contact is decided by the barometers only",
 )
-SPHERE_RADIUS_M = 1.5 * 0.0254
-CYLINDER_RADIUS_M = 2.0 * 0.0254
 PANEL_PERIOD_S = 0.25
 
 
 def surface_fields(surface: str) -> dict[str, Any]:
     """TrialInfo's surface fields for a rig surface name."""
-    if surface == "sphere":
-        return {"surface": "sphere", "surface_radius_m": SPHERE_RADIUS_M}
+    radius = standard_radius_m(surface)
     if surface.startswith("cylinder-"):
-        return {"surface": "cylinder", "surface_axis": surface[-1], "surface_radius_m": CYLINDER_RADIUS_M}
-    return {"surface": "planar"}
+        return {"surface": "cylinder", "surface_axis": surface[-1], "surface_radius_m": radius}
+    return {"surface": surface} if radius is None else {"surface": surface, "surface_radius_m": radius}
 
 
 def free_trial_name(out_dir: Path, now: datetime | None = None) -> str:

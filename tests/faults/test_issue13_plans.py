@@ -181,7 +181,7 @@ JOBS = [
         {"plan.toml": DEEP},
     ),
     record("14-deep-rig-file", DEEP, "nest more than 16 levels"),
-    record("14-robot-url-5", "[robot]\nurl = 5\n", "robot.url must be a string, got 5"),
+    record("14-robot-url-5", "[robot]\nurl = 5\n", "robot.url: expected a string, got 5"),
     # item 13: bounded inputs
     Job("13-dev-zero", ("run", "/dev/zero", "--dry-run"), "/dev/zero: is a character device"),
     Job("13-fifo-plan", ("run", "{dir}/fifo", "--dry-run"), "fifo: is a FIFO (named pipe)"),
