@@ -8,6 +8,7 @@
 * `safety`: the envelope checked every cycle (force, workspace, speeds, stops, link).
 * `executor`: one maneuver on an arm, one `CycleRecord` per control cycle.
 * `plan` (with `planfile`, typed TOML reads): campaign TOML → validated trial specs;
+  `planrig`: a rig file under the plan's `[rig]` (`slipkit run --rig`);
   `campaign`: runs and records them.
 """
 

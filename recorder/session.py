@@ -60,12 +60,12 @@ from schemas.errors import TrialError
 from schemas.metadata import ContactInfo, RigInfo, SoftwareInfo, TimingReport, TrialInfo
 from schemas.types import message_class, schema_text
 from schemas.version import slipkit_version
+from schemas.vocabulary import MANEUVER_STATE_TYPE
 from schemas.writer import TrialWriter, WriterConfig
 
 log = logging.getLogger(__name__)
 
 Factory = Callable[[], Any]
-MANEUVER_STATE_TYPE = "slipkit_msgs/msg/ManeuverState"
 
 
 @dataclass(frozen=True, kw_only=True)
