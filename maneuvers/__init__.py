@@ -8,10 +8,11 @@
 * `safety`: the envelope checked every cycle (force, workspace, speeds, stops, link).
 * `executor`: one maneuver on an arm, one `CycleRecord` per control cycle.
 * `plan` (with `planfile`, typed TOML reads): campaign TOML → validated trial specs;
+  `planrig`: a rig file under the plan's `[rig]` (`slipkit run --rig`);
   `campaign`: runs and records them.
 """
 
-from maneuvers.arm import Arm, ArmState, UrArm, normal_force_n, rotation_matrix, sensor_to_base
+from maneuvers.arm import Arm, ArmState, UrArm, normal_force_n, sensor_to_base
 from maneuvers.campaign import (
     CampaignConfig,
     CampaignRunner,
@@ -40,7 +41,6 @@ from maneuvers.paths import (
     AsteriskSpec,
     Pauses,
     PendulumSpec,
-    Phase,
     Profile,
     Segment,
     StaticSpec,
@@ -52,6 +52,7 @@ from maneuvers.paths import (
 from maneuvers.plan import Plan, RigSettings, SurfaceSpec, TrialEstimate, TrialSpec, load_plan, parse_plan
 from maneuvers.safety import SafetyEnvelope, SafetyLimits, SafetyStatus, Violation, ViolationKind
 from maneuvers.surfaces import SurfaceModel, surface_model
+from schemas.vocabulary import Phase
 
 __all__ = [
     "Arm",
@@ -103,7 +104,6 @@ __all__ = [
     "normal_force_n",
     "parse_plan",
     "pendulum",
-    "rotation_matrix",
     "sensor_to_base",
     "static_hold",
     "surface_model",

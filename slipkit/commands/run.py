@@ -15,6 +15,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from schemas.vocabulary import standard_radius_m
 from slipkit.errors import CliError
 from slipkit.interrupts import INTERRUPTS, Interrupted
 from slipkit.outdir import output_directory
@@ -26,7 +27,6 @@ if TYPE_CHECKING:  # imported where used: `slipkit --help` and the other command
 
 #: Where the simulated rig's surfaces are: top at z = 0.200 m under the home pose; start 5 mm up.
 SIM_START_POSE = (0.40, -0.30, 0.205, math.pi, 0.0, 0.0)
-SIM_RADIUS_M = {"sphere": 0.0381, "cylinder-x": 0.0508, "cylinder-y": 0.0508}
 
 _err = Console(stderr=True, highlight=False)
 
@@ -114,7 +114,7 @@ def _real_rigs(plan: Plan, *, ask: bool) -> RigProvider:
 def _for_sim(plan: Plan) -> Plan:
     """Check the plan fits the simulated rig; give it the rig's start pose where it has none."""
     for trial in plan.trials:
-        expected = SIM_RADIUS_M.get(trial.surface.name)
+        expected = standard_radius_m(trial.surface.name)
         if expected is not None and trial.surface.radius_m != expected:
             raise CliError(
                 f"--sim models the {trial.surface.name} with radius {expected} m, but the plan "
@@ -235,6 +235,15 @@ def register(app: typer.Typer) -> None:
             bool,
             typer.Option("--yes", "-y", help="Real rig: do not ask before each surface."),
         ] = False,
+        rig_path: Annotated[
+            Path | None,
+            typer.Option(
+                "--rig",
+                metavar="RIG.toml",
+                help="Rig file: devices, force sensor and mounting, rate, limits; the plan's [rig] and "
+                "[rig.safety] keys override it. The merged rig is stored in each trial.",
+            ),
+        ] = None,
     ) -> None:
         """Run a campaign plan: surfaces x maneuvers x speeds x forces x repeats, one trial file each.
 
@@ -248,11 +257,13 @@ def register(app: typer.Typer) -> None:
         from maneuvers.campaign import ABORTED_DIR, CampaignConfig, CampaignRunner, check_outputs
         from maneuvers.errors import TrialAbortedError
         from maneuvers.plan import load_plan
-        from recorder.rigfile import RigConfig, RigLimits
+        from maneuvers.planrig import recorder_rig
+        from recorder.rigfile import read_rig
         from slipkit.version import git_revision
 
+        rig_file = read_rig(rig_path) if rig_path is not None else None
         # Under --sim the rig's start pose stands in for a plan's missing one, reach checked.
-        plan = load_plan(plan_file, default_start_pose=SIM_START_POSE if sim else None)
+        plan = load_plan(plan_file, default_start_pose=SIM_START_POSE if sim else None, rig_file=rig_file)
         if sim:
             plan = _for_sim(plan)
         out_dir = out if out is not None else plan.output_dir
@@ -261,23 +272,11 @@ def register(app: typer.Typer) -> None:
             _dry_run(plan, out_dir, resume=resume, sim=sim)
             return
         todo = check_outputs(plan, out_dir, resume=resume)
-        lim = plan.rig.executor.safety
         config = CampaignConfig(
             out_dir=out_dir,
             resume=resume,
             source="simulated" if sim else "recorded",
-            recorder_rig=RigConfig(
-                robot_url=plan.rig.robot_url,
-                takktile_url=plan.rig.takktile_url,
-                rate_hz=plan.rig.frame_rate_hz,
-                limits=RigLimits(
-                    max_force_n=lim.max_force_n,
-                    max_speed_mps=lim.max_speed_mps,
-                    max_angular_speed_radps=lim.max_angular_speed_radps,
-                    workspace_min_m=lim.workspace_min_m,
-                    workspace_max_m=lim.workspace_max_m,
-                ),
-            ),
+            recorder_rig=recorder_rig(plan, rig_file.config if rig_file is not None else None),
             git_revision=git_revision(),
         )
         rigs = _sim_rigs(plan) if sim else _real_rigs(plan, ask=not yes)
