@@ -31,7 +31,7 @@ from bench._report import report
 from sim.synthetic import SyntheticTrial, write_synthetic_trial
 
 ROOT = Path(__file__).resolve().parent.parent
-PLAN = ROOT / "examples" / "demo_campaign.toml"
+PLAN = ROOT / "maneuvers" / "example_plans" / "demo_campaign.toml"
 
 
 def commands(tmp: Path, trial: Path) -> dict[str, tuple[list[str], int]]:

@@ -1,7 +1,7 @@
 """Benchmark: the thesis campaign's normal-force tracking, regulated on the FT300 and on the CB3's
 own TCP force estimate, in one run, against the simulated world's true contact force.
 
-    .venv/bin/python -m bench.force [--quick] [--plan examples/thesis_campaign.toml]
+    .venv/bin/python -m bench.force [--quick] [--plan PLAN.toml]
 
 Every trial of the plan (surface, maneuver, speed, target force) runs twice on the simulated CB3
 rig through the real ur-rtde client, with the plan's executor settings:
@@ -40,7 +40,7 @@ from bench._report import report
 from maneuvers.arm import Arm, UrArm
 from maneuvers.executor import CycleRecord, ManeuverExecutor, Outcome
 from maneuvers.paths import Phase
-from maneuvers.plan import Plan, TrialSpec, load_plan
+from maneuvers.plan import EXAMPLE_PLANS, Plan, TrialSpec, load_plan
 from maneuvers.sensor_arm import SensorArm
 from maneuvers.surfaces import surface_model
 from sim.feed import FeedClient, WorldSample
@@ -48,7 +48,7 @@ from sim.launcher import SimRig, SimRigConfig
 from slipkit.devices import open_ft300, sim_ft300_mount, sim_ft300_url
 
 SOURCES = ("ft300", "cb3 tcp")
-PLAN = Path(__file__).resolve().parent.parent / "examples" / "thesis_campaign.toml"
+PLAN = EXAMPLE_PLANS / "thesis_campaign.toml"
 SIM_START_POSE = (0.40, -0.30, 0.205, math.pi, 0.0, 0.0)
 SLIDING = (Phase.SLIDE, Phase.ROTATE)
 IN_CONTACT = (Phase.SETTLE, Phase.SLIDE, Phase.ROTATE)  # regulated on the force, whatever the outcome

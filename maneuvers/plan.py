@@ -12,7 +12,7 @@ A relative path in a plan (``output.directory``, and the default ``trials/NAME``
 the plan file's folder, not to the current directory. Trial names (``output.name``) must be safe
 file names (`maneuvers.plannames`). The file itself is read with `recorder.configfile` bounds.
 
-Layout (see examples/thesis_campaign.toml)::
+Layout (see maneuvers/example_plans/thesis_campaign.toml)::
 
     name = "thesis"                 # optional; default: the file's stem
     surfaces = ["planar", "sphere"] # or {name = "sphere", radius_m = 0.03, start_pose = [...]}
@@ -89,6 +89,8 @@ from schemas.errors import MetadataError
 from schemas.metadata import TrialInfo
 from schemas.vocabulary import SURFACES, standard_radius_m
 
+#: The example plans shipped with slipkit (the demo, the thesis campaign); `slipkit init` copies them.
+EXAMPLE_PLANS = Path(__file__).with_name("example_plans")
 KIND_ALIASES = {
     "asterisk": "asterisk",
     "translation": "asterisk",

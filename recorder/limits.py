@@ -9,7 +9,8 @@ raised past its ceiling. docs/safety.md lists every ceiling and why it is where 
 Where the two former models disagreed, the default is the more conservative one: 0.1 m/s (not
 0.25), 1 rad/s (not 2: the thesis's pendulum speed, so its maneuvers fit), and a workspace whose
 floor is the base's plane z = 0 (not −0.5 m: nothing we record happens below the table the base
-stands on). A plan or rig file that needs more says so (both campaigns in examples/ do).
+stands on). A plan or rig file that needs more says so (both example campaigns,
+maneuvers/example_plans/, do).
 Messages name the field alone (``max_speed_mps: …``); the TOML reader puts the key path in front.
 """
 

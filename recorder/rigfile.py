@@ -57,6 +57,9 @@ from recorder.limits import SafetyLimits
 from recorder.sync import SYNC_MODES, SyncMode
 from recorder.tomltable import Table, dataclass_from
 
+#: A commented rig file to fill in (`slipkit init` copies it); the README shows the same text.
+RIG_TEMPLATE = Path(__file__).with_name("rig_template.toml")
+
 Pose6 = tuple[float, float, float, float, float, float]
 ZERO_POSE: Pose6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 URL_SCHEMES = {

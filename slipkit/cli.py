@@ -25,6 +25,7 @@ from slipkit.interrupts import INTERRUPTS, Interrupted
 #: Command modules under slipkit.commands and the commands each adds, in `--help` order. Each
 #: module imports its libraries (Rerun, polars, scipy …) itself, so a command loads only its own.
 COMMAND_MODULES: dict[str, tuple[str, ...]] = {
+    "init": ("init",),
     "info": ("info",),
     "recover": ("recover",),
     "sim": ("sim",),

@@ -16,8 +16,10 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
+from maneuvers.plan import EXAMPLE_PLANS
+
 OUT = Path("demo-out")
-PLAN = Path("examples/demo_campaign.toml")
+PLAN = EXAMPLE_PLANS / "demo_campaign.toml"
 
 
 def _slipkit(console: Console, *args: str) -> None:

@@ -209,7 +209,8 @@ def register(app: typer.Typer) -> None:
         plan_file: Annotated[
             Path,
             typer.Argument(
-                metavar="PLAN.toml", help="Campaign plan (TOML), e.g. examples/demo_campaign.toml."
+                metavar="PLAN.toml",
+                help="Campaign plan (TOML), e.g. examples/demo_campaign.toml (`slipkit init` writes it).",
             ),
         ],
         sim: Annotated[

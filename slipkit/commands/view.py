@@ -102,8 +102,9 @@ def register(app: typer.Typer) -> None:
         """
         _check_modes(save, spawn, serve_web_viewer, port)
         # Rerun (~0.5 s to import): only `view` loads it.
+        from viewer.errors import ViewerConnectionError
         from viewer.output import WebServer, outputs_for, save_trial, send_to_viewer, serve_web
-        from viewer.process import spawn_viewer
+        from viewer.process import LOOPBACK, port_open, spawn_viewer
         from viewer.trial_log import LogOptions, check_trials
 
         check_trials(trials)  # a bad path fails before anything is written or spawned
@@ -113,6 +114,11 @@ def register(app: typer.Typer) -> None:
         if spawn:
             url = spawn_viewer(port=grpc_port)
             viewed = send_to_viewer(trials, url, options)
+            if not port_open(LOOPBACK, grpc_port):  # it listened, then died (no display): data lost
+                raise ViewerConnectionError(
+                    f"the Rerun viewer at {url} closed before it received the trials; is there a "
+                    "display? Use --save to write an .rrd, or --serve-web to view in a browser."
+                )
             render(viewed, out)
             status.print(f"sent {len(viewed)} trial(s) to the viewer at {url}", markup=False)
             return

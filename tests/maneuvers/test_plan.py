@@ -10,9 +10,9 @@ import pytest
 
 from maneuvers.errors import PlanError
 from maneuvers.paths import AsteriskSpec, PendulumSpec
-from maneuvers.plan import load_plan, parse_plan
+from maneuvers.plan import EXAMPLE_PLANS, load_plan, parse_plan
 
-EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+EXAMPLES = EXAMPLE_PLANS
 START = [0.40, -0.30, 0.205, math.pi, 0.0, 0.0]
 
 

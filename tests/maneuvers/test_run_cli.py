@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from maneuvers.plan import EXAMPLE_PLANS
 from schemas.trial import TrialReader
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -97,10 +98,10 @@ def test_dry_run_lists_trials_and_moves_nothing(tmp_path: Path) -> None:
 
 
 def test_examples_dry_run() -> None:
-    thesis = slipkit("run", "examples/thesis_campaign.toml", "--dry-run")
+    thesis = slipkit("run", str(EXAMPLE_PLANS / "thesis_campaign.toml"), "--dry-run")
     assert thesis.code == 0, thesis.err
     assert "48 trials" in thesis.out
-    demo = slipkit("run", "examples/demo_campaign.toml", "--dry-run", "--sim")
+    demo = slipkit("run", str(EXAMPLE_PLANS / "demo_campaign.toml"), "--dry-run", "--sim")
     assert demo.code == 0, demo.err
     assert "5 trials" in demo.out
 

@@ -17,6 +17,7 @@ import typer
 from slipkit.cli import COMMAND_MODULES, _command_module
 from tests.slipkit.conftest import ROOT
 
+DEMO_PLAN = ROOT / "maneuvers" / "example_plans" / "demo_campaign.toml"  # no import: start-up is measured
 HEAVY = ("rerun", "polars", "scipy")
 #: `python -m slipkit ARGS` that prints, at exit, which of HEAVY it had imported.
 PROBE = (
@@ -56,7 +57,17 @@ def test_commands_load_only_their_own_libraries(tmp_path: Path) -> None:
     a_file = tmp_path / "afile"  # `record` creates a missing OUT_DIR: a file in the way fails fast
     a_file.write_text("")
     cases: list[tuple[list[str], int, tuple[str, ...]]] = [  # args, exit status, may load
-        (["run", str(ROOT / "examples" / "demo_campaign.toml"), "--dry-run", "--out", str(missing)], 0, ()),
+        (
+            [
+                "run",
+                str(DEMO_PLAN),
+                "--dry-run",
+                "--out",
+                str(missing),
+            ],
+            0,
+            (),
+        ),
         (["record", str(a_file), "--sim"], 2, ()),
         (["sim", "--host", "8.8.8.8"], 1, ()),
         (["recover", str(tmp_path / "t.mcap.partial")], 1, ()),

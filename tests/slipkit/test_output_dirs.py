@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from maneuvers.plan import EXAMPLE_PLANS
 from sim.synthetic import SyntheticTrial, write_synthetic_trial
 from tests.slipkit.conftest import assert_clean_error, run_cli
 
@@ -38,8 +39,11 @@ def test_export_bag_and_view_create_their_directories(tmp_path: Path, trial: Pat
     [
         (("export-bag", "{t}", "-o", "{f}"), "--out-dir {f}: is a file, not a directory"),
         (("view", "{t}", "--save", "{t}"), "--save {t}: is a file, not a directory"),
-        (("run", "examples/demo_campaign.toml", "--sim", "--out", "{f}"), "--out {f}: is a file"),
-        (("run", "examples/demo_campaign.toml", "--dry-run", "--out", "{f}"), "--out {f}: is a file"),
+        (("run", str(EXAMPLE_PLANS / "demo_campaign.toml"), "--sim", "--out", "{f}"), "--out {f}: is a file"),
+        (
+            ("run", str(EXAMPLE_PLANS / "demo_campaign.toml"), "--dry-run", "--out", "{f}"),
+            "--out {f}: is a file",
+        ),
         (("record", "{f}/below", "--sim"), "cannot create the directory"),
         (("view", "{t}", "--serve-web", "--port", "0"), "--port must be a TCP port 1..65535, got 0"),
     ],
