@@ -21,10 +21,11 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check schemas recorder maneuvers labeller viewer sim slipkit tests bench
 	$(BIN)/ruff format --check schemas recorder maneuvers labeller viewer sim slipkit tests bench
+	$(BIN)/lint-imports
 	$(BIN)/mypy --strict
 
 bench: $(STAMP)
 	$(BIN)/python -m bench.run_all
 
 clean:
-	rm -rf $(VENV) demo-out .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) demo-out .pytest_cache .mypy_cache .ruff_cache .import_linter_cache

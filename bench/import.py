@@ -41,7 +41,7 @@ from schemas import topics
 from schemas.metadata import TrialInfo
 from schemas.trial import TrialWriter
 from schemas.types import message_class
-from tests.recorder.bagbuilder import BagSpec, recording, write_ros1_bag
+from sim.bagbuilder import BagSpec, recording, write_ros1_bag
 
 
 def build_bags(root: Path, seconds: float, copies: int) -> tuple[Path, list[Path]]:

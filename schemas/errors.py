@@ -25,3 +25,7 @@ class MetadataError(TrialError, ValueError):
 
 class SchemaMismatchError(TrialError, TypeError):
     """A message does not match the type registered for its topic."""
+
+
+class ExportError(TrialError, OSError):
+    """A trial cannot be written as a ROS 2 bag."""

@@ -1,10 +1,10 @@
-"""Import legacy ROS bags (takktile_ros + UR drivers) as slipkit trials; export trials as ROS 2 bags.
+"""Import legacy ROS bags (takktile_ros + UR drivers) as slipkit trials.
 
 `import_bags` reads ROS 1 `.bag` files and ROS 2 bags (sqlite3 or MCAP storage) with the message
 definitions embedded in each bag, maps topics to slipkit streams (`--map STREAM=TOPIC`), and
 replays them through the live recorder's handlers and synchronising loop on a virtual clock, so
-an imported trial has exactly the structure of a recorded one. `export_trial` writes a trial as a
-rosbag2 directory (MCAP storage) with our slipkit_msgs definitions embedded.
+an imported trial has exactly the structure of a recorded one. The way back, a trial as a rosbag2
+directory, only reads trials, so it lives beside the trial readers in `schemas.bagexport`.
 """
 
 from recorder.bagimport.convert import (
@@ -17,13 +17,11 @@ from recorder.bagimport.convert import (
 from recorder.bagimport.errors import (
     BagImportError,
     BagReadError,
-    ExportError,
     MappingSyntaxError,
     MissingTopicError,
     NoVelocitySourceError,
     UnknownTypeError,
 )
-from recorder.bagimport.export_bag import ExportResult, export_trial
 from recorder.bagimport.mapping import DEFAULT_TOPICS, STREAMS, StreamMap, parse_map_options, resolve_streams
 from recorder.bagimport.reader import BagFile
 
@@ -33,8 +31,6 @@ __all__ = [
     "BagFile",
     "BagImportError",
     "BagReadError",
-    "ExportError",
-    "ExportResult",
     "ImportOptions",
     "ImportProgress",
     "ImportedTrial",
@@ -43,7 +39,6 @@ __all__ = [
     "NoVelocitySourceError",
     "StreamMap",
     "UnknownTypeError",
-    "export_trial",
     "import_bags",
     "parse_map_options",
     "resolve_streams",

@@ -6,7 +6,7 @@ from recorder.errors import RecorderError
 
 
 class BagImportError(RecorderError):
-    """Base of every error raised while importing a ROS bag or exporting a trial as one."""
+    """Base of every error raised while importing a ROS bag."""
 
 
 class BagReadError(BagImportError, ValueError):
@@ -27,7 +27,3 @@ class NoVelocitySourceError(MissingTopicError):
 
 class MappingSyntaxError(BagImportError, ValueError):
     """A `--map STREAM=TOPIC` option is malformed or names an unknown stream."""
-
-
-class ExportError(BagImportError, OSError):
-    """A trial cannot be written as a ROS 2 bag."""

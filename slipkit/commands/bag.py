@@ -15,13 +15,13 @@ from recorder.bagimport import (
     DEFAULT_TOPICS,
     STREAMS,
     ImportOptions,
-    export_trial,
     import_bags,
     parse_map_options,
 )
 from recorder.bagimport.columns import VELOCITY_FRAMES
 from recorder.bagimport.convert import TRIAL_PER
 from recorder.sync import SYNC_MODES
+from schemas.bagexport import export_trial
 from slipkit.errors import CliError
 from slipkit.outdir import output_directory
 from slipkit.version import git_revision

@@ -17,7 +17,7 @@ from recorder.bagimport.rotations import rotvec_to_matrix
 from recorder.bagimport.series import read_series
 from schemas import topics
 from schemas.trial import TrialReader
-from tests.recorder.bagbuilder import (
+from sim.bagbuilder import (
     ROBOT_LATENCY_NS,
     BagSpec,
     Recording,

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from schemas.trial import TrialReader
-from tests.recorder.bagbuilder import BagSpec, recording, write_ros1_bag
+from sim.bagbuilder import BagSpec, recording, write_ros1_bag
 from tests.slipkit.conftest import assert_clean_error, run_cli
 
 

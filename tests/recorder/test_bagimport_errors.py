@@ -25,7 +25,7 @@ from recorder.bagimport import (
 )
 from recorder.bagimport.columns import match_nearest
 from recorder.bagimport.convert import split_segments, trial_name
-from tests.recorder.bagbuilder import BagSpec, recording, write_ros1_bag, write_ros2_bag
+from sim.bagbuilder import BagSpec, recording, write_ros1_bag, write_ros2_bag
 
 
 @pytest.fixture

@@ -22,8 +22,7 @@ from typing import Final
 from rosbags.interfaces import Connection
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer, WriterError
 
-from recorder.bagimport.errors import ExportError
-from schemas.errors import TrialFormatError
+from schemas.errors import ExportError, TrialFormatError
 from schemas.trial import TrialReader
 
 log = logging.getLogger(__name__)

@@ -1,9 +1,10 @@
-"""Build legacy ROS 1 and ROS 2 bags with rosbags' own writers, with known values (test helper).
+"""Legacy ROS 1 and ROS 2 bags with known values, built with rosbags' own writers.
 
-The takktile_ros definitions are the historical variants (takktile.md §7.1): `int32[]` without a
-header (ROS-H/ROS-G), `float32[]` without a header (2012), and the UM-ARM-Lab fork's `int32[]` with
-a std_msgs/Header. Velocity and pose are linear in time (orientation: a constant-rate rotation
-about z), so interpolated values at any instant are known exactly.
+For the bag importer's tests and benchmark. The takktile_ros definitions are the historical
+variants: `int32[]` without a header (ROS-H/ROS-G), `float32[]` without a header (2012), and the
+UM-ARM-Lab fork's `int32[]` with a std_msgs/Header. Velocity and pose are linear in time
+(orientation: a constant-rate rotation about z), so interpolated values at any instant are known
+exactly.
 """
 
 from __future__ import annotations

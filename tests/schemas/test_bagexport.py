@@ -10,11 +10,13 @@ import pytest
 from rosbags.highlevel import AnyReader
 from ruamel.yaml import YAML
 
-from recorder.bagimport import ExportError, ImportOptions, export_trial, import_bags
+from recorder.bagimport import ImportOptions, import_bags
 from schemas import topics
+from schemas.bagexport import export_trial
+from schemas.errors import ExportError
 from schemas.trial import TrialReader
 from schemas.types import deserialize
-from tests.recorder.bagbuilder import BagSpec, recording, write_ros1_bag
+from sim.bagbuilder import BagSpec, recording, write_ros1_bag
 
 
 @pytest.fixture(scope="module")
