@@ -26,7 +26,7 @@ from pathlib import Path
 from bench._report import report
 from labeller.config import ExportConfig, LabelConfig
 from labeller.pipeline import export_dataset
-from tests.labeller.synthetic import Phase, TrialSpec, rotate, slide, static, write_trial
+from sim.synthetic_phases import Phase, TrialSpec, rotate, slide, static, write_trial
 
 SURFACES = (("planar", None), ("sphere", None), ("cylinder", "x"), ("cylinder", "y"))
 SPEEDS_MPS = (0.05, 0.075, 0.1)

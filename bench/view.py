@@ -26,7 +26,7 @@ import rerun as rr
 
 from bench._report import median_time, percentile, report
 from labeller.augment import to_image
-from tests.viewer.synthetic import SCRIPT, messages, script, trial_info, write_trial
+from sim.synthetic_maneuver import SCRIPT, messages, script, trial_info, write_trial
 from viewer import LiveView, LiveViewConfig, save_trial
 from viewer import entities as ent
 

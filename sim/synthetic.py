@@ -1,30 +1,156 @@
-"""Synthetic trials written straight through the TrialWriter, for benchmarks and file-format tests.
+"""Synthetic trials: the one builder of trial files for the simulator's demo data, tests and benchmarks.
 
-No physics here (that is `sim.world`): a scripted fingertip motion — static, a slide along x,
-static, a rotation — and pressures that respond to contact and motion, so every stream of a trial
-has plausible shape and exactly known values.
+No physics here (that is `sim.world`): a script gives every sample's field values as arrays
+(`Streams`), and `write_streams` encodes them with the messages' fixed layouts (one numpy
+assignment per field, not one serialisation per message) and writes them through the TrialWriter
+on a virtual clock, so a trial flushes every 0.5 s of its data, like a live recording, and the
+same script always gives the same bytes. Scripts: `SyntheticTrial` here (static, a slide along x,
+static, a rotation), `sim.synthetic_phases` (motions made of phases, with gaps, frame-counter
+jumps and invalid rows) and `sim.synthetic_maneuver` (a whole maneuver with its /maneuver/state).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 
-from schemas.metadata import Calibration, RigInfo, SoftwareInfo, TrialInfo
-from schemas.topics import SYNC_SAMPLE, TAKKTILE_PRESSURE, TAKKTILE_RAW
-from schemas.types import message_class
+from schemas.codec import FixedLayout
+from schemas.metadata import Calibration, MetadataRecord, RigInfo, SoftwareInfo, TrialInfo
+from schemas.topics import MANEUVER_STATE, SYNC_SAMPLE, TAKKTILE_PRESSURE, TAKKTILE_RAW
+from schemas.types import message_class, serialize
 from schemas.writer import TrialWriter, WriterConfig
 
 PERIOD_NS = 10_000_000  # 100 Hz
+WALL_ANCHOR_NS = 1_700_000_000_000_000_000  # the wall clock at the virtual clock's zero
+SYNC_TYPE = "slipkit_msgs/msg/SyncSample"
+STATE_TYPE = "slipkit_msgs/msg/ManeuverState"
+RAW_TYPE = "slipkit_msgs/msg/TakkTileRaw"
+PRESSURE_TYPE = "slipkit_msgs/msg/TakkTilePressure"
+SYNTHETIC_RIG = RigInfo(alive_map=(63, 0, 0, 0, 0, 0, 0, 0), takktile_url="synthetic", robot_url="synthetic")
+
+#: Per-field arrays of one stream: n values, or (n, k) for array fields; the header is set apart.
+Fields = dict[str, npt.NDArray[np.generic]]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Streams:
+    """The field values of every sample of a trial (n rows in every array, sample order)."""
+
+    stamp_ns: npt.NDArray[np.int64]  # host monotonic stamp of each sample (the virtual clock)
+    sync: Fields  # /sync/sample
+    frame_id: str = ""  # of the /sync/sample headers
+    state: Fields | None = None  # /maneuver/state, stamped `state_lead_ns` before its sample
+    state_lead_ns: int = 0
+    raw: Fields | None = None  # /takktile/raw
+    pressure: Fields | None = None  # /takktile/pressure
+
+
+@dataclass(frozen=True, kw_only=True)
+class Metadata:
+    """The metadata records of a synthetic trial."""
+
+    trial: TrialInfo
+    rig: RigInfo = SYNTHETIC_RIG
+    calibration: Calibration = field(default_factory=Calibration)
+    software: SoftwareInfo = field(default_factory=lambda: SoftwareInfo(slipkit_version="synthetic"))
+    records: tuple[MetadataRecord, ...] = ()  # further records (the `contact` record)
+    config: WriterConfig = field(default_factory=WriterConfig)
+
+
+def encode_rows(typename: str, template: object, fields: Fields) -> list[bytes]:
+    """CDR bytes of n messages sharing `template`'s layout, with `fields` (n or (n, k) arrays).
+
+    The header stamp is set from the `header_stamp_ns` field (wall ns); leaves not given keep the
+    template's value.
+    """
+    first = serialize(template, typename)
+    layout = FixedLayout.of(typename, first)
+    n = len(next(iter(fields.values())))
+    rows = np.tile(np.frombuffer(first, dtype=np.uint8), (n, 1))
+    for leaf in layout.leaves:
+        if leaf.kind == "time" and "header_stamp_ns" in fields:
+            stamp = fields["header_stamp_ns"].astype(np.int64)
+            sec = (stamp // 1_000_000_000).astype("<i4")
+            nsec = (stamp % 1_000_000_000).astype("<u4")
+            rows[:, leaf.offset : leaf.offset + 4] = sec.view(np.uint8).reshape(n, 4)
+            rows[:, leaf.offset + 4 : leaf.offset + 8] = nsec.view(np.uint8).reshape(n, 4)
+        elif leaf.kind == "prim" and leaf.name in fields:
+            dtype = np.dtype(leaf.dtype)
+            count = 1 if leaf.count is None else leaf.count
+            values = np.ascontiguousarray(fields[leaf.name].reshape(n, count), dtype=dtype)
+            width = dtype.itemsize * count
+            rows[:, leaf.offset : leaf.offset + width] = values.view(np.uint8).reshape(n, width)
+    return [row.tobytes() for row in rows]
+
+
+def template(typename: str, header: object) -> object:
+    """A message of `typename` with `header` and every other field zero (the layout to fill)."""
+    z6 = np.zeros(6)
+    u6 = np.zeros(6, np.uint16)
+    kwargs: dict[str, dict[str, object]] = {
+        SYNC_TYPE: {
+            "seq": 0, "takktile_seq": 0, "robot_seq": 0, "stamp_ns": 0, "sync_mode": 0,
+            "robot_valid": True, "robot_age_ns": 0, "robot_skew_ns": 0, "pressure_kpa": z6,
+            "pressure_zeroed_kpa": z6, "pressure_zeroed_counts": z6, "temperature_c": z6,
+            "tcp_pose": z6, "tcp_speed": z6, "tcp_force": z6,
+        },
+        STATE_TYPE: {
+            "seq": 0, "stamp_ns": 0, "phase": 0, "stroke_index": -1, "stroke_direction_rad": 0.0,
+            "commanded_twist": z6, "target_force_n": 0.0, "measured_force_n": 0.0,
+        },
+        RAW_TYPE: {"seq": 0, "receive_ns": 0, "sample_ns": 0, "pressure_adc": u6, "temperature_adc": u6},
+        PRESSURE_TYPE: {"seq": 0, "pressure_kpa": z6, "pressure_zeroed_kpa": z6, "temperature_c": z6},
+    }  # fmt: skip
+    return message_class(typename)(header=header, **kwargs[typename])
+
+
+def write_streams(path: Path, streams: Streams, meta: Metadata) -> Path:
+    """Write the finished trial `path` (a .mcap) of `streams`; per sample: raw, pressure, sync, state."""
+    clock = [0]
+    with TrialWriter(
+        path,
+        trial=meta.trial,
+        rig=meta.rig,
+        calibration=meta.calibration,
+        software=meta.software,
+        records=meta.records,
+        config=meta.config,
+        monotonic_ns=lambda: clock[0],
+        wall_ns=lambda: WALL_ANCHOR_NS,
+    ) as writer:
+        planned = [
+            (TAKKTILE_RAW, RAW_TYPE, streams.raw, 0, ""),
+            (TAKKTILE_PRESSURE, PRESSURE_TYPE, streams.pressure, 0, ""),
+            (SYNC_SAMPLE, SYNC_TYPE, streams.sync, 0, streams.frame_id),
+            (MANEUVER_STATE, STATE_TYPE, streams.state, streams.state_lead_ns, ""),
+        ]
+        encoded: list[tuple[str, str, npt.NDArray[np.int64], list[bytes]]] = []
+        for topic, typename, values, lead_ns, frame_id in planned:
+            if values is None:
+                continue
+            stamps = streams.stamp_ns - lead_ns
+            wall = stamps + (writer.anchor[1] - writer.anchor[0])  # as TrialWriter.wall_ns
+            rows = encode_rows(
+                typename, template(typename, writer.header(0, frame_id)), {"header_stamp_ns": wall, **values}
+            )
+            encoded.append((topic, typename, stamps, rows))
+        for k, stamp in enumerate(streams.stamp_ns.tolist()):
+            clock[0] = stamp
+            for topic, typename, stamps, rows in encoded:
+                writer.write_cdr(topic, typename, rows[k], int(stamps[k]))
+    return path
+
+
+# -- the default script ------------------------------------------------------------------------
 
 
 @dataclass(frozen=True, kw_only=True)
 class SyntheticTrial:
-    """Parameters of a synthetic trial."""
+    """Parameters of the default synthetic trial: static, a slide along x, static, a rotation."""
 
     duration_s: float = 10.0
     speed_mps: float = 0.05
@@ -50,11 +176,8 @@ def motion(n: int, cfg: SyntheticTrial) -> tuple[npt.NDArray[np.float64], npt.ND
     return speed, pose
 
 
-def write_synthetic_trial(
-    path: Path, cfg: SyntheticTrial | None = None, trial: TrialInfo | None = None
-) -> Path:
-    """Write a finished trial of `cfg.duration_s` seconds at 100 Hz to `path`."""
-    cfg = cfg or SyntheticTrial()
+def synthetic_streams(cfg: SyntheticTrial) -> Streams:
+    """The streams of `cfg`: pressures that respond to contact and motion, a 5 N normal force."""
     n = int(cfg.duration_s * 100)
     rng = np.random.default_rng(cfg.seed)
     speed, pose = motion(n, cfg)
@@ -67,69 +190,32 @@ def write_synthetic_trial(
     kpa = 101.3 - counts * 0.126
     force = np.zeros((n, 6))
     force[:, 2] = 5.0 + rng.normal(0.0, 0.05, n)
-    sync_cls = message_class("slipkit_msgs/msg/SyncSample")
-    raw_cls = message_class("slipkit_msgs/msg/TakkTileRaw")
-    pressure_cls = message_class("slipkit_msgs/msg/TakkTilePressure")
-    clock = [0]  # virtual time: flushes every 0.5 s of data, like a live recording
+    stamp = np.arange(n, dtype=np.int64) * PERIOD_NS
+    seq = np.arange(n, dtype=np.uint64)
+    celsius = np.full((n, 6), 25.0)
+    sync: Fields = {
+        "seq": seq, "takktile_seq": seq, "robot_seq": seq, "stamp_ns": stamp,
+        "robot_valid": np.ones(n, np.bool_), "robot_age_ns": np.full(n, 2_000_000),
+        "pressure_kpa": kpa, "pressure_zeroed_kpa": kpa - 101.3, "pressure_zeroed_counts": counts,
+        "temperature_c": celsius, "tcp_pose": pose, "tcp_speed": speed, "tcp_force": force,
+    }  # fmt: skip
+    if not cfg.raw_streams:
+        return Streams(stamp_ns=stamp, sync=sync, frame_id="fingertip")
+    raw: Fields = {
+        "seq": seq, "receive_ns": stamp, "sample_ns": stamp,
+        "pressure_adc": np.clip(500 + counts, 0, 1023).astype(np.uint16),
+        "temperature_adc": np.full((n, 6), 498, np.uint16),
+    }  # fmt: skip
+    pressure: Fields = {
+        "seq": seq, "pressure_kpa": kpa, "pressure_zeroed_kpa": kpa - 101.3, "temperature_c": celsius
+    }  # fmt: skip
+    return Streams(stamp_ns=stamp, sync=sync, frame_id="fingertip", raw=raw, pressure=pressure)
+
+
+def write_synthetic_trial(
+    path: Path, cfg: SyntheticTrial | None = None, trial: TrialInfo | None = None
+) -> Path:
+    """Write a finished trial of `cfg.duration_s` seconds at 100 Hz to `path`."""
+    cfg = cfg or SyntheticTrial()
     trial = trial or TrialInfo(trial_id=path.name.removesuffix(".mcap"), maneuver="free", source="simulated")
-    with TrialWriter(
-        path,
-        trial=trial,
-        rig=RigInfo(alive_map=(63, 0, 0, 0, 0, 0, 0, 0), takktile_url="synthetic", robot_url="synthetic"),
-        calibration=Calibration(),
-        software=SoftwareInfo(slipkit_version="synthetic"),
-        config=WriterConfig(),
-        monotonic_ns=lambda: clock[0],
-        wall_ns=lambda: 1_700_000_000_000_000_000,
-    ) as writer:
-        for i in range(n):
-            stamp = i * PERIOD_NS
-            clock[0] = stamp
-            if cfg.raw_streams:
-                adc = np.clip(500 + counts[i], 0, 1023).astype(np.uint16)
-                writer.write(
-                    TAKKTILE_RAW,
-                    raw_cls(
-                        header=writer.header(stamp),
-                        seq=i,
-                        receive_ns=stamp,
-                        sample_ns=stamp,
-                        pressure_adc=adc,
-                        temperature_adc=np.full(6, 498, np.uint16),
-                    ),
-                    stamp,
-                )
-                writer.write(
-                    TAKKTILE_PRESSURE,
-                    pressure_cls(
-                        header=writer.header(stamp),
-                        seq=i,
-                        pressure_kpa=kpa[i],
-                        pressure_zeroed_kpa=kpa[i] - 101.3,
-                        temperature_c=np.full(6, 25.0),
-                    ),
-                    stamp,
-                )
-            writer.write(
-                SYNC_SAMPLE,
-                sync_cls(
-                    header=writer.header(stamp, "fingertip"),
-                    seq=i,
-                    takktile_seq=i,
-                    robot_seq=i,
-                    stamp_ns=stamp,
-                    sync_mode=0,
-                    robot_valid=True,
-                    robot_age_ns=2_000_000,
-                    robot_skew_ns=0,
-                    pressure_kpa=kpa[i],
-                    pressure_zeroed_kpa=kpa[i] - 101.3,
-                    pressure_zeroed_counts=counts[i],
-                    temperature_c=np.full(6, 25.0),
-                    tcp_pose=pose[i],
-                    tcp_speed=speed[i],
-                    tcp_force=force[i],
-                ),
-                stamp,
-            )
-    return path
+    return write_streams(path, synthetic_streams(cfg), Metadata(trial=trial))

@@ -29,10 +29,9 @@ from labeller.samples import label_trial
 from labeller.sources import SET_ASIDE_DIRS, discover, load_trial
 from labeller.windows import segment_starts
 from maneuvers.campaign import ABORTED_DIR
-from schemas.metadata import RigInfo
+from schemas.metadata import RigInfo, TrialInfo
+from sim.synthetic_phases import TrialSpec, slide, static, trial_info, write_trial
 from tests.faults.procs import Result, assert_clean_error, slipkit_many
-from tests.labeller import synthetic
-from tests.labeller.synthetic import TrialSpec, slide, static, write_trial
 from viewer.errors import TrialInputError
 from viewer.trial_log import read_trial
 
@@ -46,11 +45,16 @@ def trial(
     *,
     period_ns: int = 10_000_000,
     edit: Callable[[Fields], None] | None = None,
+    info: TrialInfo | None = None,
 ) -> Path:
     """A usable trial (pressing, then sliding) written like the recorder's, optionally edited."""
     folder.mkdir(parents=True, exist_ok=True)
     spec = TrialSpec(
-        trial_id=trial_id, phases=[static(250), slide(200, 0.05, 0.0)], period_ns=period_ns, edit=edit
+        trial_id=trial_id,
+        phases=[static(250), slide(200, 0.05, 0.0)],
+        period_ns=period_ns,
+        edit=edit,
+        info=info,
     )
     return write_trial(folder, spec)
 
@@ -97,14 +101,9 @@ def some_nans(values: Fields) -> None:
 
 def odd_id_trial(folder: Path, name: str, value: object) -> Path:
     """A trial whose `trial_id` record holds `value` (JSON of another type), as another writer might."""
-    info = synthetic.trial_info(TrialSpec(trial_id=name, phases=[]))
+    info = trial_info(TrialSpec(trial_id=name, phases=[]))
     object.__setattr__(info, "trial_id", value)  # the dataclass would not build it
-    original = synthetic.trial_info
-    synthetic.trial_info = lambda spec: info
-    try:
-        return trial(folder, name)
-    finally:
-        synthetic.trial_info = original
+    return trial(folder, name, info=info)
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,7 @@ import pytest
 
 from schemas.metadata import RigInfo, TrialInfo
 from schemas.trial import TrialWriter
-from tests.labeller.synthetic import TrialSpec, rotate, slide, static, write_trial
+from sim.synthetic_phases import TrialSpec, rotate, slide, static, write_trial
 
 
 def sample_frame(

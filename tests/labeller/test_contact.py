@@ -28,8 +28,8 @@ from labeller.samples import LabelledTrial, label_trial
 from labeller.sources import load_trial, unit_tare_noise
 from labeller.writers import MAT_SINGLE_WINDOW
 from schemas.metadata import BarometerCalibration, Calibration, ContactInfo
+from sim.synthetic_phases import TrialSpec, slide, static, write_trial
 from tests.labeller.conftest import sample_frame, twist
-from tests.labeller.synthetic import TrialSpec, slide, static, write_trial
 
 ROOT = Path(__file__).resolve().parents[2]
 T0_NS, PERIOD_NS = 1_000_000_000, 10_000_000  # the synthetic trials' first stamp and frame period

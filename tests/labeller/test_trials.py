@@ -11,7 +11,7 @@ from labeller.errors import UnusableTrialError
 from labeller.samples import SAMPLE_COLUMNS, LabelledTrial, label_trial
 from labeller.sources import discover, load_trial
 from labeller.summary import has_strokes, slip_segments, stroke_table, summarize
-from tests.labeller.synthetic import TrialSpec, slide, static, write_trial
+from sim.synthetic_phases import TrialSpec, slide, static, write_trial
 
 
 def _labelled(path: Path) -> LabelledTrial:

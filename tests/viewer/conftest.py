@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from rerun.chunk import RrdReader
 
-from tests.viewer.synthetic import SURFACE_TOP_M, Script, write_trial
+from sim.synthetic_maneuver import SURFACE_TOP_M, Script, write_trial
 
 
 @pytest.fixture(scope="session")

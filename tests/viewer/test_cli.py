@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
+from sim.synthetic_maneuver import Script
 from slipkit.cli import _register_commands, app
 from tests.viewer.conftest import rows_by_entity
-from tests.viewer.synthetic import Script
 from viewer import TrialInputError
 from viewer import entities as ent
 

@@ -8,7 +8,7 @@ import pytest
 from mcap.writer import Writer
 
 from schemas.trial import TrialWriter
-from tests.viewer.synthetic import Script, trial_info
+from sim.synthetic_maneuver import Script, trial_info
 from viewer import TrialInputError, ViewerError, outputs_for, read_trial, save_trial
 
 

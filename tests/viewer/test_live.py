@@ -18,8 +18,8 @@ import pytest
 from rerun.chunk import RrdReader
 
 from recorder.sync import RobotAt, SyncResult
+from sim.synthetic_maneuver import messages, script, trial_info
 from tests.viewer.conftest import rows_by_entity
-from tests.viewer.synthetic import messages, script, trial_info
 from viewer import LiveView, LiveViewConfig, ViewerError, grpc_url, viewer_executable
 from viewer import entities as ent
 from viewer.process import port_open, stop_process

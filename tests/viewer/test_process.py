@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.viewer.synthetic import Script
+from sim.synthetic_maneuver import Script
 from viewer import ViewerConnectionError, WebServer, serve_web, spawn_viewer, viewer_executable
 from viewer.process import LOOPBACK, port_open
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import rerun as rr
 
-from tests.viewer.synthetic import trial_info
+from sim.synthetic_maneuver import trial_info
 from viewer import SurfaceGeometry, ViewerError, surface_archetype, surface_geometry
 from viewer.surfaces import SIM_SURFACE_TOP_M, find_surface_top
 

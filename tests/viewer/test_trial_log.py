@@ -13,8 +13,8 @@ from rerun.chunk import RrdReader
 from labeller.augment import to_image
 from schemas.topics import SYNC_SAMPLE
 from schemas.trial import TrialReader
+from sim.synthetic_maneuver import SCRIPT, Script
 from tests.viewer.conftest import rows_by_entity, static_entities
-from tests.viewer.synthetic import SCRIPT, Script
 from viewer import APPLICATION_ID, LogOptions, save_trial
 from viewer import entities as ent
 

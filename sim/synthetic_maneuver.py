@@ -1,9 +1,10 @@
-"""Synthetic trials for the viewer's tests and benchmark, written with schemas.trial.TrialWriter.
+"""A whole scripted maneuver with its /maneuver/state (a `sim.synthetic` script), for the viewer.
 
-A scripted maneuver in the simulator's conventions (TCP pointing down, rotation vector (pi, 0, 0),
-sensor frame = TCP frame, so sensor +x = base +x, sensor +y = base -y, ω about the sensor normal
-= -ω about base z): approach, settle, static, a slide along +x, static, a slide back, static, a
-rotation, retract. Every sample writes one /sync/sample and one /maneuver/state.
+The simulator's conventions (TCP pointing down, rotation vector (pi, 0, 0), sensor frame = TCP
+frame, so sensor +x = base +x, sensor +y = base -y, ω about the sensor normal = -ω about base z):
+approach, settle, static, a slide along +x, static, a slide back, static, a rotation, retract.
+Every sample has one /sync/sample and one /maneuver/state. The same field arrays give the trial
+file (`write_trial`) and the live view's messages (`messages`).
 """
 
 from __future__ import annotations
@@ -18,12 +19,11 @@ import numpy as np
 import numpy.typing as npt
 
 from schemas.metadata import RigInfo, SoftwareInfo, TrialInfo
-from schemas.topics import MANEUVER_STATE, SYNC_SAMPLE
-from schemas.trial import TrialWriter
 from schemas.types import message_class
+from sim.synthetic import PERIOD_NS, STATE_TYPE, SYNC_TYPE, Fields, Metadata, Streams, write_streams
 
-PERIOD_NS = 10_000_000
 STATE_LEAD_NS = 500_000  # each maneuver state precedes its sample
+START_NS = 1_000_000  # the first sample's stamp in a trial file
 SURFACE_TOP_M = (0.40, -0.30, 0.200)
 F64 = npt.NDArray[np.float64]
 
@@ -73,10 +73,12 @@ def script(repeats: int = 1) -> Script:
     )  # fmt: skip
 
 
-def sample_arrays(s: Script, force_n: float = 5.0, seed: int = 0) -> dict[str, F64]:
-    """Base-frame pose, twist, force and the pressures of every sample."""
+def fields(s: Script, start_ns: int, force_n: float = 5.0, seed: int = 0) -> tuple[Fields, Fields]:
+    """The /sync/sample and /maneuver/state fields of every sample, the first stamped `start_ns`."""
     n = s.samples
     rng = np.random.default_rng(seed)
+    stamp = start_ns + np.arange(n, dtype=np.int64) * PERIOD_NS
+    seq = np.arange(n, dtype=np.uint64)
     force = np.where(s.contact, force_n, 0.0)
     pose = np.zeros((n, 6))
     pose[:, 0] = SURFACE_TOP_M[0] + np.cumsum(s.vx_mps) * PERIOD_NS / 1e9
@@ -91,7 +93,18 @@ def sample_arrays(s: Script, force_n: float = 5.0, seed: int = 0) -> dict[str, F
     weights = np.array([1.0, 0.9, 0.8, 0.8, 0.9, 1.0])
     shear = np.array([1.0, 0.0, -1.0, -1.0, 0.0, 1.0])
     kpa = 0.8 * force[:, None] * weights + 20.0 * s.vx_mps[:, None] * shear + rng.normal(0, 0.02, (n, 6))
-    return {"tcp_pose": pose, "tcp_speed": speed, "tcp_force": wrench, "kpa": kpa, "force": force}
+    sync: Fields = {
+        "seq": seq, "takktile_seq": seq, "robot_seq": seq, "stamp_ns": stamp,
+        "robot_valid": np.ones(n, np.bool_), "pressure_kpa": 100.0 + kpa, "pressure_zeroed_kpa": kpa,
+        "pressure_zeroed_counts": np.round(-kpa / 0.15), "temperature_c": np.full((n, 6), 25.0),
+        "tcp_pose": pose, "tcp_speed": speed, "tcp_force": wrench,
+    }  # fmt: skip
+    state: Fields = {
+        "seq": seq, "stamp_ns": stamp - STATE_LEAD_NS, "phase": s.phase, "stroke_index": s.stroke,
+        "stroke_direction_rad": np.where(s.stroke >= 0, 0.0, math.nan), "commanded_twist": speed,
+        "target_force_n": np.full(n, 5.0), "measured_force_n": force,
+    }  # fmt: skip
+    return sync, state
 
 
 def trial_info(trial_id: str, surface: str = "planar", axis: str | None = None) -> TrialInfo:
@@ -114,27 +127,20 @@ def messages(
     s: Script, start_ns: int, stamp: Callable[[int], object] = header
 ) -> Iterator[tuple[int, Any, Any]]:
     """(stamp_ns, /sync/sample, /maneuver/state) of every sample; `stamp` builds the headers."""
-    arrays = sample_arrays(s)
-    sync_cls = message_class("slipkit_msgs/msg/SyncSample")
-    state_cls = message_class("slipkit_msgs/msg/ManeuverState")
+    sync, state = fields(s, start_ns)
+    sync_cls, state_cls = message_class(SYNC_TYPE), message_class(STATE_TYPE)
     for k in range(s.samples):
-        at = start_ns + k * PERIOD_NS
-        kpa = arrays["kpa"][k]
-        sync = sync_cls(
-            header=stamp(at), seq=k, takktile_seq=k, robot_seq=k, stamp_ns=at, sync_mode=0,
-            robot_valid=True, robot_age_ns=0, robot_skew_ns=0, pressure_kpa=100.0 + kpa,
-            pressure_zeroed_kpa=kpa, pressure_zeroed_counts=np.round(-kpa / 0.15),
-            temperature_c=np.full(6, 25.0), tcp_pose=arrays["tcp_pose"][k],
-            tcp_speed=arrays["tcp_speed"][k], tcp_force=arrays["tcp_force"][k],
-        )  # fmt: skip
-        state = state_cls(
-            header=stamp(at - STATE_LEAD_NS), seq=k, stamp_ns=at - STATE_LEAD_NS,
-            phase=int(s.phase[k]), stroke_index=int(s.stroke[k]),
-            stroke_direction_rad=0.0 if s.stroke[k] >= 0 else math.nan,
-            commanded_twist=arrays["tcp_speed"][k], target_force_n=5.0,
-            measured_force_n=float(arrays["force"][k]),
-        )  # fmt: skip
-        yield at, sync, state
+        at = int(sync["stamp_ns"][k])
+        yield (
+            at,
+            sync_cls(header=stamp(at), sync_mode=0, robot_age_ns=0, robot_skew_ns=0, **_row(sync, k)),
+            state_cls(header=stamp(at - STATE_LEAD_NS), **_row(state, k)),
+        )
+
+
+def _row(values: Fields, k: int) -> dict[str, Any]:
+    """Row `k` as message field values: Python scalars and numpy arrays, as the typestore takes them."""
+    return {name: (column[k].item() if column.ndim == 1 else column[k]) for name, column in values.items()}
 
 
 def write_trial(
@@ -148,11 +154,17 @@ def write_trial(
 ) -> Script:
     """Write the scripted trial to `path` (a .mcap) and return its script."""
     s = script(repeats)
-    software = SoftwareInfo(slipkit_version="test", configuration=dict(configuration or {}))
-    rig = RigInfo(alive_map=(63,) + (0,) * 7, frame_rate_hz=100.0)
-    with TrialWriter(path, trial=trial_info(path.stem, surface, axis), rig=rig, software=software) as w:
-        for at, sync, state in messages(s, w.anchor[0] + 1_000_000, w.header):
-            w.write(SYNC_SAMPLE, sync, at)
-            if maneuver:
-                w.write(MANEUVER_STATE, state, at - STATE_LEAD_NS)
+    sync, state = fields(s, START_NS)
+    streams = Streams(
+        stamp_ns=sync["stamp_ns"].astype(np.int64),
+        sync=sync,
+        state=state if maneuver else None,
+        state_lead_ns=STATE_LEAD_NS,
+    )
+    meta = Metadata(
+        trial=trial_info(path.stem, surface, axis),
+        rig=RigInfo(alive_map=(63,) + (0,) * 7, frame_rate_hz=100.0),
+        software=SoftwareInfo(slipkit_version="test", configuration=dict(configuration or {})),
+    )
+    write_streams(path, streams, meta)
     return s

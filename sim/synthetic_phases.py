@@ -1,10 +1,11 @@
-"""Synthetic trials with known motion, written with schemas.trial.TrialWriter.
+"""Synthetic trials made of phases of constant motion, with known labels (a `sim.synthetic` script).
 
 The rig follows the simulated convention: the TCP points down (rotation vector (pi, 0, 0)), the
 sensor frame is the TCP frame (z the outward normal, pointing down in the base frame). A motion is
 a list of phases; each phase holds a sensor-frame velocity (vx, vy, omega_z) and a normal force.
 Base-frame twist of a sensor-frame one under R = Rx(pi): (vx, -vy, 0, 0, 0, -omega_z); the
-environment pushes the fingertip up, so the base-frame force is +force_n along z.
+environment pushes the fingertip up, so the base-frame force is +force_n along z. Stamps may have
+gaps, the frame counter jumps and rows an invalid robot state, for the labeller's segment rules.
 """
 
 from __future__ import annotations
@@ -17,16 +18,11 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from schemas.codec import FixedLayout
-from schemas.metadata import ContactInfo, RigInfo, TrialInfo
-from schemas.topics import MANEUVER_STATE, SYNC_SAMPLE
-from schemas.trial import TrialWriter
-from schemas.types import message_class, serialize
+from schemas.metadata import ContactInfo, RigInfo, SoftwareInfo, TrialInfo
+from sim.synthetic import PERIOD_NS, Fields, Metadata, Streams, write_streams
 
-PERIOD_NS = 10_000_000
 HOME_POSE = (0.4, -0.2, 0.3, math.pi, 0.0, 0.0)
-SYNC_TYPE = "slipkit_msgs/msg/SyncSample"
-STATE_TYPE = "slipkit_msgs/msg/ManeuverState"
+START_NS = 1_000_000_000  # the first sample's stamp
 STATE_LEAD_NS = 1_000_000  # each maneuver state precedes its sample by 1 ms
 
 
@@ -86,7 +82,7 @@ def build(
     force = np.concatenate([np.full(p.samples, p.force_n) for p in phases])
     stroke = np.concatenate([np.full(p.samples, p.stroke) for p in phases])
     step = np.full(n, period_ns, dtype=np.int64)
-    step[0] = 1_000_000_000
+    step[0] = START_NS
     step[np.asarray(gaps_after, dtype=np.int64) + 1] = 5 * period_ns
     seq_step = np.ones(n, dtype=np.int64)
     seq_step[0] = 0
@@ -128,12 +124,15 @@ class TrialSpec:
     seed: int = 0
     period_ns: int = PERIOD_NS  # the frame period of the stamps (and of rig.frame_rate_hz)
     # Changes the /sync/sample field arrays in place before encoding (e.g. NaN pressures).
-    edit: Callable[[dict[str, npt.NDArray[np.generic]]], None] | None = None
+    edit: Callable[[Fields], None] | None = None
     contact: ContactInfo | None = None  # the `contact` record (None: a trial from before issue 14)
+    info: TrialInfo | None = None  # the trial record as given, instead of one made from the fields above
 
 
 def trial_info(spec: TrialSpec) -> TrialInfo:
     """The trial metadata of a spec."""
+    if spec.info is not None:
+        return spec.info
     radius = None if spec.surface == "planar" else (0.0381 if spec.surface == "sphere" else 0.0508)
     return TrialInfo(
         trial_id=spec.trial_id,
@@ -148,40 +147,14 @@ def trial_info(spec: TrialSpec) -> TrialInfo:
     )
 
 
-def encode_rows(typename: str, template: object, fields: dict[str, npt.NDArray[np.generic]]) -> list[bytes]:
-    """CDR bytes of n messages sharing `template`'s layout, with `fields` (n or (n, k) arrays).
-
-    The header stamp is set from the `header_stamp_ns` field; leaves not given keep the template's
-    value. Vectorised: one numpy assignment per field, not one serialisation per message.
-    """
-    first = serialize(template, typename)
-    layout = FixedLayout.of(typename, first)
-    n = len(next(iter(fields.values())))
-    rows = np.tile(np.frombuffer(first, dtype=np.uint8), (n, 1))
-    for leaf in layout.leaves:
-        if leaf.kind == "time" and "header_stamp_ns" in fields:
-            stamp = fields["header_stamp_ns"].astype(np.int64)
-            sec = (stamp // 1_000_000_000).astype("<i4")
-            nsec = (stamp % 1_000_000_000).astype("<u4")
-            rows[:, leaf.offset : leaf.offset + 4] = sec.view(np.uint8).reshape(n, 4)
-            rows[:, leaf.offset + 4 : leaf.offset + 8] = nsec.view(np.uint8).reshape(n, 4)
-        elif leaf.kind == "prim" and leaf.name in fields:
-            dtype = np.dtype(leaf.dtype)
-            count = 1 if leaf.count is None else leaf.count
-            values = np.ascontiguousarray(fields[leaf.name].reshape(n, count), dtype=dtype)
-            width = dtype.itemsize * count
-            rows[:, leaf.offset : leaf.offset + width] = values.view(np.uint8).reshape(n, width)
-    return [row.tobytes() for row in rows]
-
-
-def _sync_fields(rec: Recording, wall: npt.NDArray[np.int64]) -> dict[str, npt.NDArray[np.generic]]:
+def sync_fields(rec: Recording) -> Fields:
+    """The /sync/sample fields of a recording: base-frame twist and force, a fixed pose."""
     n = rec.stamp_ns.shape[0]
     twist = rec.sensor_twist
     zeros = np.zeros(n)
     speed = np.stack([twist[:, 0], -twist[:, 1], zeros, zeros, zeros, -twist[:, 2]], axis=1)
     force = np.stack([zeros, zeros, rec.force_n, zeros, zeros, zeros], axis=1)
     return {
-        "header_stamp_ns": wall,
         "seq": np.arange(n, dtype=np.uint64),
         "takktile_seq": rec.takktile_seq.astype(np.uint64),
         "robot_seq": np.arange(n, dtype=np.uint64),
@@ -197,11 +170,11 @@ def _sync_fields(rec: Recording, wall: npt.NDArray[np.int64]) -> dict[str, npt.N
     }
 
 
-def _state_fields(rec: Recording, wall: npt.NDArray[np.int64]) -> dict[str, npt.NDArray[np.generic]]:
+def state_fields(rec: Recording) -> Fields:
+    """The /maneuver/state fields: sliding (phase 4) during strokes, static (3) between them."""
     n = rec.stamp_ns.shape[0]
     stroke = rec.stroke.astype(np.int32)
     return {
-        "header_stamp_ns": wall,
         "seq": np.arange(n, dtype=np.uint64),
         "stamp_ns": rec.stamp_ns - STATE_LEAD_NS,
         "phase": np.where(stroke >= 0, 4, 3).astype(np.uint8),
@@ -222,62 +195,20 @@ def write_trial(folder: Path, spec: TrialSpec) -> Path:
         seed=spec.seed,
         period_ns=spec.period_ns,
     )
-    path = folder / f"{spec.trial_id}.mcap"
+    sync = sync_fields(rec)
+    if spec.edit is not None:
+        spec.edit(sync)
+    streams = Streams(
+        stamp_ns=rec.stamp_ns,
+        sync=sync,
+        state=state_fields(rec) if spec.with_maneuver else None,
+        state_lead_ns=STATE_LEAD_NS,
+    )
     rig = RigInfo(
         alive_map=(63,) + (0,) * 7, sensor_to_tcp=spec.sensor_to_tcp, frame_rate_hz=1e9 / spec.period_ns
     )
-    streams = [(SYNC_SAMPLE, SYNC_TYPE, 0, _sync_fields)]
-    if spec.with_maneuver:
-        streams.append((MANEUVER_STATE, STATE_TYPE, STATE_LEAD_NS, _state_fields))
     records = (spec.contact,) if spec.contact is not None else ()
-    with TrialWriter(path, trial=trial_info(spec), rig=rig, records=records) as w:
-        encoded = []
-        for topic, typename, lead_ns, fields in streams:
-            stamps = rec.stamp_ns - lead_ns
-            wall = np.asarray([w.wall_ns(int(t)) for t in stamps[:1]], dtype=np.int64)[0] + (
-                stamps - stamps[0]
-            )
-            template = message_class(typename)(**_template_kwargs(typename, w))
-            values = fields(rec, wall)
-            if spec.edit is not None and topic == SYNC_SAMPLE:
-                spec.edit(values)
-            encoded.append((topic, typename, stamps, encode_rows(typename, template, values)))
-        for k in range(rec.stamp_ns.shape[0]):
-            for topic, typename, stamps, rows in encoded:
-                w.write_cdr(topic, typename, rows[k], int(stamps[k]))
-    return path
-
-
-def _template_kwargs(typename: str, w: TrialWriter) -> dict[str, object]:
-    header = w.header(0)
-    if typename == SYNC_TYPE:
-        z = np.zeros(6)
-        return {
-            "header": header,
-            "seq": 0,
-            "takktile_seq": 0,
-            "robot_seq": 0,
-            "stamp_ns": 0,
-            "sync_mode": 0,
-            "robot_valid": True,
-            "robot_age_ns": 0,
-            "robot_skew_ns": 0,
-            "pressure_kpa": z,
-            "pressure_zeroed_kpa": z,
-            "pressure_zeroed_counts": z,
-            "temperature_c": z,
-            "tcp_pose": z,
-            "tcp_speed": z,
-            "tcp_force": z,
-        }
-    return {
-        "header": header,
-        "seq": 0,
-        "stamp_ns": 0,
-        "phase": 0,
-        "stroke_index": -1,
-        "stroke_direction_rad": 0.0,
-        "commanded_twist": np.zeros(6),
-        "target_force_n": 0.0,
-        "measured_force_n": 0.0,
-    }
+    meta = Metadata(
+        trial=trial_info(spec), rig=rig, software=SoftwareInfo(slipkit_version="test"), records=records
+    )
+    return write_streams(folder / f"{spec.trial_id}.mcap", streams, meta)
