@@ -75,6 +75,22 @@ class DiedEarlyError(RuntimeError):
     """The recording ended by itself before its kill point (not a durability figure)."""
 
 
+def start_recording(out: Path, name: str, seconds: float) -> tuple[subprocess.Popen[bytes], Path, Path]:
+    """`slipkit record OUT --sim --trial NAME --duration SECONDS` in the background, its output going
+    to OUT/NAME.log: (the process, the `.partial` it will write, the log)."""
+    log = out / f"{name}.log"
+    command = [sys.executable, "-m", "slipkit", "record", str(out), "--sim", "--trial", name]
+    with log.open("w") as log_file:
+        proc = subprocess.Popen(
+            [*command, "--duration", f"{seconds:g}"],
+            cwd=ROOT,
+            stdin=subprocess.DEVNULL,
+            stdout=log_file,
+            stderr=subprocess.STDOUT,
+        )
+    return proc, out / f"{name}.mcap.partial", log
+
+
 def kill_with_retries(index: int, offset_s: float, seconds: float, out: Path) -> tuple[Kill, list[str]]:
     """`kill_one`, again in a fresh recording (up to twice) if one ended before its kill point."""
     early: list[str] = []
@@ -90,17 +106,7 @@ def kill_with_retries(index: int, offset_s: float, seconds: float, out: Path) ->
 def kill_one(index: int, offset_s: float, seconds: float, out: Path, attempt: int = 0) -> Kill:
     """Record, SIGKILL at `offset_s` into the recording, recover, measure."""
     name = f"kill-{index:02d}-{attempt}"
-    partial = out / f"{name}.mcap.partial"
-    log = out / f"{name}.log"
-    command = [sys.executable, "-m", "slipkit", "record", str(out), "--sim", "--trial", name]
-    with log.open("w") as log_file:
-        proc = subprocess.Popen(
-            [*command, "--duration", f"{seconds:g}"],
-            cwd=ROOT,
-            stdin=subprocess.DEVNULL,
-            stdout=log_file,
-            stderr=subprocess.STDOUT,
-        )
+    proc, partial, log = start_recording(out, name, seconds)
     try:
         deadline = time.monotonic() + 120
         while not partial.exists():

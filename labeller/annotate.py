@@ -24,11 +24,9 @@ DIRECTION_KIND_DTYPE = pl.Enum(DIRECTION_KINDS)
 CURVATURES = ("planar", "sphere", "cylinder-x", "cylinder-y")
 CURVATURE_DTYPE = pl.Enum(CURVATURES)
 
-#: Columns `annotate` adds.
-ANNOTATION_COLUMNS = (
-    "direction_class",
-    "direction_kind",
-    "trial",
+#: Columns `annotate` adds: the slip direction, the trial, its conditions.
+DIRECTION_COLUMNS = ("direction_class", "direction_kind")
+CONDITION_COLUMNS = (
     "curvature",
     "maneuver",
     "material",
@@ -37,6 +35,9 @@ ANNOTATION_COLUMNS = (
     "direction_deg",
     "target_force_n",
 )
+ANNOTATION_COLUMNS = (*DIRECTION_COLUMNS, "trial", *CONDITION_COLUMNS)
+#: Columns `attach_maneuver` adds.
+MANEUVER_COLUMNS = ("maneuver_phase", "stroke_index")
 
 
 def direction_class(

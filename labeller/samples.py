@@ -8,11 +8,18 @@ import numpy as np
 import numpy.typing as npt
 import polars as pl
 
-from labeller.annotate import TrialConditions, annotate, attach_maneuver
+from labeller.annotate import (
+    CONDITION_COLUMNS,
+    DIRECTION_COLUMNS,
+    MANEUVER_COLUMNS,
+    TrialConditions,
+    annotate,
+    attach_maneuver,
+)
 from labeller.config import LabelConfig, WindowConfig
 from labeller.contact import ContactBasis, ContactCheck, check_contact
 from labeller.frames import vector_columns
-from labeller.label import STATUSES, label_with_contact
+from labeller.label import LABEL_COLUMNS, STATUSES, label_with_contact
 from labeller.rates import frame_rate_hz
 from labeller.resample import resample
 from labeller.validity import INVALID_FIELDS, counts, cut_at_invalid, live_channels, non_finite
@@ -38,27 +45,10 @@ SAMPLE_COLUMNS: tuple[str, ...] = (
     "takktile_seq",
     "robot_valid",
     *(c for v in _VECTORS for c in vector_columns(v)),
-    "sensor_vx_mps",
-    "sensor_vy_mps",
-    "sensor_vz_mps",
-    "sensor_wz_radps",
-    "tangential_speed_mps",
-    "normal_force_n",
-    "status",
-    "labelled",
-    "slip",
-    "slip_type",
-    "direction_class",
-    "direction_kind",
-    "maneuver_phase",
-    "stroke_index",
-    "curvature",
-    "maneuver",
-    "material",
-    "speed_bin",
-    "speed_mps",
-    "direction_deg",
-    "target_force_n",
+    *(c for c in LABEL_COLUMNS if c != "row"),  # the row leads, beside the trial
+    *DIRECTION_COLUMNS,
+    *MANEUVER_COLUMNS,
+    *CONDITION_COLUMNS,
 )
 _OPTIONAL = {"seq": pl.UInt64, "takktile_seq": pl.UInt64} | {
     c: pl.Float64 for v in _VECTORS[:4] for c in vector_columns(v)

@@ -23,8 +23,7 @@ import socket
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from types import TracebackType
-from typing import Any, Protocol, Self
+from typing import Any, Protocol
 
 import numpy as np
 import rtde_control  # untyped: kept behind the Arm protocol
@@ -32,6 +31,7 @@ import rtde_receive
 from numpy.typing import NDArray
 
 from maneuvers.errors import ArmConnectionError
+from schemas.closing import ConnectsOnEnter
 
 _log = logging.getLogger(__name__)
 
@@ -225,7 +225,7 @@ def stop_decel_mps2(requested_mps2: float, speed_mps: float, within_s: float) ->
     return min(MAX_STOP_DECEL_MPS2, max(requested_mps2, speed_mps / within_s))
 
 
-class UrArm:
+class UrArm(ConnectsOnEnter):
     """A UR arm through ur-rtde 1.6.5. The constructor does no I/O; `connect()` does."""
 
     def __init__(
@@ -304,18 +304,6 @@ class UrArm:
         if self._kick_due() and control.isConnected():
             control.kickWatchdog()
             self._wrote()
-
-    def __enter__(self) -> Self:
-        self.connect()
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def _require(self) -> tuple[Any, Any]:
         if self._control is None or self._receive is None:

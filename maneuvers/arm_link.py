@@ -36,11 +36,11 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
-from types import TracebackType
-from typing import Any, Self
+from typing import Any
 
 from maneuvers.arm import ArmState, UrArm, dashboard_stop
 from maneuvers.errors import ArmConnectionError
+from schemas.closing import ConnectsOnEnter
 
 _log = logging.getLogger(__name__)
 
@@ -75,7 +75,7 @@ class ArmLinkConfig:
                 raise ArmConnectionError(f"arm link {name} must be positive, got {value!r}.")
 
 
-class ArmLink:
+class ArmLink(ConnectsOnEnter):
     """An `Arm` (and a campaign's `ConnectedArm`) whose ur-rtde client runs in a child process.
     The constructor does no I/O; `connect()` starts the child and waits for it to connect."""
 
@@ -119,18 +119,6 @@ class ArmLink:
             self._end_child()
             raise
         _log.info("arm link process %d connected to %s", process.pid, self.config.host)
-
-    def __enter__(self) -> Self:
-        self.connect()
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     # -- calls ---------------------------------------------------------------------------
 

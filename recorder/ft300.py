@@ -22,8 +22,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from types import TracebackType
-from typing import Final, Self
+from typing import Final
 
 from recorder.errors import (
     DeviceLostError,
@@ -57,6 +56,7 @@ from recorder.ft300_latency import (
 )
 from recorder.ft300_serial import SerialPort, open_serial
 from recorder.wrench import WrenchSample
+from schemas.closing import ConnectsOnEnter
 
 __all__ = ["Ft300Config", "Ft300Driver", "Ft300Info", "Ft300Stats", "WrenchSample"]
 
@@ -123,7 +123,7 @@ class Ft300Stats:
     bursty: bool  # frames arrived in the adapter's latency-timer bursts
 
 
-class Ft300Driver:
+class Ft300Driver(ConnectsOnEnter):
     """One FT300. The constructor does no I/O; `connect()` does (or `with`)."""
 
     name: Final = "ft300"
@@ -173,15 +173,6 @@ class Ft300Driver:
                 except OSError as exc:
                     log.debug("FT300 stop on close failed: %s", exc)
             self._close_port()
-
-    def __enter__(self) -> Self:
-        self.connect()
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
 
     @property
     def info(self) -> Ft300Info:

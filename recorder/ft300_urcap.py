@@ -21,8 +21,7 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass
-from types import TracebackType
-from typing import Final, NoReturn, Self
+from typing import Final, NoReturn
 
 from recorder.errors import (
     DeviceLostError,
@@ -32,6 +31,7 @@ from recorder.errors import (
 )
 from recorder.ft300_urcap_text import URCAP_RATE_HZ, URCAP_STREAM_PORT, TupleParser, Wrench
 from recorder.wrench import WrenchSample
+from schemas.closing import ConnectsOnEnter
 
 __all__ = ["Ft300UrcapConfig", "Ft300UrcapDriver", "Ft300UrcapStats"]
 
@@ -80,7 +80,7 @@ class Ft300UrcapStats:
     connects: int
 
 
-class Ft300UrcapDriver:
+class Ft300UrcapDriver(ConnectsOnEnter):
     """One FT300 behind a URCap. The constructor does no I/O; `connect()` does (or `with`)."""
 
     name: Final = "ft300"
@@ -127,15 +127,6 @@ class Ft300UrcapDriver:
         """Release the connection; idempotent."""
         with self._lock:
             self._close_socket()
-
-    def __enter__(self) -> Self:
-        self.connect()
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
 
     def stats(self) -> Ft300UrcapStats:
         p = self._parser

@@ -24,8 +24,7 @@ import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from types import TracebackType
-from typing import Any, Final, Self
+from typing import Any, Final
 
 import usb.core
 import usb.util
@@ -65,6 +64,7 @@ from recorder.takktile_usb import (
     find_boards,
     usb_failure,
 )
+from schemas.closing import ConnectsOnEnter
 from schemas.metadata import Calibration
 
 __all__ = [
@@ -181,7 +181,7 @@ class BoardInfo:
         }
 
 
-class TakkTileDriver:
+class TakkTileDriver(ConnectsOnEnter):
     """One TakkTile board. The constructor does no I/O; `connect()` does (or `with`)."""
 
     name: Final = "takktile"
@@ -201,18 +201,6 @@ class TakkTileDriver:
         self.reconnects = 0
 
     # --- lifecycle -----------------------------------------------------------------------------
-
-    def __enter__(self) -> Self:
-        self.connect()
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     @property
     def connected(self) -> bool:

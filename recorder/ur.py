@@ -30,6 +30,7 @@ from typing import Protocol
 from recorder.errors import DeviceLostError, DeviceNotFoundError, RecorderConfigError
 from recorder.interp import Vector6
 from recorder.sources import RobotSample
+from schemas.closing import ConnectsOnEnter
 
 log = logging.getLogger(__name__)
 RATE_STEPS = 5  # package steps looked at to find the controller's rate
@@ -184,7 +185,7 @@ def _vector6(values: Sequence[float], what: str) -> Vector6:
     )
 
 
-class RobotReceiver:
+class RobotReceiver(ConnectsOnEnter):
     """The robot stream: one `RobotSample` per controller package (a `recorder.sources.Source`)."""
 
     def __init__(
@@ -386,13 +387,6 @@ class RobotReceiver:
 
     def close(self) -> None:
         self._drop_interface()
-
-    def __enter__(self) -> RobotReceiver:
-        self.connect()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def query_controller_version(host: str, timeout_s: float = 0.5) -> str:

@@ -18,13 +18,13 @@ import struct
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from types import TracebackType
 from typing import Any, Self, TypeVar
 
 import polars as pl
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Header, Metadata, Schema
 
+from schemas.closing import ClosesOnExit
 from schemas.codec import FixedLayout, NotFixedLayout, decode_generic
 from schemas.embedded import Definition, definition, missing_fields, to_current
 from schemas.errors import MetadataError, NotATrialError, SchemaMismatchError, TrialError, TrialFormatError
@@ -67,7 +67,7 @@ class ChannelInfo:
     schema_data: bytes = b""  # the embedded definition (ros2msg text) of `typename`
 
 
-class TrialReader:
+class TrialReader(ClosesOnExit):
     """Reads one trial file. Use as a context manager.
 
     A chunk that fails its CRC (or does not decompress) raises TrialFormatError when its messages
@@ -126,14 +126,6 @@ class TrialReader:
 
     def __enter__(self) -> Self:
         return self.open()
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def _open_indexed(self) -> None:
         try:

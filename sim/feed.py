@@ -27,12 +27,12 @@ import struct
 import threading
 from collections import deque
 from dataclasses import dataclass
-from types import TracebackType
 from typing import Final
 
+from schemas.closing import ConnectsOnEnter
 from sim.controller.reactor import Connection, Listener, Reactor
 from sim.errors import SimConnectionError
-from sim.world_state import WorldState
+from sim.world_state import GroundTruth, WorldState
 
 _log = logging.getLogger(__name__)
 
@@ -46,26 +46,12 @@ _FLAG_CONTACT, _FLAG_SLIP_T, _FLAG_SLIP_R = 1, 2, 4
 
 
 @dataclass(frozen=True, kw_only=True)
-class WorldSample:
-    """One feed packet, decoded. Frames and units as in `sim.world_state.WorldState`."""
+class WorldSample(GroundTruth):
+    """One feed packet, decoded: the ground truth of a world state as the rig sent it."""
 
     seq: int
     stamp_ns: int
     controller_time_s: float
-    pressure_kpa: tuple[float, ...]
-    temperature_c: float
-    tcp_pose: tuple[float, ...]
-    tcp_twist: tuple[float, ...]
-    contact_wrench: tuple[float, ...]
-    normal_force_n: float
-    contact_point: tuple[float, ...]
-    in_contact: bool
-    slipping_translational: bool
-    slipping_rotational: bool
-
-    @property
-    def slipping(self) -> bool:
-        return self.slipping_translational or self.slipping_rotational
 
 
 def encode(seq: int, stamp_ns: int, controller_time_s: float, state: WorldState) -> bytes:
@@ -134,7 +120,7 @@ class FeedServer:
             conn.send(packet, droppable=True)
 
 
-class FeedClient:
+class FeedClient(ConnectsOnEnter):
     """The consumer side: a background thread keeps the latest sample and a bounded history."""
 
     def __init__(
@@ -184,18 +170,6 @@ class FeedClient:
             self._thread.join(timeout=2.0)
             self._thread = None
         self._connected = False
-
-    def __enter__(self) -> FeedClient:
-        self.connect()
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     @property
     def connected(self) -> bool:

@@ -29,9 +29,9 @@ import time
 import weakref
 from dataclasses import dataclass
 from pathlib import Path
-from types import TracebackType
-from typing import IO
+from typing import IO, Self
 
+from schemas.closing import ClosesOnExit
 from sim.controller.controller import Generation
 from sim.controller.faults import FaultClient
 from sim.errors import SimConfigError, SimStartError
@@ -119,7 +119,7 @@ def _kill_group(process: subprocess.Popen[bytes]) -> None:
         process.wait(timeout=5)
 
 
-class SimRig:
+class SimRig(ClosesOnExit):
     """A running rig process; a context manager."""
 
     def __init__(self, config: SimRigConfig | None = None) -> None:
@@ -196,7 +196,7 @@ class SimRig:
 
     # -- lifecycle ------------------------------------------------------------------------
 
-    def start(self) -> SimRig:
+    def start(self) -> Self:
         """Spawn the rig and wait until all its ports accept connections."""
         if self._process is not None:
             return self
@@ -329,13 +329,9 @@ class SimRig:
             self._stderr.close()
             self._stderr = None
 
-    def __enter__(self) -> SimRig:
-        return self.start()
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def close(self) -> None:
+        """`stop()` with its default timeout: what leaving a `with` block does."""
         self.stop()
+
+    def __enter__(self) -> Self:
+        return self.start()

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import errno
 import struct
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from enum import IntEnum
-from typing import Final, Literal
+from typing import Any, ClassVar, Final, Literal, cast
 
 import usb.core
 
@@ -53,13 +53,23 @@ class Endpoint(IntEnum):
     UNUSED_OUT = 0x02  # bulk OUT: declared, unused
 
 
+class _Wire:
+    """A descriptor whose first dataclass fields, in declaration order, are its bytes on the wire,
+    packed with `WIRE_FORMAT` (one struct code per field); later fields are pyusb's extras."""
+
+    WIRE_FORMAT: ClassVar[str]
+
+    def to_bytes(self) -> bytes:
+        count = len(self.WIRE_FORMAT) - 1  # after the byte-order mark
+        names = [f.name for f in fields(cast(Any, self))][:count]
+        return struct.pack(self.WIRE_FORMAT, *(getattr(self, name) for name in names))
+
+
 @dataclass(frozen=True, kw_only=True)
-class DeviceDescriptor:
+class DeviceDescriptor(_Wire):
     """The 18-byte device descriptor plus the bus position libusb reports beside it."""
 
-    bus: int
-    address: int
-    port_number: int
+    WIRE_FORMAT: ClassVar[str] = "<BBHBBBBHHHBBBB"
     bLength: int = 18
     bDescriptorType: int = DescriptorType.DEVICE
     bcdUSB: int = 0x0110
@@ -74,54 +84,28 @@ class DeviceDescriptor:
     iProduct: int = StringIndex.PRODUCT
     iSerialNumber: int = StringIndex.SERIAL
     bNumConfigurations: int = 1
+    bus: int
+    address: int
+    port_number: int
     speed: int = SPEED_FULL
 
     @property
     def port_numbers(self) -> tuple[int, ...]:
         return (self.port_number,)
 
-    def to_bytes(self) -> bytes:
-        return struct.pack(
-            "<BBHBBBBHHHBBBB",
-            self.bLength,
-            self.bDescriptorType,
-            self.bcdUSB,
-            self.bDeviceClass,
-            self.bDeviceSubClass,
-            self.bDeviceProtocol,
-            self.bMaxPacketSize0,
-            self.idVendor,
-            self.idProduct,
-            self.bcdDevice,
-            self.iManufacturer,
-            self.iProduct,
-            self.iSerialNumber,
-            self.bNumConfigurations,
-        )
-
 
 @dataclass(frozen=True, kw_only=True)
-class EndpointDescriptor:
-    bEndpointAddress: int
-    wMaxPacketSize: int
+class EndpointDescriptor(_Wire):
+    WIRE_FORMAT: ClassVar[str] = "<BBBBHB"
     bLength: int = 7
     bDescriptorType: int = DescriptorType.ENDPOINT
+    bEndpointAddress: int
     bmAttributes: int = 0x02  # bulk
+    wMaxPacketSize: int
     bInterval: int = 0
     bRefresh: int = 0
     bSynchAddress: int = 0
     extra_descriptors: list[int] = field(default_factory=list)
-
-    def to_bytes(self) -> bytes:
-        return struct.pack(
-            "<BBBBHB",
-            self.bLength,
-            self.bDescriptorType,
-            self.bEndpointAddress,
-            self.bmAttributes,
-            self.wMaxPacketSize,
-            self.bInterval,
-        )
 
 
 ENDPOINTS: Final = (
@@ -131,7 +115,8 @@ ENDPOINTS: Final = (
 
 
 @dataclass(frozen=True, kw_only=True)
-class InterfaceDescriptor:
+class InterfaceDescriptor(_Wire):
+    WIRE_FORMAT: ClassVar[str] = "<BBBBBBBBB"
     bLength: int = 9
     bDescriptorType: int = DescriptorType.INTERFACE
     bInterfaceNumber: int = 0
@@ -143,26 +128,13 @@ class InterfaceDescriptor:
     iInterface: int = 0
     extra_descriptors: list[int] = field(default_factory=list)
 
-    def to_bytes(self) -> bytes:
-        return struct.pack(
-            "<BBBBBBBBB",
-            self.bLength,
-            self.bDescriptorType,
-            self.bInterfaceNumber,
-            self.bAlternateSetting,
-            self.bNumEndpoints,
-            self.bInterfaceClass,
-            self.bInterfaceSubClass,
-            self.bInterfaceProtocol,
-            self.iInterface,
-        )
-
 
 INTERFACE: Final = InterfaceDescriptor()
 
 
 @dataclass(frozen=True, kw_only=True)
-class ConfigurationDescriptor:
+class ConfigurationDescriptor(_Wire):
+    WIRE_FORMAT: ClassVar[str] = "<BBHBBBBB"
     bLength: int = 9
     bDescriptorType: int = DescriptorType.CONFIGURATION
     wTotalLength: int = 9 + 9 + 7 * len(ENDPOINTS)
@@ -175,18 +147,7 @@ class ConfigurationDescriptor:
 
     def to_bytes(self) -> bytes:
         """The whole configuration: itself, the interface and its endpoints, as the wire sends."""
-        head = struct.pack(
-            "<BBHBBBBB",
-            self.bLength,
-            self.bDescriptorType,
-            self.wTotalLength,
-            self.bNumInterfaces,
-            self.bConfigurationValue,
-            self.iConfiguration,
-            self.bmAttributes,
-            self.bMaxPower,
-        )
-        return head + INTERFACE.to_bytes() + b"".join(e.to_bytes() for e in ENDPOINTS)
+        return super().to_bytes() + INTERFACE.to_bytes() + b"".join(e.to_bytes() for e in ENDPOINTS)
 
 
 CONFIGURATION: Final = ConfigurationDescriptor()

@@ -31,7 +31,7 @@ from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Final
+from typing import Final, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -40,6 +40,8 @@ from sim.takktile_chips import SensorBank, alive_sensors
 from sim.takktile_config import TIMER_TICK_NS, BoardConfig
 from sim.takktile_descriptors import MAX_PACKET_BYTES, usb_error
 from sim.takktile_sources import PressureSource, SampleLike
+
+_T = TypeVar("_T")
 
 __all__ = [
     "TIMER_TICK_NS",
@@ -162,9 +164,7 @@ class EmulatedBoard:
     @property
     def hung(self) -> bool:
         """The read loop is stuck on a NACKing sensor: no frame until a power cycle."""
-        with self._cond:
-            self._settle()
-            return self._hung
+        return self._settled(lambda: self._hung)
 
     @property
     def bitmap(self) -> tuple[int, ...]:
@@ -178,21 +178,21 @@ class EmulatedBoard:
 
     @property
     def frames_produced(self) -> int:
-        with self._cond:
-            self._settle()
-            return self._frames_produced
+        return self._settled(lambda: self._frames_produced)
 
     @property
     def queued_frames(self) -> int:
-        with self._cond:
-            self._settle()
-            return len(self._pipe)
+        return self._settled(lambda: len(self._pipe))
 
     def frame_truth(self) -> list[FrameTruth]:
         """Every frame produced since power-up (the newest TRUTH_FRAMES), oldest first."""
+        return self._settled(lambda: [dataclasses.replace(t) for t in self._truth])
+
+    def _settled(self, read: Callable[[], _T]) -> _T:
+        """`read()` of the state brought up to now, under the lock."""
         with self._cond:
             self._settle()
-            return [dataclasses.replace(t) for t in self._truth]
+            return read()
 
     def _settle(self) -> None:
         """Bring the lazily run interrupt up to now (the board does it on its own clock)."""

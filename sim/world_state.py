@@ -9,14 +9,13 @@ TAXEL_COUNT = 6
 
 
 @dataclass(frozen=True, kw_only=True)
-class WorldState:
-    """Ground truth after a world step. Frames: base (z up); torques about the TCP.
+class GroundTruth:
+    """The fingertip's true state at one instant. Frames: base (z up); torques about the TCP.
 
     ``contact_wrench`` is the environment's force/torque on the tool (pressing down on the
     surface gives +Fz), before the F/T sensor's offset and noise.
     """
 
-    time_s: float
     pressure_kpa: tuple[float, ...]
     temperature_c: float
     tcp_pose: tuple[float, ...]
@@ -31,3 +30,10 @@ class WorldState:
     @property
     def slipping(self) -> bool:
         return self.slipping_translational or self.slipping_rotational
+
+
+@dataclass(frozen=True, kw_only=True)
+class WorldState(GroundTruth):
+    """Ground truth after a world step, at world time `time_s`."""
+
+    time_s: float

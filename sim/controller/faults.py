@@ -74,6 +74,24 @@ class FaultConnection(LineConnection):
             return f"error {exc}"
 
 
+def _command(line: str) -> Callable[[FaultClient], None]:
+    """A FaultClient method that sends `line`."""
+
+    def send(self: FaultClient) -> None:
+        self.command(line)
+
+    return send
+
+
+def _timed(line: str) -> Callable[[FaultClient, float], None]:
+    """A FaultClient method that sends `line` and a duration in seconds."""
+
+    def send(self: FaultClient, seconds: float) -> None:
+        self.command(f"{line} {seconds}")
+
+    return send
+
+
 class FaultClient:
     """Blocking client of the fault channel; one short connection per call."""
 
@@ -102,41 +120,20 @@ class FaultClient:
             raise SimConnectionError(f"The rig refused fault command {line!r}: {text}.")
         return text[2:].strip()
 
-    def drop_rtde(self) -> None:
-        self.command("drop")
+    # One method per command of the channel (FaultChannel's handlers).
+    drop_rtde = _command("drop")
+    stall = _timed("stall")
+    protective_stop = _command("protective-stop")
+    clear_protective_stop = _command("clear")
+    reset = _command("reset")
+    reset_stats = _command("reset-stats")
 
-    def stall(self, seconds: float) -> None:
-        self.command(f"stall {seconds}")
-
-    def protective_stop(self) -> None:
-        self.command("protective-stop")
-
-    def clear_protective_stop(self) -> None:
-        self.command("clear")
-
-    def reset(self) -> None:
-        self.command("reset")
-
-    def reset_stats(self) -> None:
-        self.command("reset-stats")
-
-    def ft300_drop(self) -> None:
-        self.command("ft300 drop")
-
-    def ft300_stall(self, seconds: float) -> None:
-        self.command(f"ft300 stall {seconds}")
-
-    def ft300_garbage(self) -> None:
-        self.command("ft300 garbage")
-
-    def ft300_unplug(self) -> None:
-        self.command("ft300 unplug")
-
-    def ft300_replug(self) -> None:
-        self.command("ft300 replug")
-
-    def ft300_corrupt_crc(self) -> None:
-        self.command("ft300 crc")
+    ft300_drop = _command("ft300 drop")
+    ft300_stall = _timed("ft300 stall")
+    ft300_garbage = _command("ft300 garbage")
+    ft300_unplug = _command("ft300 unplug")
+    ft300_replug = _command("ft300 replug")
+    ft300_corrupt_crc = _command("ft300 crc")
 
     def status(self) -> dict[str, Any]:
         result: dict[str, Any] = json.loads(self.command("status"))

@@ -9,16 +9,16 @@ from __future__ import annotations
 
 import socket
 import struct
-from types import TracebackType
 from typing import Any
 
+from schemas.closing import ConnectsOnEnter
 from sim.controller.rtde_fields import RtdeType
 from sim.errors import SimConnectionError
 
 _HEADER = struct.Struct(">HB")
 
 
-class RawRtdeClient:
+class RawRtdeClient(ConnectsOnEnter):
     """Blocking RTDE client: handshake, one output recipe, then `receive()` per package."""
 
     def __init__(self, host: str, port: int = 30004, *, timeout_s: float = 5.0) -> None:
@@ -28,18 +28,6 @@ class RawRtdeClient:
         self._sock: socket.socket | None = None
         self._buffer = bytearray()
         self._output: tuple[int, struct.Struct, list[RtdeType]] | None = None
-
-    def __enter__(self) -> RawRtdeClient:
-        self.connect()
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def connect(self) -> None:
         try:

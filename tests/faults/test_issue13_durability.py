@@ -18,7 +18,6 @@ import os
 import random
 import signal
 import subprocess
-import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -26,11 +25,12 @@ from pathlib import Path
 
 import pytest
 
+from bench.durability import start_recording
 from recorder.syncconfig import SyncConfig
 from schemas import topics
 from schemas.recover import recover
 from schemas.trial import TrialReader
-from tests.faults.procs import ROOT, kill_rigs, rigs_of, wait_gone
+from tests.faults.procs import kill_rigs, rigs_of, wait_gone
 
 SEED = int(os.environ.get("SLIPKIT_FAULT_SEED", "1316"))
 PROMISE_NS = 500_000_000  # docs/trial-format.md: a killed recorder loses at most 0.5 s
@@ -97,17 +97,7 @@ def wait_before_next_flush(partial: Path, proc: subprocess.Popen[bytes], log: Pa
 
 def kill_and_recover(out: Path, name: str, offset_s: float | None) -> Killed:
     """Record, SIGKILL at `offset_s` into the recording (None: just before a flush), recover."""
-    partial = out / f"{name}.mcap.partial"
-    log = out / f"{name}.log"
-    command = [sys.executable, "-m", "slipkit", "record", str(out), "--sim", "--trial", name]
-    with log.open("w") as log_file:
-        proc = subprocess.Popen(
-            [*command, "--duration", f"{RECORD_S:g}"],
-            cwd=ROOT,
-            stdin=subprocess.DEVNULL,
-            stdout=log_file,
-            stderr=subprocess.STDOUT,
-        )
+    proc, partial, log = start_recording(out, name, RECORD_S)
     rigs: set[int] = set()
     try:
         deadline = time.monotonic() + START_TIMEOUT_S
