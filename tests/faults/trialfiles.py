@@ -1,5 +1,8 @@
 """Trial files that are not what they claim, built byte by byte for the issue-13 fault tests.
 
+Not through `sim.synthetic` (the builder of valid trials) on purpose: these files hold what the
+TrialWriter refuses to write, another layout of SyncSample or wrong-typed metadata.
+
 * `write_layout_trial`: a finished trial whose /sync/sample schema record embeds a given
   definition of SyncSample (an "old version" with fields in another order, or lacking one) and
   whose messages are serialised in that layout, with metadata values that may be overridden
