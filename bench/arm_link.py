@@ -25,8 +25,9 @@ from maneuvers.arm import UrArm
 from maneuvers.arm_link import ArmLink, ArmLinkConfig
 from maneuvers.executor import CycleRecord, ExecutorConfig, ManeuverExecutor, Outcome
 from maneuvers.force import ForceConfig
-from maneuvers.paths import AsteriskSpec, Pauses, Phase, asterisk
+from maneuvers.paths import AsteriskSpec, Pauses, asterisk
 from maneuvers.safety import SafetyLimits
+from schemas.vocabulary import Phase
 from sim.launcher import SimRig, SimRigConfig
 
 START = (0.40, -0.30, 0.205, math.pi, 0.0, 0.0)

@@ -39,10 +39,10 @@ import numpy as np
 from bench._report import report
 from maneuvers.arm import Arm, UrArm
 from maneuvers.executor import CycleRecord, ManeuverExecutor, Outcome
-from maneuvers.paths import Phase
 from maneuvers.plan import EXAMPLE_PLANS, Plan, TrialSpec, load_plan
 from maneuvers.sensor_arm import SensorArm
 from maneuvers.surfaces import surface_model
+from schemas.vocabulary import Phase
 from sim.feed import FeedClient, WorldSample
 from sim.launcher import SimRig, SimRigConfig
 from slipkit.devices import open_ft300, sim_ft300_mount, sim_ft300_url

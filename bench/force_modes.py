@@ -36,11 +36,11 @@ from bench._report import report
 from maneuvers.arm import Arm, UrArm, normal_force_n
 from maneuvers.executor import CycleRecord, ExecutorConfig, ManeuverExecutor, Outcome
 from maneuvers.force import ForceConfig
-from maneuvers.paths import AsteriskSpec, Pauses, Phase, asterisk
+from maneuvers.paths import AsteriskSpec, Pauses, asterisk
 from maneuvers.safety import SafetyLimits
 from maneuvers.sensor_arm import SensorArm
 from maneuvers.surfaces import surface_model
-from schemas.vocabulary import SURFACES, standard_radius_m
+from schemas.vocabulary import SURFACES, Phase, standard_radius_m
 from sim.feed import FeedClient, WorldSample
 from sim.launcher import SimRig, SimRigConfig
 from slipkit.devices import open_ft300, sim_ft300_mount, sim_ft300_url
