@@ -2,7 +2,7 @@
 
 Labelling is pure functions over polars frames (`label_samples`, `annotate`, `label_trial`);
 `export_dataset` streams trials through two passes into Parquet, .npy and .mat outputs with a
-dataset card. See DESIGN.md §5 and takktile.md §8-9 for the conventions reproduced.
+dataset card. See docs/architecture.md and docs/hardware.md §3-4 for the conventions reproduced.
 """
 
 from labeller.annotate import (

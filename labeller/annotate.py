@@ -1,6 +1,6 @@
 """Per-sample annotations: slip direction sector, and the trial's conditions (pure, no I/O).
 
-Direction sectors follow the prior training code (takktile.md §9.3): class k = 1..8 is centred at
+Direction sectors follow the prior training code (docs/hardware.md §4): class k = 1..8 is centred at
 atan2(vy, vx) + pi = (k - 1) x 45 deg; odd classes are the primary axes (+-x, +-y), even classes the
 oblique diagonals; 0 means no translational slip.
 """

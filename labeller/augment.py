@@ -1,6 +1,6 @@
 """Augmentations of the 2x3 fingertip array for training code (numpy, pure).
 
-Channel layout (takktile.md §8): top row 5 4 3, bottom row 0 1 2; +x runs 0 -> 1 -> 2, +y from the
+Channel layout (docs/hardware.md §3): top row 5 4 3, bottom row 0 1 2; +x runs 0 -> 1 -> 2, +y from the
 bottom row to the top. Each map gives, for every output channel, the input channel it takes, and
 the sign changes of the velocity label [vx, vy, omega]:
 

@@ -1,4 +1,4 @@
-"""The thesis training code's per-trial `data.mat` files and directory tree (takktile.md §9).
+"""The thesis training code's per-trial `data.mat` files and directory tree (docs/hardware.md §4).
 
     mat/<train|val|validation>/takktile_<object>/<maneuver>/<speed>/takktile_<trial_id>/data.mat
 

@@ -6,7 +6,7 @@ force on the tool in the base frame, so pressing on a surface below gives +Fz, a
 is the component of the force against the sensor's z axis.
 
 A lost control connection is fatal for the trial: ur-rtde's own reconnect of the control
-interface has crashed the process (reference ur-rtde.md §4.5), so nothing here ever calls it,
+interface has crashed the process (docs/hardware.md §6), so nothing here ever calls it,
 and the CLI drives the arm from a child process it supervises (`maneuvers.arm_link`).
 
 The controller's RTDE watchdog is armed on every `prepare()`: the control program stops when no

@@ -1,7 +1,7 @@
 """The arm driven from a child process that the CLI supervises: ur-rtde's crashes stay there.
 
 ur-rtde's control interface reconnects from inside its own receive thread after 2.5 s without
-data, and that reconnect has killed the process with SIGSEGV (reference ur-rtde.md §4.5). An
+data, and that reconnect has killed the process with SIGSEGV (docs/hardware.md §6). An
 `ArmLink` keeps every ur-rtde object in a child process (a fresh interpreter, ``python -m
 maneuvers.arm_link``: it inherits no threads and never re-imports the caller's main module) and
 forwards the `Arm` calls over a socket pair. Three independent ways stop the arm:

@@ -23,7 +23,7 @@ from recorder.limits import FORCE_CEILING_N, SPEED_CEILING_MPS, ceiling_message
 #: Hard ceilings of the fields (unit, ceiling, why); the approach speed's physical ceiling depends
 #: on the executor's timing too and is checked with it (`maneuvers.executor.check_maneuver`).
 _CEILINGS: dict[str, tuple[str, float, str]] = {
-    "max_force_n": ("N", FORCE_CEILING_N, "DESIGN §4: never above 10 N"),
+    "max_force_n": ("N", FORCE_CEILING_N, "docs/hardware.md §3: never above 10 N"),
     "approach_max_travel_m": ("m", MAX_APPROACH_TRAVEL_M, "a surface is a few mm below the start"),
     "retract_distance_m": ("m", MAX_RETRACT_DISTANCE_M, "a few mm clear the surface"),
     "retract_speed_mps": ("m/s", SPEED_CEILING_MPS, "the speed ceiling"),

@@ -25,7 +25,7 @@ from recorder.errors import RecorderConfigError
 
 Vec3 = tuple[float, float, float]
 
-#: DESIGN §4: the normal force is never above 10 N (the TakkTile's rubber and barometers).
+#: docs/hardware.md §3: the normal force is never above 10 N (the TakkTile's rubber and barometers).
 FORCE_CEILING_N: Final = 10.0
 #: The labeller marks samples at ≥ 0.3 m/s invalid: a faster arm records nothing usable.
 SPEED_CEILING_MPS: Final = 0.25
@@ -55,7 +55,7 @@ def ceiling_message(name: str, value: float, unit: str, ceiling: float, why: str
 STALE_CEILING_S: Final = 0.5
 
 _SCALARS: Final = (
-    ("max_force_n", "N", FORCE_CEILING_N, "DESIGN §4: never above 10 N"),
+    ("max_force_n", "N", FORCE_CEILING_N, "docs/hardware.md §3: never above 10 N"),
     ("max_speed_mps", "m/s", SPEED_CEILING_MPS, "the labeller's 0.3 m/s validity bound"),
     ("max_angular_speed_radps", "rad/s", ANGULAR_SPEED_CEILING_RADPS, "the UR10 wrist's 180 °/s"),
     ("stale_after_s", "s", STALE_CEILING_S, "the arm keeps its last speed meanwhile"),

@@ -1,4 +1,4 @@
-"""MPL115A2 barometer maths (docs: takktile.md §5-6): pure functions over numpy arrays.
+"""MPL115A2 barometer maths (docs: docs/hardware.md §2): pure functions over numpy arrays.
 
 Host direction: 4-byte frames -> 10-bit Padc/Tadc counts; 8 coefficient bytes -> a0 b1 b2 c12;
 compensation -> kPa; Tadc -> degC; the legacy fold (§6.2) and modulo-1024 unwrapping (§6.4).

@@ -1,4 +1,4 @@
-"""TakkTile USB driver over pyusb (takktile.md §3): find a board, read its calibration, stream frames.
+"""TakkTile USB driver over pyusb (docs/hardware.md §1): find a board, read its calibration, stream frames.
 
     with TakkTileDriver(TakkTileConfig(rate_hz=100)) as tt:        # the system's libusb
         frame = tt.read_frame()                                     # RawFrame, counts
@@ -359,7 +359,7 @@ class TakkTileDriver(ConnectsOnEnter):
             # record names the sensors, a warning on every connect would be noise.
             log.info(
                 "TakkTile %s: the firmware's coefficient buffer (uint8 offset 40*row + 8*column, "
-                "takktile.md §4) returned another sensor's coefficients for %s; their absolute "
+                "docs/hardware.md §1) returned another sensor's coefficients for %s; their absolute "
                 "kPa is off by up to a few kPa, zeroed values much less",
                 info.serial,
                 ", ".join(f"{a} (got {b}'s)" for a, b in overflow),

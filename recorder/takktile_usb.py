@@ -1,6 +1,6 @@
 """The pyusb boundary of the TakkTile driver: protocol constants, board discovery, error translation.
 
-Names follow the firmware (takktile.md §3). pyusb is untyped; `UsbDevice` is the part of
+Names follow the firmware (docs/hardware.md §1). pyusb is untyped; `UsbDevice` is the part of
 `usb.core.Device` the driver uses, and every pyusb exception is translated here into the
 recorder's device errors.
 """
@@ -40,7 +40,7 @@ START_WINDEX: Final = 0xFF  # any non-zero wIndex starts sampling; the vendor li
 
 
 class VendorRequest(IntEnum):
-    """bRequest of the firmware's vendor requests (takktile.md §3.2)."""
+    """bRequest of the firmware's vendor requests (docs/hardware.md §1)."""
 
     INFO = 0x00  # wIndex 0: hardware version, 1: firmware version
     SCAN = 0x5C  # alive bitmap, one byte per row

@@ -258,7 +258,7 @@ class BarometerCalibration:
     zero_kpa: float = 0.0
     zero_adc: int = 0
     # (row, column) whose coefficients the board returned for this barometer, when the
-    # firmware's uint8 coefficient buffer overwrote its own (takktile.md §4); None: its own
+    # firmware's uint8 coefficient buffer overwrote its own (docs/hardware.md §1); None: its own
     coefficients_of: tuple[int, int] | None = None
     # the standard deviation of its Padc over the tare's frames (None: not measured)
     zero_noise_counts: float | None = None

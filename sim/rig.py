@@ -6,7 +6,7 @@ fault channel (30211) between controller deadlines; at each deadline (absolute:
 ``t0 + k * period``) the controller and the world advance one cycle and every client gets its
 data. The wrist FT300 (sim/rig_ft300_devices.py) serves its URCap stream (63351) and its serial
 pty from two threads of its own, fed the newest reading each cycle. It must run in its own
-process: ur-rtde's constructors block holding the GIL (ur-rtde.md pitfall 1).
+process: ur-rtde's constructors block holding the GIL (docs/hardware.md §6, pitfall 1).
 
 It prints one line ``READY <host> <ports...>`` on stdout once every port is bound. It stops on
 SIGTERM/SIGINT, after ``--lifetime-s``, and when its parent dies (PR_SET_PDEATHSIG plus a poll of

@@ -25,7 +25,7 @@ from recorder.mpl115a2 import (
 )
 from sim.takktile_sources import ROOM_TEMPERATURE_C, SampleLike
 
-# Typical coefficients and their spread across chips (takktile.md §10 "simulator tuning").
+# Typical coefficients and their spread across chips (docs/hardware.md §5).
 _TYPICAL = {"a0": (2000.0, 60.0), "b1": (-2.4, 0.08), "b2": (-0.9, 0.04), "c12": (8e-4, 4e-5)}
 _COEFFICIENT_BUFFER_BYTES = 256  # the firmware's uint8-indexed coefficient buffer (§4)
 

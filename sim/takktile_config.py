@@ -47,7 +47,7 @@ class BoardConfig:
     hold_one_frame: bool = True  # the ISR waits until the host took the frame; False: a queue
     convert_ahead: bool = True  # a frame holds the conversion started when the last one went
     timer_top: int | None = TIMER_TOP  # compare values above it never fire; None: no limit
-    coefficient_buffer_bug: bool = True  # the uint8 offset 40*row + 8*column (takktile.md §4)
+    coefficient_buffer_bug: bool = True  # the uint8 offset 40*row + 8*column (docs/hardware.md §1)
     failed_sensor_hangs: bool = True  # a NACKing sensor hangs the read loop; False: 4 zero bytes
     vendor_out_acts: bool = True  # host-to-device vendor requests are acted on like IN ones
     # Faults:

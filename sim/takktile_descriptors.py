@@ -1,4 +1,4 @@
-"""The TakkTile board on the wire: USB descriptors (takktile.md §3.1) and libusb-style errors.
+"""The TakkTile board on the wire: USB descriptors (docs/hardware.md §1) and libusb-style errors.
 
 The descriptor dataclasses carry the attribute names pyusb's `usb.core` reads from a backend's
 descriptor objects (USB spelling, hence camelCase), and pack to the bytes GET_DESCRIPTOR returns.

@@ -1,4 +1,4 @@
-"""The firmware of an emulated TakkTile board (takktile.md §3): vendor requests, sampling timer, pipe.
+"""The firmware of an emulated TakkTile board (docs/hardware.md §1): vendor requests, sampling timer, pipe.
 
 It behaves as TakkTile-usb's XMEGA firmware does (docs/takktile-firmware.md, with the source
 line of each behaviour); `BoardConfig` can switch each quirk off for a test that needs it:

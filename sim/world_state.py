@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-#: Number of barometers (taxels) in the fingertip; channel order 0..5 (takktile.md §8).
+#: Number of barometers (taxels) in the fingertip; channel order 0..5 (docs/hardware.md §3).
 TAXEL_COUNT = 6
 
 

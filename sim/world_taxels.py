@@ -9,7 +9,7 @@ is Boussinesq's ``3 P d^3 / (2 pi R^5)`` for the normal part and Cerruti's
 The patch is displaced by the rubber's shear and rotated by its twist, so sticking shifts the
 distribution and rotational slip twists it.
 
-Channel layout (takktile.md §8), sensor frame +x right, +y up::
+Channel layout (docs/hardware.md §3), sensor frame +x right, +y up::
 
     top row:     5  4  3
     bottom row:  0  1  2

@@ -57,7 +57,7 @@ log = logging.getLogger(__name__)
 
 TrialPer = Literal["bag", "segment"]
 TRIAL_PER: tuple[TrialPer, ...] = ("bag", "segment")
-#: The prior rig's surfaces (DESIGN §7): sphere r = 1.5 in, cylinder r = 2 in.
+#: The prior rig's surfaces (docs/hardware.md §4): sphere r = 1.5 in, cylinder r = 2 in.
 ROBOT_MARGIN_NS = 500_000_000  # robot data kept around a segment, for interpolation brackets
 
 

@@ -1,6 +1,6 @@
 """Command ids of ur-rtde's control script (``input_int_register_0``) and their classes.
 
-Ids match the ``RTDE::RobotCommand::Type`` enum that the 1.6.5 client sends (ur-rtde.md §4.4).
+Ids match the ``RTDE::RobotCommand::Type`` enum that the 1.6.5 client sends (docs/hardware.md §6).
 """
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ class Cmd(IntEnum):
     STOP_SCRIPT = 255
 
 
-#: Realtime commands: processed and answered "ready" in the same cycle (ur-rtde.md §4.3).
+#: Realtime commands: processed and answered "ready" in the same cycle (docs/hardware.md §6).
 REALTIME: Final[frozenset[int]] = frozenset({24, 11, 9, 10, 6, 25, 26, 27, 38, 58, *range(66, 72)})
 
 #: Values of ``output_int_register_0`` (offset-relative).

@@ -24,7 +24,7 @@ _log = logging.getLogger(__name__)
 
 Generation = Literal["cb3", "e-series"]
 
-#: The version each generation reports (ur-rtde.md pitfall 11).
+#: The version each generation reports (docs/hardware.md §6, pitfall 6).
 DEFAULT_VERSIONS: dict[str, str] = {"cb3": "3.15.7.106331", "e-series": "5.11.1.108318"}
 #: UR10's protective-stop force limit (N), a common safety configuration default.
 PROTECTIVE_FORCE_LIMIT_N = 150.0

@@ -1,7 +1,7 @@
 """The controller's own TCP force estimate (`actual_TCP_force`), as coarse as UR documents it.
 
 `actual_TCP_force` reports the environment's force on the tool in the base frame (pressing down
-on the surface gives +Fz, see ur-rtde.md §9) minus the reference taken by zeroFtSensor;
+on the surface gives +Fz, see docs/hardware.md §6) minus the reference taken by zeroFtSensor;
 `ft_raw_wrench` is the same reading without the zero reference.
 
 The error model per generation (figures and sources in docs/sim-force.md):

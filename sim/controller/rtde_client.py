@@ -1,6 +1,6 @@
 """A minimal raw-socket RTDE client (protocol 2), independent of ur-rtde.
 
-For conformance tests and benchmarks (ur-rtde.md pitfall 6: check the emulator with a second
+For conformance tests and benchmarks (docs/hardware.md §6, pitfall 5: check the emulator with a second
 client): it decodes data packages with the types the server announced, like UR's own client,
 and reads every package (ur-rtde keeps only the newest).
 """

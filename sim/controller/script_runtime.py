@@ -1,4 +1,4 @@
-"""ur-rtde's uploaded control script, re-implemented natively (ur-rtde.md §4.3, §4.4).
+"""ur-rtde's uploaded control script, re-implemented natively (docs/hardware.md §6).
 
 The uploaded text is not interpreted: on a complete program the runtime parses the register
 offset, starts "playing" and then, every controller cycle, does what the script's main loop does:

@@ -76,7 +76,7 @@ def render(summary: TrialSummary, console: Console) -> None:
 
 
 def _barometers_in_brief(barometers: list[object]) -> str:
-    """How many, and which got another sensor's coefficients from the firmware (takktile.md §4)."""
+    """How many, and which got another sensor's coefficients from the firmware (docs/hardware.md §1)."""
     swapped = [
         f"({b['row']}, {b['column']}) has ({b['coefficients_of'][0]}, {b['coefficients_of'][1]})'s"
         for b in barometers

@@ -11,7 +11,7 @@ from hypothesis.extra import numpy as hnp
 from recorder import mpl115a2 as m
 from recorder.errors import CalibrationError, FrameLengthError
 
-# takktile.md §5.5: a0 = 0x3ECE, b1 = 0xB3F9, b2 = 0xC517, c12 = 0x33C8; Padc 0x6680, Tadc 0x7EC0.
+# docs/hardware.md §2: a0 = 0x3ECE, b1 = 0xB3F9, b2 = 0xC517, c12 = 0x33C8; Padc 0x6680, Tadc 0x7EC0.
 EXAMPLE_COEFFICIENTS = bytes.fromhex("3ECE B3F9 C517 33C8")
 EXAMPLE_FRAME = bytes.fromhex("6680 7EC0")
 

@@ -16,7 +16,7 @@ HOME_ROT = rotvec_to_matrix(np.array([math.pi, 0.0, 0.0]))
 APEX = np.array([0.40, -0.30, 0.200])
 DT = 0.002
 ZERO = np.zeros(3)
-#: MPL115A2: about 0.126 kPa per Padc count, Padc falls as pressure rises (takktile.md §5.6).
+#: MPL115A2: about 0.126 kPa per Padc count, Padc falls as pressure rises (docs/hardware.md §2).
 KPA_PER_COUNT = 0.126
 
 
