@@ -42,7 +42,8 @@ approach_speed_mps = 0.02
 kind = "static"
 hold_s = 0.6
 """
-FLUSH_INTERVAL_NS = 500_000_000  # docs/trial-format.md, Durability: a killed recorder loses at most the last flush interval
+# docs/trial-format.md, Durability: a killed recorder loses at most the last flush interval
+FLUSH_INTERVAL_NS = 500_000_000
 # ... plus the frames still in flight when it died: a sync sample waits up to 40 ms for the robot
 # sample after its frame, and is written when drained (the same margin as tests/slipkit).
 IN_FLIGHT_NS = 150_000_000
