@@ -1,16 +1,15 @@
-"""Column decoding of CDR messages: a vectorised fixed-layout path and a generic fallback.
+"""Trial columns from CDR messages: a vectorised path over `schemas.layout` and a generic fallback.
 
 Both produce the same columns (see `schemas.frames`): nested fields joined with `_`, a
 `builtin_interfaces/Time` as one `<name>_ns` Int64, fixed or uniform-length numeric arrays
-flattened as `<name>_<i>`. The fixed-layout path computes every field's byte offset from the first
-message (string and sequence lengths included), checks that every message shares that layout, and
-decodes all of them with one numpy structured dtype: no Python work per message.
+flattened as `<name>_<i>`. The vectorised path reads every message through the fixed layout of
+the first (`schemas.layout.FixedLayout`, string and sequence lengths included): no Python work per
+message. `encode_columns` goes the other way, from columns of those names to messages.
 """
 
 from __future__ import annotations
 
-import struct
-from dataclasses import dataclass
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -18,185 +17,91 @@ import numpy.typing as npt
 import polars as pl
 from rosbags.typesys.store import Typestore
 
+from schemas.layout import (
+    BASE,
+    NAME,
+    NANOSEC,
+    SEC,
+    TIME_TYPES,
+    FixedLayout,
+    Leaf,
+    NotFixedLayout,
+    Records,
+    Rows,
+)
 from schemas.types import typestore
 
-CDR_LE_HEADER = b"\x00\x01\x00\x00"
-TIME_TYPES = ("builtin_interfaces/msg/Time", "builtin_interfaces/msg/Duration")
-
-# (numpy dtype, polars dtype) per ROS primitive
-PRIMITIVES: dict[str, tuple[str, pl.DataType]] = {
-    "bool": ("?", pl.Boolean()),
-    "byte": ("u1", pl.UInt8()),
-    "octet": ("u1", pl.UInt8()),
-    "char": ("u1", pl.UInt8()),
-    "uint8": ("u1", pl.UInt8()),
-    "int8": ("i1", pl.Int8()),
-    "uint16": ("<u2", pl.UInt16()),
-    "int16": ("<i2", pl.Int16()),
-    "uint32": ("<u4", pl.UInt32()),
-    "int32": ("<i4", pl.Int32()),
-    "uint64": ("<u8", pl.UInt64()),
-    "int64": ("<i8", pl.Int64()),
-    "float32": ("<f4", pl.Float32()),
-    "float64": ("<f8", pl.Float64()),
-}
-
-# rosbags Nodetype values
-BASE, NAME, ARRAY, SEQUENCE = 1, 2, 3, 4
+#: polars dtype of each ROS primitive
+POLARS: dict[str, pl.DataType] = {
+    "bool": pl.Boolean(), "byte": pl.UInt8(), "octet": pl.UInt8(), "char": pl.UInt8(),
+    "uint8": pl.UInt8(), "int8": pl.Int8(), "uint16": pl.UInt16(), "int16": pl.Int16(),
+    "uint32": pl.UInt32(), "int32": pl.Int32(), "uint64": pl.UInt64(), "int64": pl.Int64(),
+    "float32": pl.Float32(), "float64": pl.Float64(),
+}  # fmt: skip
 
 
-class NotFixedLayout(Exception):
-    """The messages cannot be decoded with one structured dtype; use the generic path."""
+def column_name(leaf: Leaf) -> str:
+    """The column (or, for an array, the column prefix) a leaf of a layout becomes."""
+    name = leaf.path.replace(".", "_")
+    return f"{name}_ns" if leaf.kind == "time" else name
 
 
-@dataclass(frozen=True)
-class Leaf:
-    """One output field at a fixed byte offset (from the start of the message bytes)."""
-
-    name: str
-    kind: str  # "prim", "string" or "time"
-    offset: int
-    dtype: str = ""
-    count: int | None = None  # None: scalar; n: array of n elements
-    size: int = 0  # string length without the NUL
+# -- vectorised path ------------------------------------------------------------------------------
 
 
-def _align(pos: int, size: int) -> int:
-    return (pos + size - 1) // size * size
+def decode_rows(
+    typename: str, rows: npt.NDArray[np.uint8], store: Typestore | None = None
+) -> dict[str, pl.Series]:
+    """Columns of an (n, length) array of messages, by the definitions in `store` (default:
+    today's); NotFixedLayout when they do not share the first message's layout."""
+    if rows.ndim != 2 or rows.shape[0] == 0:
+        raise NotFixedLayout("no messages")
+    layout = FixedLayout.of(typename, rows[0].tobytes(), store)
+    return fixed_columns(layout, layout.records(rows))
 
 
-class _LayoutWalker:
-    """Computes the byte layout of one concrete message (CDR body offsets + 4-byte header)."""
-
-    def __init__(self, store: Typestore, data: bytes) -> None:
-        self.store = store
-        self.data = data
-        self.leaves: list[Leaf] = []
-        self.length_checks: list[tuple[int, int]] = []  # (offset of a uint32 length, value)
-
-    def _u32(self, pos: int) -> int:
-        if pos + 8 > len(self.data) + 4:
-            raise NotFixedLayout("message shorter than its layout")
-        value: int = struct.unpack_from("<I", self.data, pos + 4)[0]
-        return value
-
-    def walk(self, typename: str, pos: int, prefix: str) -> int:
-        fields: Any = self.store.fielddefs[typename][1]
-        for name, (kind, detail) in fields:
-            full = f"{prefix}{name}"
-            if kind == NAME:
-                if detail in TIME_TYPES:
-                    pos = _align(pos, 4)
-                    self.leaves.append(Leaf(full + "_ns", "time", pos + 4))
-                    pos += 8
-                else:
-                    pos = self.walk(detail, pos, full + "_")
-            elif kind == BASE:
-                pos = self._base(full, detail[0], pos)
-            elif kind in (ARRAY, SEQUENCE):
-                (elem_kind, elem), count = detail
-                if elem_kind != BASE or elem[0] == "string":
-                    raise NotFixedLayout(f"{full}: array of {elem}")
-                if kind == SEQUENCE:
-                    pos = _align(pos, 4)
-                    count = self._u32(pos)
-                    self.length_checks.append((pos + 4, count))
-                    pos += 4
-                np_dtype = PRIMITIVES[elem[0]][0]
-                size = np.dtype(np_dtype).itemsize
-                if count:
-                    pos = _align(pos, size)
-                self.leaves.append(Leaf(full, "prim", pos + 4, np_dtype, count))
-                pos += size * count
-            else:
-                raise NotFixedLayout(f"{full}: unsupported node type {kind}")
-        return pos
-
-    def _base(self, name: str, prim: str, pos: int) -> int:
-        if prim == "string":
-            pos = _align(pos, 4)
-            length = self._u32(pos)
-            self.length_checks.append((pos + 4, length))
-            self.leaves.append(Leaf(name, "string", pos + 8, size=max(length - 1, 0)))
-            return pos + 4 + length
-        np_dtype = PRIMITIVES[prim][0]
-        size = np.dtype(np_dtype).itemsize
-        pos = _align(pos, size)
-        self.leaves.append(Leaf(name, "prim", pos + 4, np_dtype))
-        return pos + size
-
-
-@dataclass(frozen=True)
-class FixedLayout:
-    """The byte layout shared by every message of one stream."""
-
-    typename: str
-    length: int
-    leaves: tuple[Leaf, ...]
-    length_checks: tuple[tuple[int, int], ...]
-
-    @classmethod
-    def of(cls, typename: str, first: bytes, store: Typestore | None = None) -> FixedLayout:
-        """The layout of `first` by the definitions in `store` (default: today's); raises
-        NotFixedLayout when none applies."""
-        if first[:4] != CDR_LE_HEADER:
-            raise NotFixedLayout("not little-endian CDR")
-        walker = _LayoutWalker(store or typestore(), first)
-        end = walker.walk(typename, 0, "")
-        if end + 4 > len(first):
-            raise NotFixedLayout("message shorter than its layout")
-        return cls(typename, len(first), tuple(walker.leaves), tuple(walker.length_checks))
-
-    def decode(self, rows: npt.NDArray[np.uint8]) -> dict[str, pl.Series]:
-        """Columns from an (N, length) array of message bytes."""
-        if rows.ndim != 2 or rows.shape[1] != self.length:
-            raise NotFixedLayout("messages differ in length")
-        rows = np.ascontiguousarray(rows)
-        for offset, value in self.length_checks:
-            lengths = rows[:, offset : offset + 4].copy().view("<u4").ravel()
-            if not np.all(lengths == value):
-                raise NotFixedLayout("string or sequence lengths differ between messages")
-        if not np.all(rows[:, :4] == np.frombuffer(CDR_LE_HEADER, np.uint8)):
-            raise NotFixedLayout("not little-endian CDR")
-        columns: dict[str, pl.Series] = {}
-        for leaf in self.leaves:
-            columns.update(self._leaf_columns(leaf, rows))
-        return columns
-
-    def _leaf_columns(self, leaf: Leaf, rows: npt.NDArray[np.uint8]) -> dict[str, pl.Series]:
-        n = rows.shape[0]
+def fixed_columns(layout: FixedLayout, records: Records) -> dict[str, pl.Series]:
+    """The columns of records decoded through `layout`."""
+    if layout.composite:
+        raise NotFixedLayout(f"{layout.composite[0]}: an array of strings or messages")
+    n = records.shape[0]
+    columns: dict[str, pl.Series] = {}
+    for leaf in layout.leaves:
+        name = column_name(leaf)
         if leaf.kind == "time":
-            raw = rows[:, leaf.offset : leaf.offset + 8].copy()
-            sec = raw[:, :4].copy().view("<i4").ravel().astype(np.int64)
-            nsec = raw[:, 4:].copy().view("<u4").ravel().astype(np.int64)
-            return {leaf.name: pl.Series(leaf.name, sec * 1_000_000_000 + nsec, pl.Int64)}
-        if leaf.kind == "string":
-            raw = rows[:, leaf.offset : leaf.offset + leaf.size]
-            if n == 0:
-                return {leaf.name: pl.Series(leaf.name, [], pl.String)}
-            if np.all(raw == raw[0]):  # the usual case: one frame_id for the stream
-                value = bytes(raw[0]).decode("utf-8", "replace")
-                return {leaf.name: pl.Series(leaf.name, [value], pl.String).extend_constant(value, n - 1)}
-            text = raw.copy().view(f"S{leaf.size}").ravel()
-            decoded = np.char.decode(text, "utf-8", "replace")
-            return {leaf.name: pl.Series(leaf.name, decoded, pl.String)}
-        dtype = np.dtype(leaf.dtype)
-        count = 1 if leaf.count is None else leaf.count
-        raw = rows[:, leaf.offset : leaf.offset + dtype.itemsize * count].copy()
-        values = raw.view(dtype).reshape(n, count)
-        pl_dtype = _polars_dtype(leaf.dtype)
-        if leaf.count is None:
-            return {leaf.name: pl.Series(leaf.name, values[:, 0], pl_dtype)}
-        return {
-            f"{leaf.name}_{i}": pl.Series(f"{leaf.name}_{i}", values[:, i], pl_dtype) for i in range(count)
-        }
+            stamp = records[leaf.path]
+            ns = stamp[SEC].astype(np.int64) * 1_000_000_000 + stamp[NANOSEC].astype(np.int64)
+            columns[name] = pl.Series(name, ns, pl.Int64)
+        elif leaf.kind == "string":
+            columns[name] = _strings(name, records[leaf.path] if leaf.nbytes else None, n)
+        elif leaf.count is None:
+            columns[name] = pl.Series(name, records[leaf.path], POLARS[leaf.type])
+        elif leaf.count:
+            values = records[leaf.path]
+            for i in range(leaf.count):
+                columns[f"{name}_{i}"] = pl.Series(f"{name}_{i}", values[:, i], POLARS[leaf.type])
+    return columns
 
 
-def _polars_dtype(np_dtype: str) -> pl.DataType:
-    for candidate, pl_dtype in PRIMITIVES.values():
-        if candidate == np_dtype:
-            return pl_dtype
-    raise KeyError(np_dtype)
+def _strings(name: str, raw: npt.NDArray[np.bytes_] | None, n: int) -> pl.Series:
+    if raw is None or n == 0 or bool((raw == raw[0]).all()):  # the usual case: one frame_id
+        value = "" if raw is None or n == 0 else bytes(raw[0]).decode("utf-8", "replace")
+        return pl.Series(name, [value] if n else [], pl.String).extend_constant(value, max(n - 1, 0))
+    return pl.Series(name, np.char.decode(raw, "utf-8", "replace"), pl.String)
+
+
+def encode_columns(
+    typename: str, template: bytes, columns: Mapping[str, Any], store: Typestore | None = None
+) -> Rows:
+    """n messages like `template` with the given columns (n values each; an array as one (n, k)
+    column under its own name); the fields not given keep the template's values."""
+    layout = FixedLayout.of(typename, template, store)
+    by_column = {column_name(leaf): leaf.path for leaf in layout.leaves if leaf.kind != "string"}
+    unknown = set(columns) - by_column.keys()
+    if unknown:
+        raise ValueError(f"{typename} has no number or time column {', '.join(sorted(unknown))}")
+    n = len(next(iter(columns.values()))) if columns else 0
+    return layout.encode({by_column[name]: value for name, value in columns.items()}, n, partial=True)
 
 
 # -- generic path -------------------------------------------------------------------------------
@@ -237,12 +142,12 @@ class _GenericColumns:
                     self._walk(detail, value, full + "_")
             elif kind == BASE:
                 prim = detail[0]
-                dtype = pl.String() if prim == "string" else PRIMITIVES[prim][1]
+                dtype = pl.String() if prim == "string" else POLARS[prim]
                 self._put(full, "scalar", dtype, value)
             else:
                 (elem_kind, elem), _ = detail
                 if elem_kind == BASE and elem[0] != "string":
-                    self._put(full, "array", PRIMITIVES[elem[0]][1], np.asarray(value))
+                    self._put(full, "array", POLARS[elem[0]], np.asarray(value))
                 else:
                     self._put(
                         full,

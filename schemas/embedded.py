@@ -21,8 +21,9 @@ import polars as pl
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from schemas.codec import ARRAY, BASE, NAME, PRIMITIVES, SEQUENCE, TIME_TYPES
+from schemas.codec import POLARS
 from schemas.errors import SchemaMismatchError, TrialFormatError
+from schemas.layout import ARRAY, BASE, NAME, SEQUENCE, TIME_TYPES
 from schemas.types import schema_text, typestore
 
 log = logging.getLogger(__name__)
@@ -142,15 +143,15 @@ def _columns(store: Typestore, typename: str, prefix: str = "") -> list[_Column]
                 out += _columns(store, detail, full + "_")
         elif kind == BASE:
             prim = detail[0]
-            out.append(_Column(full, "scalar", pl.String() if prim == "string" else PRIMITIVES[prim][1]))
+            out.append(_Column(full, "scalar", pl.String() if prim == "string" else POLARS[prim]))
         else:
             (elem_kind, elem), count = detail
             if elem_kind != BASE or elem[0] == "string":
                 out.append(_Column(full, "object", None))
             elif kind == ARRAY:
-                out.append(_Column(full, "array", PRIMITIVES[elem[0]][1], count))
+                out.append(_Column(full, "array", POLARS[elem[0]], count))
             else:
-                out.append(_Column(full, "sequence", PRIMITIVES[elem[0]][1]))
+                out.append(_Column(full, "sequence", POLARS[elem[0]]))
     return out
 
 

@@ -25,9 +25,10 @@ import polars as pl
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Header, Metadata, Schema
 
-from schemas.codec import FixedLayout, NotFixedLayout, decode_generic
+from schemas.codec import decode_generic, decode_rows
 from schemas.embedded import Definition, definition, missing_fields, to_current
 from schemas.errors import MetadataError, NotATrialError, SchemaMismatchError, TrialError, TrialFormatError
+from schemas.layout import NotFixedLayout
 from schemas.mcapindex import (
     ChunkDamagedError,
     DamagedChunk,
@@ -398,8 +399,7 @@ class TrialReader:
                 data = channel_bytes(view[0], view[1].chunk_indexes, info.channel_id, self._on_damage)
                 if len(data.log_time_ns) == 0:
                     return pl.DataFrame({"log_time_ns": pl.Series([], dtype=pl.Int64)})
-                layout = FixedLayout.of(info.typename, bytes(data.rows[0]), found.store)
-                decoded = data.log_time_ns, layout.decode(data.rows)
+                decoded = data.log_time_ns, decode_rows(info.typename, data.rows, found.store)
             except (VariableLength, NotFixedLayout) as exc:
                 log.debug("%s: generic decode (%s)", topic, exc or "variable length")
             except IndexReadError as exc:

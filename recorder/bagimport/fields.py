@@ -21,25 +21,9 @@ from recorder.bagimport.errors import UnknownTypeError
 from recorder.bagimport.reader import BagFile
 from recorder.bagimport.rotations import quat_to_rotvec
 from recorder.interp import quat_to_rotvec as quat_to_rotvec1
+from schemas.layout import ARRAY, BASE, NAME, NANOSEC, PRIMITIVES, SEC, SEQUENCE, Records
 
-# rosbags Nodetype values (rosbags.typesys.base.Nodetype)
-_BASE, _NAME, _ARRAY, _SEQUENCE = 1, 2, 3, 4
-_NUMERIC = {
-    "bool",
-    "byte",
-    "char",
-    "int8",
-    "uint8",
-    "int16",
-    "uint16",
-    "int32",
-    "uint32",
-    "int64",
-    "uint64",
-    "float32",
-    "float64",
-    "octet",
-}
+_NUMERIC = set(PRIMITIVES)
 _FLOATISH = _NUMERIC - {"bool"}
 
 Row = Callable[[Any], tuple[float, ...]]
@@ -47,7 +31,7 @@ Row = Callable[[Any], tuple[float, ...]]
 BulkKind = Literal["vector6", "linear3", "pose_quaternion", "velocity_flat", "flat6"]
 F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]
-STAMP_SEC, STAMP_NSEC = "header.stamp.sec", "header.stamp.nanosec"
+STAMP = "header.stamp"
 
 #: Where each quantity may live, most specific first (dotted paths through nested messages).
 VELOCITY_LINEAR = ("twist.twist.linear", "twist.linear", "linear", "velocity.linear", "vector")
@@ -111,9 +95,9 @@ class _Types:
 
     def resolve(self, path: str) -> Any | None:
         """The field description at a dotted path from the topic's type, or None."""
-        desc: Any = (_NAME, self.msgtype)
+        desc: Any = (NAME, self.msgtype)
         for part in path.split("."):
-            if desc[0] != _NAME:
+            if desc[0] != NAME:
                 return None
             desc = self.fields(desc[1]).get(part)
             if desc is None:
@@ -122,7 +106,7 @@ class _Types:
 
     def is_struct_with(self, path: str, names: Sequence[str]) -> bool:
         desc = self.resolve(path)
-        if desc is None or desc[0] != _NAME:
+        if desc is None or desc[0] != NAME:
             return False
         fields = self.fields(desc[1])
         return all(n in fields and _is_scalar_number(fields[n]) for n in names)
@@ -133,18 +117,36 @@ class _Types:
     def numeric_array(self, path: str) -> tuple[str, int | None] | None:
         """(element type, fixed length or None) of a numeric array field."""
         desc = self.resolve(path)
-        if desc is None or desc[0] not in (_ARRAY, _SEQUENCE):
+        if desc is None or desc[0] not in (ARRAY, SEQUENCE):
             return None
         element, length = desc[1]
-        if element[0] != _BASE or element[1][0] not in _NUMERIC:
+        if element[0] != BASE or element[1][0] not in _NUMERIC:
             return None
-        return str(element[1][0]), (int(length) if desc[0] == _ARRAY else None)
+        return str(element[1][0]), (int(length) if desc[0] == ARRAY else None)
 
     def stamp(self) -> Callable[[Any], int] | None:
         desc = self.fields(self.msgtype).get("header")
-        if desc is None or desc[0] != _NAME or "stamp" not in self.fields(desc[1]):
+        if desc is None or desc[0] != NAME or "stamp" not in self.fields(desc[1]):
             return None
         return _header_stamp
+
+    def field_map(
+        self, layout: str, row: Row, columns: tuple[str, ...], kind: BulkKind = "vector6"
+    ) -> FieldMap:
+        return FieldMap(self.topic, self.msgtype, layout, row, self.stamp(), columns, kind)
+
+    def vector_pair(self, first: str, second: str) -> FieldMap:
+        """Six values from two Vector3-like structs."""
+        a, b = _vector(first), _vector(second)
+        return self.field_map(f"{first} + {second}", lambda m: (*a(m), *b(m)), _xyz(first) + _xyz(second))
+
+    def flat(
+        self, stream: str, layout: str, row: Row | None = None, kind: BulkKind = "flat6"
+    ) -> FieldMap | None:
+        """The map of a numeric `data[]` array (six values unless `row` says otherwise), if any."""
+        if self.numeric_array("data") is None:
+            return None
+        return self.field_map(layout, row or _flat_six(self.topic, stream), FLAT_ARRAY, kind)
 
     def unknown(self, stream: str, looked_for: str) -> UnknownTypeError:
         return UnknownTypeError(
@@ -154,7 +156,7 @@ class _Types:
 
 
 def _is_scalar_number(desc: Any) -> bool:
-    return bool(desc[0] == _BASE and desc[1][0] in _FLOATISH)
+    return bool(desc[0] == BASE and desc[1][0] in _FLOATISH)
 
 
 def _header_stamp(msg: Any) -> int:
@@ -186,35 +188,18 @@ def velocity_fields(bag: BagFile, topic: str) -> FieldMap:
     types = _Types(bag, topic)
     linear = types.first_struct(VELOCITY_LINEAR, "xyz")
     angular = types.first_struct(VELOCITY_ANGULAR, "xyz")
-    stamp = types.stamp()
-    if linear is not None:
+    if linear is not None and angular is None:
         lin = _vector(linear)
-        if angular is None:
-            layout = f"{linear} (no angular part: 0)"
-            return FieldMap(
-                topic,
-                types.msgtype,
-                layout,
-                lambda m: (*lin(m), 0.0, 0.0, 0.0),
-                stamp,
-                _xyz(linear),
-                "linear3",
-            )
-        ang = _vector(angular)
-        return FieldMap(
-            topic,
-            types.msgtype,
-            f"{linear} + {angular}",
-            lambda m: (*lin(m), *ang(m)),
-            stamp,
-            _xyz(linear) + _xyz(angular),
+        return types.field_map(
+            f"{linear} (no angular part: 0)", lambda m: (*lin(m), 0.0, 0.0, 0.0), _xyz(linear), "linear3"
         )
-    if types.numeric_array("data") is not None:
-        layout = "data[6] = vx vy vz wx wy wz, or data[3] = vx vy wz"
-        return FieldMap(
-            topic, types.msgtype, layout, _flat_velocity(topic), stamp, ("data",), "velocity_flat"
-        )
-    raise types.unknown("velocity", "twist.linear/angular, linear/angular, vector, or data[3|6]")
+    if linear is not None and angular is not None:
+        return types.vector_pair(linear, angular)
+    layout = "data[6] = vx vy vz wx wy wz, or data[3] = vx vy wz"
+    flat = types.flat("velocity", layout, _flat_velocity(topic), "velocity_flat")
+    if flat is None:
+        raise types.unknown("velocity", "twist.linear/angular, linear/angular, vector, or data[3|6]")
+    return flat
 
 
 def _flat_velocity(topic: str) -> Row:
@@ -237,7 +222,6 @@ def pose_fields(bag: BagFile, topic: str) -> FieldMap:
     types = _Types(bag, topic)
     position = types.first_struct(POSE_POSITION, "xyz")
     orientation = types.first_struct(POSE_ORIENTATION, "xyzw")
-    stamp = types.stamp()
     if position is not None and orientation is not None:
         pos = _vector(position)
         get_q = operator.attrgetter(orientation)
@@ -248,18 +232,11 @@ def pose_fields(bag: BagFile, topic: str) -> FieldMap:
 
         columns = (*_xyz(position), f"{orientation}.w", *_xyz(orientation))
         layout = f"{position} + {orientation} (quaternion)"
-        return FieldMap(topic, types.msgtype, layout, row, stamp, columns, "pose_quaternion")
-    if types.numeric_array("data") is not None:
-        return FieldMap(
-            topic,
-            types.msgtype,
-            "data[6] = x y z rx ry rz",
-            _flat_six(topic, "pose"),
-            stamp,
-            ("data",),
-            "flat6",
-        )
-    raise types.unknown("pose", "pose.position/orientation, transform.translation/rotation, or data[6]")
+        return types.field_map(layout, row, columns, "pose_quaternion")
+    flat = types.flat("pose", "data[6] = x y z rx ry rz")
+    if flat is None:
+        raise types.unknown("pose", "pose.position/orientation, transform.translation/rotation, or data[6]")
+    return flat
 
 
 def _unit(w: float, x: float, y: float, z: float) -> tuple[float, float, float, float]:
@@ -274,28 +251,12 @@ def wrench_fields(bag: BagFile, topic: str) -> FieldMap:
     types = _Types(bag, topic)
     force = types.first_struct(WRENCH_FORCE, "xyz")
     torque = types.first_struct(WRENCH_TORQUE, "xyz")
-    stamp = types.stamp()
     if force is not None and torque is not None:
-        f, t = _vector(force), _vector(torque)
-        return FieldMap(
-            topic,
-            types.msgtype,
-            f"{force} + {torque}",
-            lambda m: (*f(m), *t(m)),
-            stamp,
-            _xyz(force) + _xyz(torque),
-        )
-    if types.numeric_array("data") is not None:
-        return FieldMap(
-            topic,
-            types.msgtype,
-            "data[6] = Fx Fy Fz Tx Ty Tz",
-            _flat_six(topic, "wrench"),
-            stamp,
-            ("data",),
-            "flat6",
-        )
-    raise types.unknown("wrench", "wrench.force/torque, force/torque, or data[6]")
+        return types.vector_pair(force, torque)
+    flat = types.flat("wrench", "data[6] = Fx Fy Fz Tx Ty Tz")
+    if flat is None:
+        raise types.unknown("wrench", "wrench.force/torque, force/torque, or data[6]")
+    return flat
 
 
 def _flat_six(topic: str, stream: str) -> Row:
@@ -326,16 +287,16 @@ def tactile_fields(bag: BagFile, topic: str, stream: str) -> TactileFieldMap:
 
 
 # -- vectorised rows ---------------------------------------------------------------------------
-def bulk_stamps(records: npt.NDArray[np.void], fm: FieldMap | TactileFieldMap) -> I64 | None:
+def bulk_stamps(records: Records, fm: FieldMap | TactileFieldMap) -> I64 | None:
     """header.stamp in ns of decoded records (0 where unset), or None without a header."""
     if fm.stamp is None:
         return None
-    sec = records[STAMP_SEC].astype(np.int64)
-    stamps: I64 = sec * 1_000_000_000 + records[STAMP_NSEC].astype(np.int64)
+    stamp = records[STAMP]
+    stamps: I64 = stamp[SEC].astype(np.int64) * 1_000_000_000 + stamp[NANOSEC].astype(np.int64)
     return stamps
 
 
-def bulk_rows(records: npt.NDArray[np.void], fm: FieldMap) -> F64:
+def bulk_rows(records: Records, fm: FieldMap) -> F64:
     """The (n, 6) rows `fm.row` would give, from decoded records."""
     n = records.shape[0]
     if fm.kind in ("velocity_flat", "flat6"):

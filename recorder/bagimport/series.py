@@ -2,7 +2,7 @@
 
 Messages are stamped with their header stamp when they have a std_msgs/Header with a non-zero
 stamp, otherwise with the bag's receive time. Each topic is decoded in one vectorised step when
-all its messages share a byte layout (`recorder.bagimport.layout`), else message by message
+all its messages share a byte layout (`schemas.layout`, by the bag's own definitions), else message by message
 through the bag's typestore; both give the same values.
 """
 
@@ -27,9 +27,9 @@ from recorder.bagimport.fields import (
     velocity_fields,
     wrench_fields,
 )
-from recorder.bagimport.layout import FixedLayout, NotFixedLayout
 from recorder.bagimport.mapping import STREAMS, Stream, StreamMap
 from recorder.bagimport.reader import BagFile
+from schemas.layout import FixedLayout, NotFixedLayout
 
 log = logging.getLogger(__name__)
 
@@ -209,7 +209,8 @@ def _vectorised(bag: BagFile, msgtype: str, blobs: list[bytes]) -> npt.NDArray[n
     if not blobs:
         return None
     try:
-        return FixedLayout.of(bag.typestore, msgtype, blobs[0], ros1=bag.kind == "ros1").decode(blobs)
+        layout = FixedLayout.of(msgtype, blobs[0], bag.typestore, ros1=bag.kind == "ros1")
+        return layout.records(blobs)
     except NotFixedLayout as exc:
         log.debug("%s %s: decoding message by message (%s)", bag.path, msgtype, exc)
         return None

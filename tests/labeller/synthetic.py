@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from schemas.codec import FixedLayout
+from schemas.codec import encode_columns
 from schemas.metadata import ContactInfo, RigInfo, TrialInfo
 from schemas.topics import MANEUVER_STATE, SYNC_SAMPLE
 from schemas.trial import TrialWriter
@@ -149,28 +149,9 @@ def trial_info(spec: TrialSpec) -> TrialInfo:
 
 
 def encode_rows(typename: str, template: object, fields: dict[str, npt.NDArray[np.generic]]) -> list[bytes]:
-    """CDR bytes of n messages sharing `template`'s layout, with `fields` (n or (n, k) arrays).
-
-    The header stamp is set from the `header_stamp_ns` field; leaves not given keep the template's
-    value. Vectorised: one numpy assignment per field, not one serialisation per message.
-    """
-    first = serialize(template, typename)
-    layout = FixedLayout.of(typename, first)
-    n = len(next(iter(fields.values())))
-    rows = np.tile(np.frombuffer(first, dtype=np.uint8), (n, 1))
-    for leaf in layout.leaves:
-        if leaf.kind == "time" and "header_stamp_ns" in fields:
-            stamp = fields["header_stamp_ns"].astype(np.int64)
-            sec = (stamp // 1_000_000_000).astype("<i4")
-            nsec = (stamp % 1_000_000_000).astype("<u4")
-            rows[:, leaf.offset : leaf.offset + 4] = sec.view(np.uint8).reshape(n, 4)
-            rows[:, leaf.offset + 4 : leaf.offset + 8] = nsec.view(np.uint8).reshape(n, 4)
-        elif leaf.kind == "prim" and leaf.name in fields:
-            dtype = np.dtype(leaf.dtype)
-            count = 1 if leaf.count is None else leaf.count
-            values = np.ascontiguousarray(fields[leaf.name].reshape(n, count), dtype=dtype)
-            width = dtype.itemsize * count
-            rows[:, leaf.offset : leaf.offset + width] = values.view(np.uint8).reshape(n, width)
+    """CDR bytes of n messages sharing `template`'s layout, with `fields` (columns of n or (n, k)
+    values; the others keep the template's). Vectorised: no serialisation per message."""
+    rows = encode_columns(typename, serialize(template, typename), fields)
     return [row.tobytes() for row in rows]
 
 

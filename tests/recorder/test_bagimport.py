@@ -12,10 +12,10 @@ from rosbags.typesys import Stores, get_typestore
 
 from recorder.bagimport import BagFile, ImportOptions, import_bags, resolve_streams
 from recorder.bagimport import series as series_module
-from recorder.bagimport.layout import FixedLayout, NotFixedLayout
 from recorder.bagimport.rotations import rotvec_to_matrix
 from recorder.bagimport.series import read_series
 from schemas import topics
+from schemas.layout import FixedLayout, NotFixedLayout
 from schemas.trial import TrialReader
 from tests.recorder.bagbuilder import (
     ROBOT_LATENCY_NS,
@@ -272,14 +272,12 @@ def test_fixed_layout_refuses_messages_that_differ_in_layout() -> None:
         return bytes(store.serialize_cdr(msg, name))
 
     same = [blob("base", 1), blob("tool", 2)]
-    layout = FixedLayout.of(store, name, same[0], ros1=False)
-    records = layout.decode(same)
-    assert records["header.stamp.sec"].tolist() == [1, 2] and records["twist.angular.z"].tolist() == [
-        6.0,
-        6.0,
-    ]
+    layout = FixedLayout.of(name, same[0], store)
+    records = layout.records(same)
+    assert records["header.stamp"]["sec"].tolist() == [1, 2]
+    assert records["twist.angular.z"].tolist() == [6.0, 6.0]
     with pytest.raises(NotFixedLayout):
-        layout.decode([same[0], blob("base_link", 3)])
+        layout.records([same[0], blob("base_link", 3)])
 
 
 def test_header_stamps_from_another_clock_fall_back_to_receive_times(tmp_path: Path) -> None:
