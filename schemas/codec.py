@@ -33,7 +33,7 @@ from schemas.types import typestore
 
 #: polars dtype of each ROS primitive
 POLARS: dict[str, pl.DataType] = {
-    "bool": pl.Boolean(), "byte": pl.UInt8(), "octet": pl.UInt8(), "char": pl.UInt8(),
+    "bool": pl.Boolean(), "byte": pl.Int8(), "octet": pl.UInt8(), "char": pl.UInt8(),
     "uint8": pl.UInt8(), "int8": pl.Int8(), "uint16": pl.UInt16(), "int16": pl.Int16(),
     "uint32": pl.UInt32(), "int32": pl.Int32(), "uint64": pl.UInt64(), "int64": pl.Int64(),
     "float32": pl.Float32(), "float64": pl.Float64(),

@@ -37,11 +37,12 @@ CDR_LE = b"\x00\x01"  # encapsulation kind: plain CDR, little-endian (the 2 opti
 CDR_HEADER = CDR_LE + b"\x00\x00"
 SEC, NANOSEC = "sec", "nanosec"
 
-#: numpy dtype of each ROS primitive (little-endian, as both wire formats store them)
+#: numpy dtype of each ROS primitive (little-endian, as both wire formats store them); `byte` is
+#: signed, as rosbags (de)serialises it and ROS 1 defines it
 PRIMITIVES: dict[str, np.dtype[Any]] = {
     name: np.dtype(code)
     for name, code in {
-        "bool": "?", "byte": "u1", "octet": "u1", "char": "u1", "uint8": "u1", "int8": "i1",
+        "bool": "?", "byte": "i1", "octet": "u1", "char": "u1", "uint8": "u1", "int8": "i1",
         "uint16": "<u2", "int16": "<i2", "uint32": "<u4", "int32": "<i4",
         "uint64": "<u8", "int64": "<i8", "float32": "<f4", "float64": "<f8",
     }.items()

@@ -1,172 +1,196 @@
-"""The fast CDR encoders produce exactly the bytes of the generic rosbags serializer."""
+"""The batch encoders write what rosbags' own CDR deserialiser reads back, field by field, and
+follow the `.msg` definitions: a field added to a definition fails them, a moved one is followed."""
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
+from importlib import resources
+from typing import Any
+
 import numpy as np
+import numpy.typing as npt
 import pytest
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
 
 from recorder import encode
-from schemas.types import deserialize, message_class, serialize
+from schemas import layout
+from schemas.types import MSG_PACKAGE, typestore
 
 WALL_NS = 1_733_000_000_123_456_789
+K = 5  # messages per batch
+rng = np.random.default_rng(15)
 
 
-def header(frame_id: str) -> object:
-    t = message_class("builtin_interfaces/msg/Time")(sec=WALL_NS // 10**9, nanosec=WALL_NS % 10**9)
-    return message_class("std_msgs/msg/Header")(stamp=t, frame_id=frame_id)
+def ints(low: int = -(2**40), high: int = 2**40) -> npt.NDArray[np.int64]:
+    return rng.integers(low, high, K, dtype=np.int64)
 
 
-@pytest.mark.parametrize("frame_id", ["", "b", "base", "takktile_0"])
-def test_robot_state(frame_id: str) -> None:
-    pose, speed, force = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6), (1.0,) * 6, (-1.5, 2, 3, 4, 5, 6.5)
-    fast = encode.robot_state(
-        wall_ns=WALL_NS, seq=7, controller_time_s=12.008, receive_ns=-5, sample_ns=99,
-        tcp_pose=pose, tcp_speed=speed, tcp_force=force, frame_id=frame_id,
-    )  # fmt: skip
-    msg = message_class(encode.ROBOT_STATE)(
-        header=header(frame_id), seq=7, controller_time_s=12.008, receive_ns=-5, sample_ns=99,
-        tcp_pose=np.array(pose), tcp_speed=np.array(speed), tcp_force=np.array(force, dtype=float),
-    )  # fmt: skip
-    assert fast == serialize(msg, encode.ROBOT_STATE)
+def floats(*shape: int) -> npt.NDArray[np.float64]:
+    return rng.normal(size=(K, *shape)) * 100
 
 
-@pytest.mark.parametrize("frame_id", ["", "ft300_sensor"])
-def test_ft_wrench(frame_id: str) -> None:
-    wrench = (-1.25, 2.0, 3.5, 0.004, -0.005, 0.0)
-    fast = encode.ft_wrench(
-        wall_ns=WALL_NS, seq=3, device_seq=12, receive_ns=-8, wrench=wrench, frame_id=frame_id
-    )
-    msg = message_class(encode.FT_WRENCH)(
-        header=header(frame_id), seq=3, device_seq=12, receive_ns=-8, wrench=np.array(wrench)
-    )
-    assert fast == serialize(msg, encode.FT_WRENCH)
+def wall() -> npt.NDArray[np.int64]:
+    return WALL_NS + ints(0, 10**12)
 
 
-@pytest.mark.parametrize("frame_id", ["", "abc"])
-def test_sync_sample(frame_id: str) -> None:
-    arrays = [tuple(float(10 * i + j) for j in range(6)) for i in range(7)]
-    arrays[1] = (float("nan"),) * 6
-    fast = encode.sync_sample(
-        wall_ns=WALL_NS, seq=1, takktile_seq=2, robot_seq=3, stamp_ns=4, sync_mode=1,
-        robot_valid=True, robot_age_ns=5, robot_skew_ns=-6, arrays=arrays, frame_id=frame_id,
-    )  # fmt: skip
-    names = ["pressure_kpa", "pressure_zeroed_kpa", "pressure_zeroed_counts", "temperature_c",
-             "tcp_pose", "tcp_speed", "tcp_force"]  # fmt: skip
-    msg = message_class(encode.SYNC_SAMPLE)(
-        header=header(frame_id), seq=1, takktile_seq=2, robot_seq=3, stamp_ns=4, sync_mode=1,
-        robot_valid=True, robot_age_ns=5, robot_skew_ns=-6,
-        **{n: np.array(a) for n, a in zip(names, arrays, strict=True)},
-    )  # fmt: skip
-    assert fast == serialize(msg, encode.SYNC_SAMPLE)
-    back = deserialize(fast, encode.SYNC_SAMPLE)
-    assert back.robot_skew_ns == -6 and np.isnan(back.pressure_zeroed_kpa).all()
+# (encoder keyword arguments) -> {field of the message: the values it must hold, one per message}
+Expected = Callable[[dict[str, Any]], dict[str, Any]]
 
 
-@pytest.mark.parametrize(("n", "frame_id"), [(0, ""), (1, ""), (6, "x"), (7, ""), (18, "ab")])
-def test_takktile_raw_and_pressure(n: int, frame_id: str) -> None:
-    p = np.arange(n, dtype=np.uint16) * 17
-    t = np.full(n, 512, dtype=np.uint16)
-    fast = encode.takktile_raw(
-        wall_ns=WALL_NS, seq=3, receive_ns=11, sample_ns=-2, pressure_adc=p, temperature_adc=t,
-        frame_id=frame_id,
-    )  # fmt: skip
-    msg = message_class(encode.TAKKTILE_RAW)(
-        header=header(frame_id), seq=3, receive_ns=11, sample_ns=-2, pressure_adc=p, temperature_adc=t
-    )
-    assert fast == serialize(msg, encode.TAKKTILE_RAW)
-
-    kpa = np.linspace(90, 110, n)
-    fast = encode.takktile_pressure(
-        wall_ns=WALL_NS, seq=3, pressure_kpa=kpa, pressure_zeroed_kpa=kpa - 100,
-        temperature_c=np.full(n, 25.0), frame_id=frame_id,
-    )  # fmt: skip
-    msg = message_class(encode.TAKKTILE_PRESSURE)(
-        header=header(frame_id), seq=3, pressure_kpa=kpa, pressure_zeroed_kpa=kpa - 100,
-        temperature_c=np.full(n, 25.0),
-    )  # fmt: skip
-    assert fast == serialize(msg, encode.TAKKTILE_PRESSURE)
+def robot_state() -> tuple[Callable[..., encode.Rows], str, dict[str, Any], Expected]:
+    kwargs = {"wall_ns": wall(), "seq": ints(0), "controller_time_s": floats(), "receive_ns": ints(),
+              "sample_ns": ints(), "values": floats(18)}  # fmt: skip
+    return encode.robot_state_rows, encode.ROBOT_STATE, kwargs, lambda a: {
+        "seq": a["seq"], "controller_time_s": a["controller_time_s"], "receive_ns": a["receive_ns"],
+        "sample_ns": a["sample_ns"], "tcp_pose": a["values"][:, :6], "tcp_speed": a["values"][:, 6:12],
+        "tcp_force": a["values"][:, 12:],
+    }  # fmt: skip
 
 
-def test_mismatched_lengths_are_refused() -> None:
-    with pytest.raises(ValueError, match="differ in length"):
-        encode.takktile_raw(
-            wall_ns=0, seq=0, receive_ns=0, sample_ns=0, pressure_adc=[1, 2], temperature_adc=[1]
-        )
-
-
-@pytest.mark.parametrize("frame_id", ["", "tool0"])
-def test_sync_sample_rows_equal_one_message_at_a_time(frame_id: str) -> None:
-    n = 9
-    rng = np.random.default_rng(3)
-    arrays = [rng.normal(size=(n, 6)) for _ in range(7)]
-    arrays[1][:] = np.nan
-    columns = {
-        "wall_ns": WALL_NS + np.arange(n, dtype=np.int64) * 1_234_567_891,
-        "seq": np.arange(n, dtype=np.int64),
-        "takktile_seq": np.arange(n, dtype=np.int64) + 40,
-        "robot_seq": np.arange(n, dtype=np.int64) * 3,
-        "stamp_ns": np.arange(n, dtype=np.int64) * 10_000_000,
-        "robot_valid": np.arange(n) % 2 == 0,
-        "robot_age_ns": np.arange(n, dtype=np.int64) * 7,
-        "robot_skew_ns": -np.arange(n, dtype=np.int64),
+def ft_wrench() -> tuple[Callable[..., encode.Rows], str, dict[str, Any], Expected]:
+    kwargs = {
+        "wall_ns": wall(),
+        "seq": ints(0),
+        "device_seq": ints(0),
+        "receive_ns": ints(),
+        "wrench": floats(6),
     }
-    rows = encode.sync_sample_rows(sync_mode=1, arrays=arrays, frame_id=frame_id, **columns)
-    for i in range(n):
-        one = encode.sync_sample(
-            sync_mode=1,
-            arrays=[a[i].tolist() for a in arrays],
-            frame_id=frame_id,
-            **{k: (bool(v[i]) if v.dtype == bool else int(v[i])) for k, v in columns.items()},  # type: ignore[arg-type]
-        )
-        assert rows[i].tobytes() == one
-
-
-@pytest.mark.parametrize(("n", "frame_id"), [(1, ""), (6, "x"), (7, "")])
-def test_frame_and_robot_rows_equal_one_message_at_a_time(n: int, frame_id: str) -> None:
-    k = 5
-    rng = np.random.default_rng(n)
-    wall = WALL_NS + np.arange(k, dtype=np.int64) * 999_999_937
-    seq = np.arange(k, dtype=np.int64) + 3
-    receive = np.arange(k, dtype=np.int64) * 10_000_000 - 7
-    padc = rng.integers(0, 1024, (k, n))
-    tadc = rng.integers(0, 1024, (k, n))
-    kpa, zeroed, temp = (rng.normal(size=(k, n)) for _ in range(3))
-    zeroed[0] = np.nan
-    raw = encode.takktile_raw_rows(
-        wall_ns=wall, seq=seq, receive_ns=receive, sample_ns=receive - 9_000_000, pressure_adc=padc,
-        temperature_adc=tadc, frame_id=frame_id,
-    )  # fmt: skip
-    pressure = encode.takktile_pressure_rows(
-        wall_ns=wall,
-        seq=seq,
-        pressure_kpa=kpa,
-        pressure_zeroed_kpa=zeroed,
-        temperature_c=temp,
-        frame_id=frame_id,
+    return (
+        encode.ft_wrench_rows,
+        encode.FT_WRENCH,
+        kwargs,
+        lambda a: {k: a[k] for k in ("seq", "device_seq", "receive_ns", "wrench")},
     )
-    values = rng.normal(size=(k, 18))
-    ctime = rng.uniform(0, 100, k)
-    robot = encode.robot_state_rows(
-        wall_ns=wall, seq=seq, controller_time_s=ctime, receive_ns=receive, sample_ns=receive + 5,
-        values=values, frame_id=frame_id,
-    )  # fmt: skip
-    for i in range(k):
-        w, s, r = int(wall[i]), int(seq[i]), int(receive[i])
-        assert raw[i].tobytes() == encode.takktile_raw(
-            wall_ns=w, seq=s, receive_ns=r, sample_ns=r - 9_000_000, pressure_adc=padc[i],
-            temperature_adc=tadc[i], frame_id=frame_id,
-        )  # fmt: skip
-        assert pressure[i].tobytes() == encode.takktile_pressure(
-            wall_ns=w, seq=s, pressure_kpa=kpa[i], pressure_zeroed_kpa=zeroed[i], temperature_c=temp[i],
-            frame_id=frame_id,
-        )  # fmt: skip
-        v = values[i].tolist()
-        assert robot[i].tobytes() == encode.robot_state(
-            wall_ns=w, seq=s, controller_time_s=float(ctime[i]), receive_ns=r, sample_ns=r + 5,
-            tcp_pose=v[:6], tcp_speed=v[6:12], tcp_force=v[12:], frame_id=frame_id,
-        )  # fmt: skip
+
+
+def sync_sample() -> tuple[Callable[..., encode.Rows], str, dict[str, Any], Expected]:
+    arrays = [floats(6) for _ in encode.SYNC_ARRAYS]
+    arrays[1][0] = np.nan  # NaN travels as NaN
+    kwargs = {"wall_ns": wall(), "seq": ints(0), "takktile_seq": ints(0), "robot_seq": ints(0),
+              "stamp_ns": ints(), "sync_mode": 1, "robot_valid": rng.random(K) < 0.5,
+              "robot_age_ns": ints(), "robot_skew_ns": ints(), "arrays": arrays}  # fmt: skip
+    scalars = ("seq", "takktile_seq", "robot_seq", "stamp_ns", "robot_valid", "robot_age_ns", "robot_skew_ns")
+    return encode.sync_sample_rows, encode.SYNC_SAMPLE, kwargs, lambda a: {
+        **{k: a[k] for k in scalars}, "sync_mode": np.full(K, a["sync_mode"]),
+        **dict(zip(encode.SYNC_ARRAYS, a["arrays"], strict=True)),
+    }  # fmt: skip
+
+
+def takktile_raw(n: int) -> tuple[Callable[..., encode.Rows], str, dict[str, Any], Expected]:
+    padc, tadc = rng.integers(0, 1024, (2, K, n))
+    kwargs = {"wall_ns": wall(), "seq": ints(0), "receive_ns": ints(), "sample_ns": ints(),
+              "pressure_adc": padc, "temperature_adc": tadc}  # fmt: skip
+    fields = ("seq", "receive_ns", "sample_ns", "pressure_adc", "temperature_adc")
+    return encode.takktile_raw_rows, encode.TAKKTILE_RAW, kwargs, lambda a: {k: a[k] for k in fields}
+
+
+def takktile_pressure(n: int) -> tuple[Callable[..., encode.Rows], str, dict[str, Any], Expected]:
+    kwargs = {"wall_ns": wall(), "seq": ints(0), "pressure_kpa": floats(n), "pressure_zeroed_kpa": floats(n),
+              "temperature_c": floats(n)}  # fmt: skip
+    fields = ("seq", "pressure_kpa", "pressure_zeroed_kpa", "temperature_c")
+    return (
+        encode.takktile_pressure_rows,
+        encode.TAKKTILE_PRESSURE,
+        kwargs,
+        lambda a: {k: a[k] for k in fields},
+    )
+
+
+CASES = {
+    "robot_state": robot_state,
+    "ft_wrench": ft_wrench,
+    "sync_sample": sync_sample,
+    **{f"takktile_raw_{n}": lambda n=n: takktile_raw(n) for n in (0, 1, 6, 7, 18)},
+    **{f"takktile_pressure_{n}": lambda n=n: takktile_pressure(n) for n in (0, 1, 6, 7)},
+}
+
+
+def check_against_rosbags(name: str, frame_id: str, store: Typestore) -> None:
+    encoder, typename, kwargs, expected_of = CASES[name]()
+    rows = encoder(**kwargs, frame_id=frame_id)
+    expected = expected_of(kwargs)
+    defined = [field for field, _ in store.fielddefs[typename][1]]
+    assert sorted(expected) == sorted(set(defined) - {"header"}), "the test must check every field"
+    assert rows.shape[0] == K
+    for i in range(K):
+        msg = store.deserialize_cdr(rows[i].tobytes(), typename)  # rosbags, not our layout
+        assert msg.header.frame_id == frame_id
+        assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == kwargs["wall_ns"][i]
+        for field, values in expected.items():
+            np.testing.assert_array_equal(getattr(msg, field), values[i], err_msg=field)
+        # and byte for byte what rosbags writes (padding included)
+        assert bytes(store.serialize_cdr(msg, typename)) == rows[i].tobytes()
+
+
+@pytest.mark.parametrize("frame_id", ["", "b", "takktile_0"])
+@pytest.mark.parametrize("name", CASES)
+def test_every_field_reads_back_with_rosbags(name: str, frame_id: str) -> None:
+    check_against_rosbags(name, frame_id, typestore())
+
+
+def test_mismatched_shapes_are_refused() -> None:
     with pytest.raises(ValueError, match="one shape"):
         encode.takktile_raw_rows(
-            wall_ns=wall, seq=seq, receive_ns=receive, sample_ns=receive, pressure_adc=padc,
-            temperature_adc=tadc[:, :0],
+            wall_ns=wall(), seq=ints(0), receive_ns=ints(), sample_ns=ints(),
+            pressure_adc=np.zeros((K, 6)), temperature_adc=np.zeros((K, 5)),
         )  # fmt: skip
+    with pytest.raises(ValueError, match="one shape"):
+        encode.takktile_pressure_rows(
+            wall_ns=wall(), seq=ints(0), pressure_kpa=floats(6), pressure_zeroed_kpa=floats(6),
+            temperature_c=floats(6)[:, :0],
+        )  # fmt: skip
+
+
+def test_one_message_is_a_batch_of_one() -> None:
+    rows = encode.sync_sample_rows(
+        wall_ns=np.array([WALL_NS]), seq=np.array([1]), takktile_seq=np.array([2]), robot_seq=np.array([3]),
+        stamp_ns=np.array([4]), sync_mode=0, robot_valid=np.array([True]), robot_age_ns=np.array([5]),
+        robot_skew_ns=np.array([-6]), arrays=[np.full((1, 6), float(i)) for i in range(7)], frame_id="x",
+    )  # fmt: skip
+    one = encode.sync_sample(
+        wall_ns=WALL_NS, seq=1, takktile_seq=2, robot_seq=3, stamp_ns=4, sync_mode=0, robot_valid=True,
+        robot_age_ns=5, robot_skew_ns=-6, arrays=[[float(i)] * 6 for i in range(7)], frame_id="x",
+    )  # fmt: skip
+    assert one == rows.tobytes()
+
+
+# -- the encoders follow the .msg files ----------------------------------------------------------
+def store_with(typename: str, edit: Callable[[str], str]) -> Typestore:
+    """Today's typestore with the `.msg` text of `typename` edited."""
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    for entry in (resources.files("schemas") / "msg").iterdir():
+        if entry.name.endswith(".msg"):
+            name = f"{MSG_PACKAGE}/msg/{entry.name.removesuffix('.msg')}"
+            text = entry.read_text(encoding="utf-8")
+            store.register(get_types_from_msg(edit(text) if name == typename else text, name))
+    return store
+
+
+@pytest.fixture
+def definitions(monkeypatch: pytest.MonkeyPatch) -> Iterator[Callable[[Typestore], None]]:
+    """Swap the definitions the encoders lay their messages out by."""
+
+    def use(store: Typestore) -> None:
+        monkeypatch.setattr(layout, "typestore", lambda: store)
+        encode._layout.cache_clear()
+
+    yield use
+    encode._layout.cache_clear()
+
+
+def test_a_field_added_to_a_definition_fails_the_encoder(definitions: Callable[[Typestore], None]) -> None:
+    definitions(store_with(encode.SYNC_SAMPLE, lambda t: t + "float64 contact_area_mm2\n"))
+    with pytest.raises(ValueError, match="no value for the field contact_area_mm2"):
+        check_against_rosbags("sync_sample", "", store_with(encode.SYNC_SAMPLE, lambda t: t))
+
+
+def test_a_field_moved_in_a_definition_is_followed(definitions: Callable[[Typestore], None]) -> None:
+    def move(text: str) -> str:  # robot_valid (bool) to the end: every offset after it shifts
+        lines = text.splitlines(keepends=True)
+        moved = next(line for line in lines if line.startswith("bool robot_valid"))
+        return "".join(line for line in lines if line is not moved) + moved
+
+    store = store_with(encode.SYNC_SAMPLE, move)
+    definitions(store)
+    check_against_rosbags("sync_sample", "tool0", store)
