@@ -165,11 +165,11 @@ class _Walk:
         if prim == "string":
             text = self.strings.get(path, "").encode()
             nul = 0 if self.ros1 else 1  # CDR counts the terminating NUL, ROS 1 has none
-            size = max(self.length(len(text) + nul) - nul, 0)
+            length = self.length(len(text) + nul)
             if self.data is None:
                 self.texts.append((self.pos, text))
-            self.leaves.append(Leaf(path, "string", prim, self.pos, np.dtype(f"S{size}")))
-            self.pos += size + nul
+            self.leaves.append(Leaf(path, "string", prim, self.pos, np.dtype(f"S{max(length - nul, 0)}")))
+            self.pos += length
             return
         dtype = _primitive(path, prim)
         self.align(dtype.itemsize)

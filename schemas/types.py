@@ -2,7 +2,8 @@
 
 The `.msg` files under `schemas/msg/` are the single source of the message definitions; this module
 registers them and produces the `ros2msg` schema text MCAP stores (the message plus its
-dependencies, in the concatenated form ROS 2, Foxglove, Rerun and mcap_ros2 read).
+dependencies, in the concatenated form ROS 2, Foxglove, Rerun and mcap_ros2 read). The byte
+layouts the fast encoders and decoders use are derived from this typestore (`schemas.layout`).
 """
 
 from __future__ import annotations
