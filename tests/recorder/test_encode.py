@@ -36,9 +36,11 @@ def wall() -> npt.NDArray[np.int64]:
 
 # (encoder keyword arguments) -> {field of the message: the values it must hold, one per message}
 Expected = Callable[[dict[str, Any]], dict[str, Any]]
+#: an encoder, the type it writes, its keyword arguments, and what each field must then hold
+Case = tuple[Callable[..., encode.Rows], str, dict[str, Any], Expected]
 
 
-def robot_state() -> tuple[Callable[..., encode.Rows], str, dict[str, Any], Expected]:
+def robot_state() -> Case:
     kwargs = {"wall_ns": wall(), "seq": ints(0), "controller_time_s": floats(), "receive_ns": ints(),
               "sample_ns": ints(), "values": floats(18)}  # fmt: skip
     return encode.robot_state_rows, encode.ROBOT_STATE, kwargs, lambda a: {
@@ -48,7 +50,7 @@ def robot_state() -> tuple[Callable[..., encode.Rows], str, dict[str, Any], Expe
     }  # fmt: skip
 
 
-def ft_wrench() -> tuple[Callable[..., encode.Rows], str, dict[str, Any], Expected]:
+def ft_wrench() -> Case:
     kwargs = {
         "wall_ns": wall(),
         "seq": ints(0),
@@ -64,7 +66,7 @@ def ft_wrench() -> tuple[Callable[..., encode.Rows], str, dict[str, Any], Expect
     )
 
 
-def sync_sample() -> tuple[Callable[..., encode.Rows], str, dict[str, Any], Expected]:
+def sync_sample() -> Case:
     arrays = [floats(6) for _ in encode.SYNC_ARRAYS]
     arrays[1][0] = np.nan  # NaN travels as NaN
     kwargs = {"wall_ns": wall(), "seq": ints(0), "takktile_seq": ints(0), "robot_seq": ints(0),
@@ -77,7 +79,7 @@ def sync_sample() -> tuple[Callable[..., encode.Rows], str, dict[str, Any], Expe
     }  # fmt: skip
 
 
-def takktile_raw(n: int) -> tuple[Callable[..., encode.Rows], str, dict[str, Any], Expected]:
+def takktile_raw(n: int) -> Case:
     padc, tadc = rng.integers(0, 1024, (2, K, n))
     kwargs = {"wall_ns": wall(), "seq": ints(0), "receive_ns": ints(), "sample_ns": ints(),
               "pressure_adc": padc, "temperature_adc": tadc}  # fmt: skip
@@ -85,7 +87,7 @@ def takktile_raw(n: int) -> tuple[Callable[..., encode.Rows], str, dict[str, Any
     return encode.takktile_raw_rows, encode.TAKKTILE_RAW, kwargs, lambda a: {k: a[k] for k in fields}
 
 
-def takktile_pressure(n: int) -> tuple[Callable[..., encode.Rows], str, dict[str, Any], Expected]:
+def takktile_pressure(n: int) -> Case:
     kwargs = {"wall_ns": wall(), "seq": ints(0), "pressure_kpa": floats(n), "pressure_zeroed_kpa": floats(n),
               "temperature_c": floats(n)}  # fmt: skip
     fields = ("seq", "pressure_kpa", "pressure_zeroed_kpa", "temperature_c")
