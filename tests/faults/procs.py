@@ -5,56 +5,20 @@ from __future__ import annotations
 import hashlib
 import os
 import signal
-import subprocess
-import sys
 import time
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.cli import ROOT, Result, slipkit
+
+__all__ = ["ROOT", "Result", "slipkit"]  # the faults' modules import the runner from here too
+
 #: Concurrent CLI processes: each spends 0.4-1.4 s of CPU importing, some wait on rigs or timeouts.
 WORKERS = 4
 #: How often a poll loop looks through /proc for rigs (a scan costs ~2 ms of CPU; a rig lives for
 #: seconds, and whoever checks that the rigs are gone scans once more at the end).
 RIG_SCAN_S = 0.25
-
-
-@dataclass(frozen=True)
-class Result:
-    """One finished `slipkit` process."""
-
-    args: tuple[str, ...]
-    code: int
-    out: str
-    err: str
-    elapsed_s: float = 0.0
-
-    def __str__(self) -> str:
-        return (
-            f"slipkit {' '.join(self.args)}\n  exit {self.code} after {self.elapsed_s:.1f} s\n"
-            f"  stdout: {self.out[-800:]!r}\n  stderr: {self.err[-1500:]!r}"
-        )
-
-
-def slipkit(*args: str, timeout: float = 60.0, cwd: Path | None = None) -> Result:
-    """Run `python -m slipkit ARGS` as a user would; a hang is a failure, not a stuck suite."""
-    started = time.monotonic()
-    try:
-        proc = subprocess.run(
-            [sys.executable, "-m", "slipkit", *args],
-            capture_output=True,
-            text=True,
-            timeout=timeout,
-            cwd=cwd or ROOT,
-            stdin=subprocess.DEVNULL,
-            check=False,
-        )
-    except subprocess.TimeoutExpired as exc:
-        out = exc.stdout.decode(errors="replace") if isinstance(exc.stdout, bytes) else exc.stdout or ""
-        return Result(tuple(args), -1, out, f"TIMEOUT after {timeout:g} s", time.monotonic() - started)
-    return Result(tuple(args), proc.returncode, proc.stdout, proc.stderr, time.monotonic() - started)
 
 
 def slipkit_many(

@@ -13,8 +13,6 @@ from __future__ import annotations
 import math
 import os
 import re
-import subprocess
-import sys
 import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -27,6 +25,7 @@ import pytest
 from maneuvers.errors import PlanError
 from maneuvers.plan import load_plan
 from slipkit.commands.run import SIM_START_POSE
+from tests.cli import slipkit
 from tests.faults.procs import WORKERS, Result, assert_clean_error
 from tests.faults.test_malformed_inputs import to_toml
 
@@ -224,14 +223,8 @@ PLAN_JOBS = [job for job in JOBS if job.id in IN_PROCESS]
 def slipkit_limited(args: Sequence[str], *, cwd: Path, timeout: float) -> Result:
     """`python -m slipkit ARGS` under `ulimit -v` (set in the child's shell: no preexec_fn in a
     threaded parent)."""
-    command = ["sh", "-c", f'ulimit -v {MEMORY_LIMIT_KB} && exec "$0" "$@"', sys.executable, "-m", "slipkit"]
-    started = time.monotonic()
-    try:
-        proc = subprocess.run([*command, *args], capture_output=True, text=True, timeout=timeout, cwd=cwd,
-                              stdin=subprocess.DEVNULL, check=False)  # fmt: skip
-    except subprocess.TimeoutExpired:
-        return Result(tuple(args), -1, "", f"TIMEOUT after {timeout:g} s", time.monotonic() - started)
-    return Result(tuple(args), proc.returncode, proc.stdout, proc.stderr, time.monotonic() - started)
+    limit = ("sh", "-c", f'ulimit -v {MEMORY_LIMIT_KB} && exec "$0" "$@"')
+    return slipkit(*args, cwd=cwd, timeout=timeout, prefix=limit)
 
 
 @dataclass(frozen=True)

@@ -8,8 +8,6 @@ issue 14: its emulator queued frames and sampled at send time, never hung, strea
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -26,7 +24,7 @@ from schemas.trial import TrialReader
 from sim.launcher import SimRig
 from sim.takktile_firmware import FrameTruth, true_sample_times
 from slipkit.devices import SimTakkTileSource, open_robot, open_takktile
-from tests.faults.procs import ROOT
+from tests.cli import assert_clean_error, slipkit
 
 MS = 1_000_000
 STALL_S = 0.05
@@ -153,19 +151,8 @@ def test_the_calibration_record_names_the_coefficient_overflow(sim_rig: SimRig, 
     assert calibration is not None
     got = {(b.row, b.column): b.coefficients_of for b in calibration.barometers}
     assert got[(0, 5)] == (1, 0) and sum(v is not None for v in got.values()) == 1
-    info = slipkit("info", str(result.path))
-    assert info.returncode == 0 and "12 barometers; coefficients: (0, 5) has (1, 0)'s" in info.stdout
-
-
-def slipkit(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "slipkit", *args],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=False,
-    )
+    info = slipkit("info", str(result.path), timeout=60)
+    assert info.code == 0 and "12 barometers; coefficients: (0, 5) has (1, 0)'s" in info.out
 
 
 @pytest.mark.slow
@@ -175,14 +162,12 @@ def test_rates_the_timer_cannot_make_are_refused_and_slow_ones_record(
     common = ["--robot", sim_rig.robot_url, "--takktile", sim_rig.takktile_url, "--duration", "1"]
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
-    refused = slipkit("record", str(tmp_path / "a"), *common, "--rate-hz", "2", "--trial", "two")
-    assert refused.returncode != 0 and "Traceback" not in refused.stderr
-    lines = [line for line in refused.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: "), refused.stderr
-    assert "rate_hz 2 is out of reach" in lines[0] and "3.79 to 691 Hz" in lines[0]
+    refused = slipkit("record", str(tmp_path / "a"), *common, "--rate-hz", "2", "--trial", "two", timeout=60)
+    line = assert_clean_error(refused, "rate_hz 2 is out of reach")
+    assert "3.79 to 691 Hz" in line
     assert not any((tmp_path / "a").iterdir())
-    slow = slipkit("record", str(tmp_path / "b"), *common, "--rate-hz", "10", "--trial", "ten")
-    assert slow.returncode == 0, slow.stderr
+    slow = slipkit("record", str(tmp_path / "b"), *common, "--rate-hz", "10", "--trial", "ten", timeout=60)
+    assert slow.code == 0, slow.err
     sync = read(tmp_path / "b" / "ten.mcap", topics.SYNC_SAMPLE)
     assert 8 <= len(sync) <= 15  # 1 s at 10 Hz, and what the final tick syncs
     assert float(np.median(np.diff(sync["stamp_ns"].to_numpy()))) == pytest.approx(100 * MS, rel=0.02)

@@ -8,8 +8,6 @@ tests/faults/test_issue14_contact.py; these trials are written like the recorder
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -28,10 +26,10 @@ from labeller.samples import LabelledTrial, label_trial
 from labeller.sources import load_trial, unit_tare_noise
 from labeller.writers import MAT_SINGLE_WINDOW
 from schemas.metadata import BarometerCalibration, Calibration, ContactInfo
+from tests.cli import slipkit
 from tests.labeller.conftest import sample_frame, twist
 from tests.labeller.synthetic import TrialSpec, slide, static, write_trial
 
-ROOT = Path(__file__).resolve().parents[2]
 T0_NS, PERIOD_NS = 1_000_000_000, 10_000_000  # the synthetic trials' first stamp and frame period
 Fields = dict[str, npt.NDArray[np.generic]]
 
@@ -183,10 +181,9 @@ def test_the_card_and_slipkit_label_say_how_contact_was_decided_and_what_is_flag
     assert "no force zeroing: contact is decided" in readme
     assert json.loads((tmp_path / "ds" / "card.json").read_text()) == card
 
-    proc = subprocess.run([sys.executable, "-m", "slipkit", "label", str(trials)], capture_output=True,
-                          text=True, timeout=120, cwd=ROOT, check=False)  # fmt: skip
-    assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr
-    out = " ".join(proc.stdout.split())  # rich wraps long lines
+    proc = slipkit("label", str(trials))
+    assert proc.code == 0 and "Traceback" not in proc.err, proc.err
+    out = " ".join(proc.out.split())  # rich wraps long lines
     assert "contact rule │ force and barometers" in out and "contact rule │ unrecorded" in out
     assert "flagged: force and barometers disagree: force without the barometers for 1.20 s" in out
     assert "1 of 3 trials flagged: force and barometers disagree for longer than 0.5 s: b-old.mcap" in out

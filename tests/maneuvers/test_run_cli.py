@@ -2,16 +2,12 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
 from schemas.trial import TrialReader
-
-ROOT = Path(__file__).resolve().parents[2]
+from tests.cli import assert_clean_error, slipkit
 
 PLAN = """
 name = "cli"
@@ -30,27 +26,6 @@ pause_before_s = 0.2
 pause_turn_s = 0.1
 pause_after_s = 0.2
 """
-
-
-@dataclass(frozen=True)
-class Result:
-    code: int
-    out: str
-    err: str
-
-
-def slipkit(*args: str, timeout: float = 120.0) -> Result:
-    proc = subprocess.run([sys.executable, "-m", "slipkit", *args], capture_output=True, text=True,
-                          timeout=timeout, cwd=ROOT, check=False)  # fmt: skip
-    return Result(proc.returncode, proc.stdout, proc.stderr)
-
-
-def one_error_line(result: Result) -> str:
-    assert result.code != 0, result
-    assert "Traceback" not in result.err + result.out, result.err
-    lines = [line for line in result.err.splitlines() if line.strip()]
-    assert len(lines) == 1, result.err
-    return lines[0]
 
 
 @pytest.mark.parametrize(
@@ -81,8 +56,7 @@ def test_bad_plans_are_rejected_naming_key_and_value(
 ) -> None:
     plan = tmp_path / "bad.toml"
     plan.write_text(PLAN.replace(*edit))
-    line = one_error_line(slipkit("run", str(plan), "--dry-run"))
-    assert message in line
+    assert_clean_error(slipkit("run", str(plan), "--dry-run"), message)
 
 
 def test_dry_run_lists_trials_and_moves_nothing(tmp_path: Path) -> None:
@@ -119,7 +93,7 @@ def test_sim_run_records_then_resume_skips(tmp_path: Path) -> None:
     assert "done: 1 of 1 trials" in first.err
 
     again = slipkit("run", str(plan), "--sim", "--out", str(out))
-    assert "1 of 1 trials are already recorded" in one_error_line(again)
+    assert_clean_error(again, "1 of 1 trials are already recorded")
     resumed = slipkit("run", str(plan), "--sim", "--out", str(out), "--resume")
     assert resumed.code == 0, resumed.err
     assert "skipped cli-000-planar-translation-5cmps-5N-r0" in resumed.err

@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 
 from schemas.trial import TrialReader
+from tests.cli import assert_clean_error, slipkit
 from tests.recorder.bagbuilder import BagSpec, recording, write_ros1_bag
-from tests.slipkit.conftest import assert_clean_error, run_cli
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +27,7 @@ def bags(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 
 def test_import_then_export(tmp_path: Path, bags: dict[str, Path]) -> None:
-    result = run_cli(
+    result = slipkit(
         "import",
         str(bags["ok"]),
         str(bags["custom"]),
@@ -44,7 +44,7 @@ def test_import_then_export(tmp_path: Path, bags: dict[str, Path]) -> None:
     )
     assert result.code != 0  # ok.bag has no /slip_velocity
     assert_clean_error(result, "--map velocity=/slip_velocity")
-    result = run_cli(
+    result = slipkit(
         "import",
         str(bags["custom"]),
         "-o",
@@ -63,24 +63,24 @@ def test_import_then_export(tmp_path: Path, bags: dict[str, Path]) -> None:
         assert reader.trial.material == "plastic"
     out = tmp_path / "bags"
     out.mkdir()
-    result = run_cli("export-bag", str(tmp_path / "custom.mcap"), "-o", str(out))
+    result = slipkit("export-bag", str(tmp_path / "custom.mcap"), "-o", str(out))
     assert result.code == 0, result.err
     assert (out / "custom" / "metadata.yaml").is_file() and (out / "custom" / "custom.mcap").is_file()
 
 
 def test_import_errors_are_one_line(tmp_path: Path, bags: dict[str, Path]) -> None:
-    assert_clean_error(run_cli("import", str(bags["novel"]), "-o", str(tmp_path)), "has no velocity source")
+    assert_clean_error(slipkit("import", str(bags["novel"]), "-o", str(tmp_path)), "has no velocity source")
     bad = tmp_path / "bad.bag"
     bad.write_bytes(b"#ROSBAG V2.0\n" + bytes(64))
-    assert_clean_error(run_cli("import", str(bad), "-o", str(tmp_path)), "bad.bag: not a readable bag")
+    assert_clean_error(slipkit("import", str(bad), "-o", str(tmp_path)), "bad.bag: not a readable bag")
     assert_clean_error(
-        run_cli("import", str(bags["ok"]), "-o", str(tmp_path), "--map", "speed=/x"), "unknown stream 'speed'"
+        slipkit("import", str(bags["ok"]), "-o", str(tmp_path), "--map", "speed=/x"), "unknown stream 'speed'"
     )
     assert_clean_error(
-        run_cli("export-bag", str(tmp_path / "none.mcap"), "-o", str(tmp_path)), "no such file"
+        slipkit("export-bag", str(tmp_path / "none.mcap"), "-o", str(tmp_path)), "no such file"
     )
     assert_clean_error(
-        run_cli("import", str(bags["ok"]), "-o", str(tmp_path), "-j", "-1"), "--jobs must be >= 0"
+        slipkit("import", str(bags["ok"]), "-o", str(tmp_path), "-j", "-1"), "--jobs must be >= 0"
     )
 
 
@@ -89,7 +89,7 @@ def test_several_bags_import_in_worker_processes_by_default(tmp_path: Path, bags
     second.write_bytes(bags["ok"].read_bytes())
     out = tmp_path / "trials"
     out.mkdir()
-    result = run_cli("import", str(bags["ok"]), str(second), "-o", str(out))
+    result = slipkit("import", str(bags["ok"]), str(second), "-o", str(out))
     assert result.code == 0, result.err
     lines = [line for line in result.out.splitlines() if line.strip()]
     assert lines[0].startswith(f"{out / 'ok.mcap'}: 100 samples")  # in the order given
@@ -100,7 +100,7 @@ def test_several_bags_import_in_worker_processes_by_default(tmp_path: Path, bags
 
 
 def test_help_names_the_options() -> None:
-    result = run_cli("import", "--help")
+    result = slipkit("import", "--help")
     assert result.code == 0
     for option in ("--map", "--trial-per", "--velocity-frame", "--surface", "--material", "--join"):
         assert option in result.out

@@ -10,7 +10,7 @@ import pytest
 from mcap.writer import Writer
 
 from sim.synthetic import SyntheticTrial, write_synthetic_trial
-from tests.slipkit.conftest import assert_clean_error, run_cli
+from tests.cli import assert_clean_error, slipkit
 
 
 @pytest.fixture(scope="module")
@@ -22,14 +22,14 @@ def trial(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_version_and_help() -> None:
-    result = run_cli("--version")
+    result = slipkit("--version")
     assert result.code == 0 and result.out.startswith("slipkit ")
-    result = run_cli("--help")
+    result = slipkit("--help")
     assert result.code == 0 and "info" in result.out and "recover" in result.out
 
 
 def test_info_reports_rates_metadata_and_health(trial: Path) -> None:
-    result = run_cli("info", "--json", str(trial))
+    result = slipkit("info", "--json", str(trial))
     assert result.code == 0, result.err
     (summary,) = json.loads(result.out)
     assert summary["health"] == "finished" and summary["crc"] == "ok"
@@ -37,7 +37,7 @@ def test_info_reports_rates_metadata_and_health(trial: Path) -> None:
     assert sync["messages"] == 400 and sync["rate_median_hz"] == pytest.approx(100.0)
     assert sync["gaps"] == 0
     assert summary["metadata"]["trial"]["trial_id"] == "trial"
-    text = run_cli("info", str(trial))
+    text = slipkit("info", str(trial))
     assert text.code == 0 and "/takktile/raw" in text.out and "health: finished" in text.out
 
 
@@ -45,14 +45,14 @@ def test_recover_a_truncated_trial(trial: Path, tmp_path: Path) -> None:
     data = trial.read_bytes()
     partial = tmp_path / "cut.mcap.partial"
     partial.write_bytes(data[: len(data) * 2 // 3])
-    result = run_cli("recover", str(partial))
+    result = slipkit("recover", str(partial))
     assert result.code == 3, result.err  # the torn tail is lost, everything before it kept
     assert result.out.startswith("recovered ") and "cut.mcap" in result.out
-    info = json.loads(run_cli("info", "--json", str(tmp_path / "cut.mcap")).out)[0]
+    info = json.loads(slipkit("info", "--json", str(tmp_path / "cut.mcap")).out)[0]
     assert info["health"] == "recovered"
-    again = run_cli("recover", str(partial))
+    again = slipkit("recover", str(partial))
     assert_clean_error(again, "already exists")
-    elsewhere = run_cli("recover", str(partial), "-o", str(tmp_path / "missing" / "x.mcap"))
+    elsewhere = slipkit("recover", str(partial), "-o", str(tmp_path / "missing" / "x.mcap"))
     assert_clean_error(elsewhere, "output directory")
 
 
@@ -60,10 +60,10 @@ def test_recover_exit_codes(tmp_path: Path, trial: Path) -> None:
     data = trial.read_bytes()
     header_only = tmp_path / "h.mcap.partial"
     header_only.write_bytes(data[:40])
-    assert run_cli("recover", str(header_only)).code == 1
+    assert slipkit("recover", str(header_only)).code == 1
     intact = tmp_path / "whole.mcap.partial"
     intact.write_bytes(data)
-    assert run_cli("recover", str(intact), "-o", str(tmp_path / "whole-out.mcap")).code == 0
+    assert slipkit("recover", str(intact), "-o", str(tmp_path / "whole-out.mcap")).code == 0
 
 
 def _write(path: Path, data: bytes) -> Path:
@@ -94,6 +94,6 @@ def _other_profile(path: Path, profile: str, with_trial: bool) -> Path:
 )
 def test_bad_inputs_get_one_line_errors(tmp_path: Path, make: object, match: str) -> None:
     path = make(tmp_path)  # type: ignore[operator]
-    assert_clean_error(run_cli("info", str(path)), match)
+    assert_clean_error(slipkit("info", str(path)), match)
     if match not in ("not a slipkit trial", "no 'trial' metadata"):
-        assert_clean_error(run_cli("recover", str(path), "-o", str(tmp_path / "out.mcap")), match)
+        assert_clean_error(slipkit("recover", str(path), "-o", str(tmp_path / "out.mcap")), match)

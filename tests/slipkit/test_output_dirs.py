@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from sim.synthetic import SyntheticTrial, write_synthetic_trial
-from tests.slipkit.conftest import assert_clean_error, run_cli
+from tests.cli import assert_clean_error, slipkit
 
 
 @pytest.fixture(scope="module")
@@ -19,16 +19,16 @@ def trial(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_the_readmes_first_record_works_in_an_empty_directory(tmp_path: Path) -> None:
-    result = run_cli("record", "trials/", "--sim", "--duration", "1", cwd=tmp_path, timeout=180)
+    result = slipkit("record", "trials/", "--sim", "--duration", "1", cwd=tmp_path, timeout=180)
     assert result.code == 0, result.err
     assert len(list((tmp_path / "trials").glob("*.mcap"))) == 1
 
 
 def test_export_bag_and_view_create_their_directories(tmp_path: Path, trial: Path) -> None:
-    result = run_cli("export-bag", str(trial), "-o", str(tmp_path / "bags" / "today"))
+    result = slipkit("export-bag", str(trial), "-o", str(tmp_path / "bags" / "today"))
     assert result.code == 0, result.err
     assert (tmp_path / "bags" / "today" / "trial" / "metadata.yaml").is_file()
-    result = run_cli("view", str(trial), "--save", str(tmp_path / "views"))
+    result = slipkit("view", str(trial), "--save", str(tmp_path / "views"))
     assert result.code == 0, result.err
     assert (tmp_path / "views" / "trial.rrd").is_file()
 
@@ -58,6 +58,6 @@ def test_a_file_in_the_way_is_one_clear_error(
     a_file = tmp_path / "afile"
     a_file.write_text("not a directory")
     values = {"t": str(trial), "f": str(a_file)}
-    result = run_cli(*(a.format(**values) for a in args))
+    result = slipkit(*(a.format(**values) for a in args))
     assert_clean_error(result, match.format(**values))
     assert a_file.read_text() == "not a directory"

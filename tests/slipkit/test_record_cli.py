@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -12,12 +11,17 @@ from pathlib import Path
 import pytest
 
 from schemas import topics
+from schemas.errors import TrialError
 from schemas.recover import recover
 from schemas.trial import TrialReader
 from sim.launcher import SimRig
-from tests.slipkit.conftest import ROOT, assert_clean_error, run_cli
+from tests.cli import assert_clean_error, slipkit, slipkit_popen
+from tests.wait import wait_until
 
 FLUSH_INTERVAL_NS = 500_000_000
+#: Sync samples a background recording has written before a test signals it (half a second at
+#: 100 Hz): the trial a signal finishes then has data to check.
+READY_SAMPLES = 50
 
 
 def rig_children(pid: int) -> list[int]:
@@ -37,17 +41,12 @@ def rig_children(pid: int) -> list[int]:
     return found
 
 
-def gone(pid: int, timeout_s: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        try:
-            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-        except OSError:
-            return True
-        if state in ("Z", "X"):
-            return True
-        time.sleep(0.05)
-    return False
+def gone(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return True
+    return state in ("Z", "X")
 
 
 @pytest.fixture
@@ -61,28 +60,36 @@ def recorder(tmp_path: Path) -> Iterator[list[subprocess.Popen[str]]]:
         proc.wait(timeout=10)
 
 
-def start_recording(procs: list[subprocess.Popen[str]], out: Path, name: str) -> subprocess.Popen[str]:
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "slipkit", "record", str(out), "--sim", "--trial", name],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+def recorded_samples(partial: Path, scratch: Path) -> int:
+    """Sync samples the recording has flushed to `partial` so far (a recovered copy in `scratch`)."""
+    try:
+        report = recover(partial, scratch, overwrite=True)
+    except TrialError:  # nothing flushed yet: a header at most
+        return 0
+    return report.per_topic.get(topics.SYNC_SAMPLE, 0)
+
+
+def start_recording(
+    procs: list[subprocess.Popen[str]], out: Path, name: str, *, samples: int = READY_SAMPLES
+) -> subprocess.Popen[str]:
+    """`slipkit record --sim` in the background, returned once it has flushed `samples` sync samples
+    (past start-up: recording, a signal finishes the trial rather than aborting the start)."""
+    proc = slipkit_popen("record", str(out), "--sim", "--trial", name)
     procs.append(proc)
     partial = out / f"{name}.mcap.partial"
-    deadline = time.monotonic() + 60
-    while not partial.exists():
+    scratch = out.parent / f"{name}-so-far.mcap"
+
+    def recording() -> bool:
         assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline, "the recording did not start"
-        time.sleep(0.05)
-    time.sleep(1.0)  # past start-up: recording, signal handlers installed
+        return partial.exists() and recorded_samples(partial, scratch) >= samples
+
+    wait_until(recording, what=f"{samples} sync samples in {partial}", timeout=120, poll_s=0.1)
     return proc
 
 
 @pytest.mark.slow
 def test_sim_trial_with_metadata(tmp_path: Path) -> None:
-    result = run_cli(
+    result = slipkit(
         "record",
         str(tmp_path),
         "--sim",
@@ -118,7 +125,7 @@ def test_sim_trial_with_metadata(tmp_path: Path) -> None:
     assert timing is not None and timing.samples == counts[topics.SYNC_SAMPLE] >= 130
     assert counts[topics.SYNC_SAMPLE] == counts[topics.TAKKTILE_RAW]
     assert (sync["sync_mode"] == 1).all()
-    again = run_cli("record", str(tmp_path), "--sim", "--duration", "1", "--trial", "t1")
+    again = slipkit("record", str(tmp_path), "--sim", "--duration", "1", "--trial", "t1")
     assert_clean_error(again, "already exists")
 
 
@@ -153,11 +160,10 @@ def test_sigkill_loses_at_most_the_flush_interval_and_the_rig_dies(
     proc = start_recording(recorder, tmp_path, "killed")
     rigs = rig_children(proc.pid)
     assert len(rigs) == 1
-    time.sleep(1.0)
     killed_ns = time.monotonic_ns()
     proc.kill()
     proc.wait(timeout=10)
-    assert gone(rigs[0]), "the simulated rig outlived its recorder"
+    wait_until(lambda: gone(rigs[0]), what="the simulated rig to die with its recorder", timeout=10)
     report = recover(tmp_path / "killed.mcap.partial")
     assert report.messages > 0
     with TrialReader(report.output) as reader:
@@ -173,7 +179,7 @@ def test_sigkill_loses_at_most_the_flush_interval_and_the_rig_dies(
 
 
 def test_unreachable_robot_is_one_clear_line(tmp_path: Path) -> None:
-    result = run_cli(
+    result = slipkit(
         "record",
         str(tmp_path),
         "--robot",
@@ -188,7 +194,7 @@ def test_unreachable_robot_is_one_clear_line(tmp_path: Path) -> None:
 
 
 def test_no_board_is_one_clear_line(tmp_path: Path, sim_rig: SimRig) -> None:
-    result = run_cli("record", str(tmp_path), "--robot", sim_rig.robot_url, "--takktile", "takktile://usb")
+    result = slipkit("record", str(tmp_path), "--robot", sim_rig.robot_url, "--takktile", "takktile://usb")
     assert_clean_error(result, "TakkTile board")
     assert list(tmp_path.iterdir()) == []
 
@@ -205,17 +211,11 @@ def test_no_board_is_one_clear_line(tmp_path: Path, sim_rig: SimRig) -> None:
     ],
 )
 def test_bad_arguments_are_one_clear_line(tmp_path: Path, args: list[str], message: str) -> None:
-    assert_clean_error(run_cli("record", str(tmp_path), *args), message)
+    assert_clean_error(slipkit("record", str(tmp_path), *args), message)
 
 
 def test_nothing_simulated_without_sim(tmp_path: Path) -> None:
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "slipkit", "record", str(tmp_path), "--robot", "ur://127.0.0.254"],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    proc = slipkit_popen("record", str(tmp_path), "--robot", "ur://127.0.0.254")
     spawned = []
     while proc.poll() is None:
         spawned += rig_children(proc.pid)
