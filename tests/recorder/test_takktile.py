@@ -170,8 +170,13 @@ def test_streams_at_the_set_rate(make_backend: MakeBackend, drivers: list[TakkTi
         driver = open_driver(backend, drivers, rate_hz=rate_hz)
         assert backend.board().period_ns == pytest.approx(1e9 / rate_hz, rel=0.01)
         stamps = np.array([driver.read_frame().receive_ns for _ in range(n)])
-        # Median interval: robust to a scheduling hiccup on a loaded machine.
-        assert float(np.median(np.diff(stamps))) == pytest.approx(1e9 / rate_hz, rel=0.05)
+        # The board converts the next frame once the host took the last: a frame that waited in
+        # the pipe for a starved host (the emulator knows how long) delays the ones after it.
+        taken = [t for t in backend.board().frame_truth() if t.taken_ns >= 0][-n:]
+        waited = np.array([t.taken_ns - t.ready_ns for t in taken])
+        # Median interval: robust to a scheduling hiccup between a take and its stamp.
+        intervals = np.diff(stamps) - waited[1:]
+        assert float(np.median(intervals)) == pytest.approx(1e9 / rate_hz, rel=0.05), (np.diff(stamps), waited)
         driver.close()
 
 
@@ -224,22 +229,30 @@ def test_stamps_are_sample_times_across_host_stalls(
         if k % 30 == 29:
             time.sleep(0.05)  # the host is away: the board holds one frame and makes no more
         frames.append(driver.read_frame())
-    truth = {t.number: t.sample_ns for t in backend.board().frame_truth()}
+    truth = {t.number: t for t in backend.board().frame_truth()}
     numbers = [CounterSource.number(driver.compensate(f)[0]) for f in frames]
-    error_ms = np.array([(f.sample_ns - truth[k]) / 1e6 for f, k in zip(frames, numbers, strict=True)])
-    receive_error_ms = np.array(
-        [(f.receive_ns - truth[k]) / 1e6 for f, k in zip(frames, numbers, strict=True)]
-    )
     assert np.diff(numbers).tolist() == [1] * 119  # no frame made is lost on the way
-    # The error is the host's latency in stamping two frames in a row: tiny, with a tail on a
-    # loaded machine (bench/record.py reports the p99 on a quiet one).
-    assert float(np.median(np.abs(error_ms))) < 0.5, error_ms
-    assert float(np.percentile(np.abs(error_ms), 90)) < 1.0, error_ms
+    true_ns = np.array([truth[k].sample_ns for k in numbers])
+    error_ms = (np.array([f.sample_ns for f in frames]) - true_ns) / 1e6
+    receive_error_ms = (np.array([f.receive_ns for f in frames]) - true_ns) / 1e6
+    # A conversion starts when the host takes the previous frame; the host can only stamp that
+    # take after the read returns. So a stamp is late by the host's delay in stamping the last
+    # take (which a loaded machine stretches, and the emulator knows), or by what the previous
+    # stamp was late (the timer-period floor carries it): never more, and never early.
+    stamping_ms = np.array(
+        [(f.receive_ns - truth[k].taken_ns) / 1e6 for f, k in zip(frames, numbers, strict=True)]
+    )
+    allowed_ms = np.maximum(stamping_ms[:-1], error_ms[:-1]) + 0.001
+    assert (error_ms >= 0).all(), error_ms
+    assert (error_ms[1:] <= allowed_ms).all(), np.stack([error_ms[1:], allowed_ms])
     assert float(np.median(receive_error_ms)) > 9.0  # uncorrected: a whole period late
     stamps = np.array([f.sample_ns for f in frames])
     steps_ms = np.diff(stamps) / 1e6
     assert steps_ms.min() > 8.0  # never two stamps closer than the timer period
-    assert (steps_ms > 45).sum() == 3  # each stall: one gap of ~5 periods the board never sampled
+    # Each stall: a gap of ~5 periods the board never sampled (a starved test thread can add
+    # more, to the truth as to the stamps).
+    stalls = [29, 59, 89]
+    assert (steps_ms[stalls] > 45).all(), steps_ms[stalls]
 
 
 def test_a_hung_read_loop_is_device_loss(make_backend: MakeBackend, drivers: list[TakkTileDriver]) -> None:
@@ -290,7 +303,10 @@ def test_slow_rates_the_timer_cannot_make_are_refused(
     assert not backend.board().streaming
     driver = open_driver(backend, drivers, rate_hz=5)  # slow, but the timer fires
     frame = driver.read_frame()  # the default timeout covers two periods (400 ms)
-    assert frame.receive_ns - frame.sample_ns == pytest.approx(0.2e9, rel=0.02)
+    taken = [t for t in backend.board().frame_truth() if t.taken_ns >= 0][-1]
+    assert taken.ready_ns - taken.sample_ns == pytest.approx(0.2e9, rel=0.02)  # a 5 Hz frame
+    # stamped a period before it was received: late only by however late the host took it
+    assert 0 <= frame.sample_ns - taken.sample_ns <= max(0, frame.receive_ns - taken.ready_ns) + 4_000_000
 
 
 def test_timeouts(make_backend: MakeBackend, drivers: list[TakkTileDriver]) -> None:

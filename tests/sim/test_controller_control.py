@@ -17,8 +17,10 @@ import rtde_receive
 from sim.controller.commands import REALTIME, Cmd
 from sim.controller.ft_sensor import E_SERIES_ESTIMATE, ForceEstimateSpec
 from sim.controller.script_runtime import parse_register_offset
+from sim.feed import WorldSample
 from sim.launcher import SimRig
 from tests.conftest import SimRigPool
+from tests.wait import wait_until
 
 HOME = [0.40, -0.30, 0.25, math.pi, 0.0, 0.0]
 SURFACE_Z = 0.200
@@ -61,8 +63,8 @@ def _eseries_arm(sim_rig_pool: SimRigPool) -> Iterator[Arm]:
 def _reset(arm: Arm) -> Arm:
     rig, control, receive = arm
     rig.faults.reset()
-    assert wait_until(lambda: receive.getActualTCPPose()[:3] == pytest.approx(HOME[:3]))
-    assert wait_until(control.isProgramRunning)
+    wait_until(lambda: receive.getActualTCPPose()[:3] == pytest.approx(HOME[:3]), what="the arm at home")
+    wait_until(control.isProgramRunning, what="the control script running")
     return arm
 
 
@@ -78,20 +80,33 @@ def eseries_arm(_eseries_arm: Arm) -> Arm:
     return _reset(_eseries_arm)
 
 
-def wait_until(predicate: Callable[[], bool], timeout_s: float = 3.0) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.005)
-    return predicate()
+# Durations below are the controller's own (its RTDE `timestamp`), not the host's: a starved
+# emulator steps its missed cycles late, so a wall-clock sleep holds an unknown number of them.
+
+
+def snapshot(receive: rtde_receive.RTDEReceiveInterface) -> tuple[float, list[float], list[float]]:
+    """(controller time, TCP pose, TCP speed) of one controller sample: each getter reads the
+    newest package, so read again until the timestamp did not change in between."""
+    while True:
+        stamp = receive.getTimestamp()
+        pose, speed = receive.getActualTCPPose(), receive.getActualTCPSpeed()
+        if receive.getTimestamp() == stamp:
+            return stamp, pose, speed
+
+
+def wait_controller_s(receive: rtde_receive.RTDEReceiveInterface, seconds: float, since: float) -> float:
+    """Wait until the controller's clock reads `since + seconds`; its time then."""
+    return wait_until(
+        lambda: (now := receive.getTimestamp()) >= since + seconds and now,
+        what=f"{seconds} s of controller time",
+    )
 
 
 def test_control_interface_uploads_and_starts_the_script(eseries_arm: Arm) -> None:
     rig, control, receive = eseries_arm
     assert control.isConnected()
     assert control.isProgramRunning()
-    assert wait_until(lambda: receive.getRuntimeState() == 2)
+    wait_until(lambda: receive.getRuntimeState() == 2, what="runtime state PLAYING")
     status = rig.faults.status()
     assert status["program_bytes"] > 10_000 and status["register_offset"] == 0
 
@@ -100,7 +115,7 @@ def test_stop_script_stops_the_program(make_sim_rig: Callable[..., SimRig]) -> N
     rig = make_sim_rig()
     with interfaces(rig) as (control, _receive):
         assert control.isProgramRunning()
-    assert wait_until(lambda: rig.faults.status()["runtime_state"] == 1)
+    wait_until(lambda: rig.faults.status()["runtime_state"] == 1, what="runtime state STOPPED")
 
 
 def test_movel_sync_and_async_reach_the_target(cb3_arm: Arm) -> None:
@@ -109,11 +124,9 @@ def test_movel_sync_and_async_reach_the_target(cb3_arm: Arm) -> None:
     assert control.moveL(target, 0.25, 1.2)
     assert receive.getActualTCPPose()[:3] == pytest.approx(target[:3], abs=1e-4)
     assert control.isSteady()
-    start = time.monotonic()
     assert control.moveL(HOME, 0.25, 1.2, True)
-    assert time.monotonic() - start < 0.3  # async returns before the move ends
-    assert control.getAsyncOperationProgress() >= 0  # running
-    assert wait_until(lambda: control.getAsyncOperationProgress() < 0)  # finished
+    assert control.getAsyncOperationProgress() >= 0  # async returns before the move ends: running
+    wait_until(lambda: control.getAsyncOperationProgress() < 0, what="the async move to finish")
     assert receive.getActualTCPPose()[:3] == pytest.approx(HOME[:3], abs=1e-4)
 
 
@@ -121,12 +134,23 @@ def test_speedl_ramps_to_the_commanded_twist_and_speedstop_stops(eseries_arm: Ar
     _rig, control, receive = eseries_arm
     z0 = receive.getActualTCPPose()[2]
     assert control.speedL([0.0, 0.01, -0.02, 0.0, 0.0, 0.0], 0.5, 0.0)
-    assert wait_until(lambda: receive.getActualTCPSpeed()[2] == pytest.approx(-0.02, abs=1e-6))
-    assert receive.getActualTCPSpeed()[1] == pytest.approx(0.01, abs=1e-6)
-    time.sleep(0.2)
+    wait_until(
+        lambda: receive.getActualTCPSpeed()[2] == pytest.approx(-0.02, abs=1e-6), what="-0.02 m/s in z"
+    )
+    t_a, pose_a, speed_a = snapshot(receive)
+    assert speed_a[1] == pytest.approx(0.01, abs=1e-6)
+    assert z0 - pose_a[2] >= 0.0004 - 1e-5  # the ramp alone: v^2 / 2a at 0.5 m/s^2
+    wait_controller_s(receive, 0.2, since=t_a)
+    t_b, pose_b, speed_b = snapshot(receive)
+    assert speed_b[2] == pytest.approx(-0.02, abs=1e-6)
+    assert pose_b[2] - pose_a[2] == pytest.approx(-0.02 * (t_b - t_a), abs=1e-5)  # v x controller time
     assert control.speedStop(2.0)
-    assert receive.getActualTCPSpeed() == pytest.approx([0.0] * 6, abs=1e-9)
-    assert receive.getActualTCPPose()[2] == pytest.approx(z0 - 0.0045, abs=0.001)
+    t_c, pose_c, speed_c = snapshot(receive)
+    assert speed_c == pytest.approx([0.0] * 6, abs=1e-9)
+    # Braking at 2 m/s^2 covers v^2 / 2a = 0.1 mm, after whatever the controller ran at speed
+    # until the stop arrived (no longer than until it had stopped).
+    braking_m = pose_b[2] - pose_c[2]
+    assert 0.0001 - 1e-5 <= braking_m <= 0.0001 + 0.02 * (t_c - t_b) + 1e-5
 
 
 def test_servol_tracks_a_moving_target(eseries_arm: Arm) -> None:
@@ -135,9 +159,11 @@ def test_servol_tracks_a_moving_target(eseries_arm: Arm) -> None:
     for _ in range(50):
         pose[0] += 0.0004
         assert control.servoL(pose, 0.5, 0.5, 0.002, 0.05, 300)
-        time.sleep(0.002)
-    time.sleep(0.4)
-    assert receive.getActualTCPPose()[0] == pytest.approx(pose[0], abs=5e-4)
+        time.sleep(0.002)  # a 500 Hz stream of set points
+    wait_until(
+        lambda: receive.getActualTCPPose()[0] == pytest.approx(pose[0], abs=5e-4),
+        what="the arm at the target",
+    )
     assert control.servoStop()
 
 
@@ -153,13 +179,21 @@ def press_with_force_mode(control: rtde_control.RTDEControlInterface, force_n: f
 
 
 def estimate_readings(receive: rtde_receive.RTDEReceiveInterface, seconds: float = 0.3) -> list[float]:
-    """actual_TCP_force z, polled every 5 ms (distinct controller samples at 125 and 500 Hz)."""
-    readings = []
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        readings.append(receive.getActualTCPForce()[2])
+    """actual_TCP_force z over `seconds` of controller time, polled every 5 ms; one reading per
+    controller sample (a starved poll sees the same sample twice: not an independent reading)."""
+    readings: dict[float, float] = {}
+    start = receive.getTimestamp()
+    while (stamp := receive.getTimestamp()) < start + seconds:
+        force = receive.getActualTCPForce()[2]
+        if receive.getTimestamp() == stamp:
+            readings.setdefault(stamp, force)
         time.sleep(0.005)
-    return readings
+    return list(readings.values())
+
+
+def between(samples: list[WorldSample], start_s: float, end_s: float) -> list[WorldSample]:
+    """The feed's samples from controller time `start_s` to `end_s`."""
+    return [s for s in samples if start_s <= s.controller_time_s <= end_s]
 
 
 def drift_bound_n(spec: ForceEstimateSpec, seconds_since_zero: float) -> float:
@@ -176,13 +210,14 @@ def test_force_mode_settles_at_the_commanded_force(surface: str, make_sim_rig: C
     spec = E_SERIES_ESTIMATE
     with interfaces(rig) as (control, receive), rig.feed() as feed:
         assert press_with_force_mode(control, 5.0)
-        zeroed_at = time.monotonic()
-        assert wait_until(lambda: (s := feed.latest()) is not None and s.in_contact)
-        time.sleep(0.5)
-        since = time.monotonic_ns()
+        zeroed_at = receive.getTimestamp()  # no later than the zeroing: the drift bound holds
+        touched = wait_until(lambda: (s := feed.latest()) is not None and s.in_contact and s, what="contact")
+        since = wait_controller_s(receive, 0.5, since=touched.controller_time_s)  # settled
         readings = estimate_readings(receive)
-        during = feed.history(since)
-        elapsed_s = time.monotonic() - zeroed_at
+        until = receive.getTimestamp()
+        wait_until(lambda: feed.latest().controller_time_s >= until, what="the feed to catch up")  # type: ignore[union-attr]
+        during = between(feed.history(), since, until)
+        elapsed_s = until - zeroed_at
         assert receive.getActualTCPPose()[2] < SURFACE_Z  # the rubber is indented
         assert control.forceModeStop()
     # Its estimate averages to the command, within the white noise's standard error ...
@@ -199,13 +234,13 @@ def test_force_mode_slide_produces_kinetic_friction(cb3_arm: Arm) -> None:
     sim_rig, control, receive = cb3_arm
     with sim_rig.feed() as feed:
         assert press_with_force_mode(control, 5.0)
-        assert wait_until(lambda: (s := feed.latest()) is not None and s.in_contact)
+        wait_until(lambda: (s := feed.latest()) is not None and s.in_contact, what="contact")
         assert control.speedL([0.05, 0.0, 0.0, 0.0, 0.0, 0.0], 0.5, 0.0)
-        time.sleep(0.4)
-        since = time.monotonic_ns()
-        time.sleep(0.5)
+        since = wait_controller_s(receive, 0.4, since=receive.getTimestamp())  # past the ramp
+        until = wait_controller_s(receive, 0.5, since=since)
         speed = receive.getActualTCPSpeed()
-        during = feed.history(since)
+        wait_until(lambda: feed.latest().controller_time_s >= until, what="the feed to catch up")  # type: ignore[union-attr]
+        during = between(feed.history(), since, until)
     assert control.speedStop() and control.forceModeStop()
     assert speed[0] == pytest.approx(0.05, abs=1e-6)
     # Regulating on a ±10 N estimate, the CB3 presses unevenly (0 to 10 N for 5 N): the tip
@@ -220,13 +255,13 @@ def test_protective_stop_makes_commands_fail_until_cleared(cb3_arm: Arm) -> None
     sim_rig, control, receive = cb3_arm
     assert control.speedL([0.02, 0.0, 0.0, 0.0, 0.0, 0.0], 0.5, 0.0)
     sim_rig.faults.protective_stop()
-    assert wait_until(receive.isProtectiveStopped)
-    assert wait_until(lambda: receive.getActualTCPSpeed()[0] == 0.0)
+    wait_until(receive.isProtectiveStopped, what="the protective stop")
+    wait_until(lambda: receive.getActualTCPSpeed()[0] == 0.0, what="the arm at rest")
     assert not control.moveL(HOME, 0.25, 1.2)
     assert not control.speedL([0.01, 0.0, 0.0, 0.0, 0.0, 0.0], 0.5, 0.0)
     sim_rig.faults.clear_protective_stop()
-    assert wait_until(lambda: not receive.isProtectiveStopped())
-    assert wait_until(lambda: receive.getRuntimeState() == 2)
+    wait_until(lambda: not receive.isProtectiveStopped(), what="the protective stop cleared")
+    wait_until(lambda: receive.getRuntimeState() == 2, what="runtime state PLAYING")
     assert control.moveL(HOME, 0.25, 1.2)
 
 
@@ -234,7 +269,7 @@ def test_excessive_contact_force_raises_a_protective_stop(cb3_arm: Arm) -> None:
     _rig, control, receive = cb3_arm
     deep = [0.40, -0.30, SURFACE_Z - 0.012, math.pi, 0.0, 0.0]
     assert not control.moveL(deep, 0.1, 1.2)  # interrupted by the protective stop
-    assert receive.isProtectiveStopped()
+    wait_until(receive.isProtectiveStopped, what="the protective stop to show in the state")
     assert receive.getActualTCPPose()[2] > deep[2]
 
 
@@ -252,7 +287,7 @@ def test_upper_range_registers_and_io_interface(make_sim_rig: Callable[..., SimR
         assert control.moveL([0.40, -0.30, 0.28, math.pi, 0.0, 0.0], 0.25, 1.2)
         assert receive.getActualTCPPose()[2] == pytest.approx(0.28, abs=1e-4)
         assert io.setStandardDigitalOut(2, True)
-        assert wait_until(lambda: receive.getActualDigitalOutputBits() == 4)
+        wait_until(lambda: receive.getActualDigitalOutputBits() == 4, what="digital output 2 set")
     finally:
         io.disconnect()
         control.stopScript()
