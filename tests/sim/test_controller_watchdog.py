@@ -22,6 +22,7 @@ import rtde_control
 
 from sim.feed import FeedClient
 from sim.launcher import SimRig
+from tests.wait import wait_until
 
 MS = 1_000_000
 #: A ur-rtde client that arms the watchdog (argv[2] Hz, 0 = none), starts a slow speedL and
@@ -47,9 +48,15 @@ def moving(feed: FeedClient) -> bool:
 
 
 def rest_after(feed: FeedClient, since_ns: int, within_s: float) -> float | None:
-    """ms from `since_ns` until the TCP is at rest, or None if it is still moving after `within_s`."""
-    time.sleep(within_s)
+    """ms from `since_ns` until the TCP is at rest, or None if it is still moving after `within_s`
+    (of the rig's samples: waits until the rig has sent them, however late a loaded machine)."""
+    end_ns = since_ns + int(within_s * 1e9)
+    wait_until(
+        lambda: (s := feed.latest()) is not None and s.stamp_ns >= end_ns, what=f"{within_s} s of feed"
+    )
     for sample in feed.history(since_ns):
+        if sample.stamp_ns > end_ns:
+            break
         if float(np.linalg.norm(sample.tcp_twist[:3])) < 1e-4:
             return (sample.stamp_ns - since_ns) / MS
     return None
@@ -61,11 +68,7 @@ def kill_client_mid_motion(rig: SimRig, feed: FeedClient, watchdog_hz: float) ->
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)  # fmt: skip
     try:
         assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
-        deadline = time.monotonic() + 10
-        while not moving(feed):
-            assert time.monotonic() < deadline, "the client's speedL never moved the arm"
-            time.sleep(0.005)
-        time.sleep(0.1)
+        wait_until(lambda: moving(feed), what="the client's speedL to move the arm")
     finally:
         killed_ns = time.monotonic_ns()
         proc.kill()
@@ -104,25 +107,30 @@ def test_the_watchdog_stops_the_program_when_the_client_vanishes(
 def test_kicks_keep_the_watchdog_fed_and_a_program_stop_removes_it(sim_rig: SimRig) -> None:
     control = rtde_control.RTDEControlInterface(sim_rig.robot_host)
     try:
-        assert control.setWatchdog(10.0)
-        assert sim_rig.faults.status()["watchdog_hz"] == 10.0
-        for _ in range(60):  # 0.6 s of kicks every 10 ms: never 0.1 s quiet
+        # 4 Hz: a kick every 10 ms leaves 0.25 s to spare, more than a loaded machine starves
+        # this loop (the watchdog counts host time, so a starved kicker would rightly trip it).
+        assert control.setWatchdog(4.0)
+        assert sim_rig.faults.status()["watchdog_hz"] == 4.0
+        trips = sim_rig.faults.status()["watchdog_trips"]
+        kicked = time.monotonic()
+        last_kick = kicked
+        while last_kick - kicked < 0.75:  # three timeouts of kicks, never 0.25 s quiet
+            last_kick = time.monotonic()
             control.kickWatchdog()
             time.sleep(0.01)
         assert control.isProgramRunning()
-        trips = sim_rig.faults.status()["watchdog_trips"]
-        time.sleep(0.3)  # quiet: it trips
+        assert sim_rig.faults.status()["watchdog_trips"] == trips
+        wait_until(
+            lambda: sim_rig.faults.status()["watchdog_trips"] == trips + 1, what="the watchdog to trip"
+        )
+        assert time.monotonic() - last_kick >= 0.25  # not before its timeout (load only adds to it)
         status = sim_rig.faults.status()
-        assert status["watchdog_trips"] == trips + 1 and status["runtime_state"] == 1
-        assert status["watchdog_hz"] is None
+        assert status["runtime_state"] == 1 and status["watchdog_hz"] is None
         # The program uploaded again starts without a watchdog until one is set.
         assert control.reuploadScript()
-        deadline = time.monotonic() + 5
-        while not control.isProgramRunning():
-            assert time.monotonic() < deadline
-            time.sleep(0.01)
-        time.sleep(0.3)
-        assert control.isProgramRunning()
+        wait_until(control.isProgramRunning, what="the uploaded program to run")
+        time.sleep(0.3)  # quiet for longer than the old timeout: the behaviour under test
+        assert control.isProgramRunning() and sim_rig.faults.status()["watchdog_trips"] == trips + 1
     finally:
         control.stopScript()
         control.disconnect()

@@ -21,6 +21,7 @@ from sim.takktile_chips import SensorBank
 from sim.takktile_firmware import BoardConfig, packets
 from sim.takktile_sources import ConstantSource, FeedSource, PressureSample, ScriptedSource
 from sim.world_state import WorldState
+from tests.wait import wait_until
 
 VID, PID = 0x59E3, 0x74C7
 VENDOR_IN = 0xC0
@@ -177,16 +178,17 @@ def test_the_board_holds_one_frame_and_loses_the_rest_while_the_host_does_not_re
     (dev,) = find(backend)
     board = backend.board()
     start(dev, 1070)  # 10 ms per frame
-    time.sleep(0.2)  # 20 periods without a read
+    time.sleep(0.2)  # 20 periods without a read: the behaviour under test
     assert (board.queued_frames, board.frames_produced, source.calls) == (1, 1, 1)
     taken = time.monotonic_ns()
     dev.read(0x81, 720, 100)  # the frame from 190 ms ago ...
     dev.read(0x81, 720, 100)  # ... and the next, converted when that one was taken
-    first, second = board.frame_truth()
+    truth = board.frame_truth()
+    first, second, *later = truth  # a test starved for a period finds a third made since ...
+    assert len(later) <= 1 and all(t.taken_ns < 0 for t in later)  # ... held, not lost
     assert first.ready_ns < taken - 150_000_000
-    assert 0 <= second.sample_ns - taken < 2_000_000
+    assert second.sample_ns == first.taken_ns >= taken
     assert second.ready_ns - second.sample_ns == board.period_ns  # one period after its conversion
-    assert board.frames_produced == 2
 
 
 def test_write_only_vendor_requests_are_acted_on(make_backend: MakeBackend) -> None:
@@ -259,14 +261,12 @@ def test_the_queued_pipe_of_a_kinder_firmware_stops_production_until_the_host_re
     (dev,) = find(backend)
     board = backend.board()
     start(dev, 1)  # as fast as the sensors allow: ~1.45 ms per frame
-    time.sleep(0.15)  # ~100 frame periods
-    assert board.queued_frames == 8  # 8 x 64-byte buffers, one 48-byte frame each
-    assert board.frames_produced == 8
-    assert source.calls == 9  # and one frame read out, waiting for room
+    wait_until(lambda: board.queued_frames == 8, what="8 frames queued")  # 8 x 64-byte buffers
+    wait_until(lambda: source.calls == 9, what="a ninth frame read out")  # waiting for room
+    time.sleep(0.05)  # ~35 frame periods more without a read: the behaviour under test
+    assert (board.queued_frames, board.frames_produced, source.calls) == (8, 8, 9)
     dev.read(0x81, 720, 100)
-    deadline = time.monotonic() + 1.0
-    while board.frames_produced < 9 and time.monotonic() < deadline:
-        time.sleep(0.001)
+    wait_until(lambda: board.frames_produced == 9, what="the waiting frame queued")
     assert board.frames_produced == 9
 
 
@@ -276,8 +276,11 @@ def test_frames_longer_than_the_read_buffer(make_backend: MakeBackend) -> None:
     (dev,) = find(backend)
     start(dev, 1)
     assert packets(bytes(72)) == 2 and packets(bytes(64)) == 2 and packets(bytes(48)) == 1
-    time.sleep(0.05)
-    assert backend.board().queued_frames == 1  # one 72-byte frame, 2 buffers, held
+    wait_until(
+        lambda: backend.board().queued_frames == 1, what="a frame"
+    )  # one 72-byte frame, 2 buffers, held
+    time.sleep(0.01)  # ~7 frame periods more: still the one, held
+    assert backend.board().queued_frames == 1
     assert len(dev.read(0x81, 64, 100)) == 64  # a full buffer ends the transfer ...
     assert len(dev.read(0x81, 64, 100)) == 8  # ... the rest comes with the next read
     with pytest.raises(usb.core.USBError) as overflow:
@@ -290,17 +293,18 @@ def test_unplug_and_replug(make_backend: MakeBackend) -> None:
     (dev,) = find(backend)
     start(dev, 1070)
     errors: list[BaseException] = []
+    frames: list[int] = []
 
     def blocked_reader() -> None:
         try:
             while True:
-                dev.read(0x81, 720, 5000)
+                frames.append(len(dev.read(0x81, 720, 5000)))
         except usb.core.USBError as exc:
             errors.append(exc)
 
     reader = threading.Thread(target=blocked_reader, daemon=True)
     reader.start()
-    time.sleep(0.05)
+    wait_until(lambda: frames, what="the reader streaming")  # then back in a blocking read
     backend.unplug()
     reader.join(timeout=1.0)
     assert not reader.is_alive(), "an unplug must wake a blocked read"
