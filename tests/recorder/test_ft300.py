@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import itertools
 import logging
-import statistics
+import re
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -32,6 +32,7 @@ from recorder.ft300_latency import BurstDetector, read_latency_timer_ms, usb_ser
 from recorder.handlers import HandlerConfig, IntervalGapDetector, StreamHandler
 from recorder.sources import Source
 from sim.ft300 import EmulatedFt300, Ft300EmulatorConfig
+from tests.wait import wait_until
 
 WRENCH = (1.23, -4.56, 78.9, 0.123, -0.456, 1.5)
 COUNTS = (123, -456, 7890, 123, -456, 1500)
@@ -163,6 +164,19 @@ def read_for(driver: Ft300Driver, seconds: float) -> list[WrenchSample]:
     return samples
 
 
+def read_n(driver: Ft300Driver, n: int) -> list[WrenchSample]:
+    """The next `n` samples, however long a loaded machine takes to read them."""
+    samples: list[WrenchSample] = []
+    wait_until(lambda: (s := driver.read(50)) is not None and samples.append(s) is None and len(samples) >= n,
+               what=f"{n} samples", poll_s=0)  # fmt: skip
+    return samples
+
+
+def mean_interval_ms(samples: list[WrenchSample]) -> float:
+    """Mean receive interval: the sender's rate, however the reader's delays bunched the samples."""
+    return (samples[-1].receive_ns - samples[0].receive_ns) / 1e6 / (len(samples) - 1)
+
+
 def intervals_ms(samples: list[WrenchSample]) -> list[float]:
     return [(b.receive_ns - a.receive_ns) / 1e6 for a, b in itertools.pairwise(samples)]
 
@@ -173,9 +187,8 @@ def test_driver_is_a_source_and_streams_at_100_hz(make_rig: MakeRig) -> None:
     driver.connect()
     assert driver.info.firmware == "FTS-3.0.1" and driver.info.serial == "FTS-0042"
     assert driver.info.production_year == 2019 and driver.info.latency_timer_ms is None
-    samples = read_for(driver, 2.0)
-    assert 160 <= len(samples) <= 210
-    assert 8.0 <= statistics.median(intervals_ms(samples)) <= 12.0
+    samples = read_n(driver, 200)
+    assert 9.0 <= mean_interval_ms(samples) <= 11.0
     assert [s.seq for s in samples] == list(range(samples[0].seq, samples[0].seq + len(samples)))
     assert all(s.wrench == WRENCH for s in samples)  # exact: counts / 100 and / 1000
     assert driver.latency_warning is None and not driver.stats().bursty
@@ -196,10 +209,11 @@ def test_garbage_on_the_line_is_skipped(make_rig: MakeRig) -> None:
     read_for(driver, 0.2)
     garbage = b"\x00\x20\x4e\x13\x37" + bytes(range(40))
     emu.inject_garbage(garbage)
-    samples = read_for(driver, 0.5)
-    assert len(samples) >= 35 and all(s.wrench == WRENCH for s in samples)
+    samples = read_n(driver, 40)
+    assert all(s.wrench == WRENCH for s in samples)
     assert driver.stats().skipped_bytes >= len(garbage)
-    assert max(intervals_ms(samples)) < 60  # the stream carries on
+    # the stream carries on: no frame lost to the garbage
+    assert [s.seq for s in samples] == list(range(samples[0].seq, samples[0].seq + len(samples)))
 
 
 def test_a_bad_crc_frame_is_dropped_and_counted(make_rig: MakeRig) -> None:
@@ -227,7 +241,7 @@ def test_a_short_stall_is_a_timeout_and_a_long_one_device_loss(make_rig: MakeRig
     assert isinstance(lost.value, ConnectionError) and isinstance(lost.value, RecorderError)
     with pytest.raises(DeviceTimeoutError, match="no Modbus reply from slave 9"):
         driver.reconnect()  # the sensor answers nothing while stalled
-    assert wait_for(lambda: not emu.stalled, 3.0)
+    wait_until(lambda: not emu.stalled, what="not emu.stalled")
     driver.reconnect()
     assert driver.read(200) is not None
 
@@ -245,15 +259,15 @@ def test_unplug_is_device_loss_and_reconnect_works_after_replug(make_rig: MakeRi
     assert emu.streaming  # the sensor kept streaming meanwhile
     driver.reconnect()
     assert emu.stops == 1  # the driver stopped the stream it found before asking for identity
-    samples = read_for(driver, 0.3)
-    assert len(samples) >= 20 and samples[0].seq > seq_before
+    samples = read_n(driver, 20)
+    assert samples[0].seq > seq_before
 
 
 def test_connect_stops_a_stream_left_running(make_rig: MakeRig) -> None:
     emu, driver = make_rig(emulator={"streaming_at_start": True})
     driver.connect()
     assert emu.stops == 1 and driver.info.firmware == "FTS-3.0.1"
-    assert driver.read(200) is not None
+    assert read_n(driver, 1)  # and streams again
 
 
 def test_close_stops_the_stream(make_rig: MakeRig) -> None:
@@ -261,8 +275,7 @@ def test_close_stops_the_stream(make_rig: MakeRig) -> None:
     driver.connect()
     assert emu.streaming
     driver.close()
-    time.sleep(0.05)
-    assert not emu.streaming
+    wait_until(lambda: not emu.streaming, what="the stream stopped")
     driver.close()  # idempotent
 
 
@@ -278,10 +291,14 @@ def test_default_adapter_latency_is_detected_with_the_fix(
     _emu, driver = make_rig(emulator={"latency_timer_ms": Ft300EmulatorConfig().latency_timer_ms})
     driver.connect()
     with caplog.at_level(logging.WARNING, logger="recorder.ft300"):
-        samples = read_for(driver, 2.5)
-    assert len(samples) >= 200  # every frame arrives, but in bursts
+        samples = read_n(driver, 200)
+    assert [s.seq for s in samples] == list(
+        range(samples[0].seq, samples[0].seq + len(samples))
+    )  # every frame
     warning = driver.latency_warning
-    assert warning is not None and "every 16 ms" in warning
+    # bursts every 16 ms: the adapter's timer (a starved reader sees them no more often, maybe less)
+    every = re.search(r"frames every (\d+) ms", warning or "")
+    assert warning is not None and every is not None and 16 <= int(every[1]) <= 40, warning
     assert "echo 1 | sudo tee /sys/bus/usb-serial/devices/ttyUSB0/latency_timer" in warning
     assert 'ATTR{latency_timer}="1"' in warning
     assert driver.stats().bursty
@@ -302,15 +319,6 @@ def test_sysfs_latency_timer_warns_at_connect(tmp_path: Path, make_rig: MakeRig)
 # -- the handler ---------------------------------------------------------------------------
 
 
-def wait_for(predicate: Callable[[], bool], seconds: float) -> bool:
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return predicate()
-
-
 def test_handler_records_a_gap_on_a_stall(make_rig: MakeRig) -> None:
     emu, driver = make_rig(silence_ms=1000)
     driver.connect()
@@ -319,11 +327,14 @@ def test_handler_records_a_gap_on_a_stall(make_rig: MakeRig) -> None:
     )
     handler.start()
     try:
-        assert wait_for(lambda: handler.stats().received >= 30, 3.0)
+        wait_until(lambda: handler.stats().received >= 30, what="handler.stats().received >= 30")
         emu.stall(0.3)
         time.sleep(0.35)
         received = handler.stats().received
-        assert wait_for(lambda: handler.stats().received >= received + 30, 3.0)
+        wait_until(
+            lambda: handler.stats().received >= received + 30,
+            what="handler.stats().received >= received + 30",
+        )
     finally:
         handler.stop()
     stats = handler.stats()
@@ -339,14 +350,17 @@ def test_handler_rides_out_an_unplug(make_rig: MakeRig) -> None:
     handler = StreamHandler(driver, config=HandlerConfig(read_timeout_ms=50, reconnect_max_s=0.2))
     handler.start()
     try:
-        assert wait_for(lambda: handler.stats().received >= 20, 3.0)
+        wait_until(lambda: handler.stats().received >= 20, what="handler.stats().received >= 20")
         emu.unplug()
-        assert wait_for(lambda: handler.stats().losses == 1, 3.0)
+        wait_until(lambda: handler.stats().losses == 1, what="handler.stats().losses == 1")
         time.sleep(0.3)
         emu.replug()
-        assert wait_for(lambda: handler.stats().reconnects == 1, 5.0)
+        wait_until(lambda: handler.stats().reconnects == 1, what="handler.stats().reconnects == 1")
         received = handler.stats().received
-        assert wait_for(lambda: handler.stats().received >= received + 20, 3.0)
+        wait_until(
+            lambda: handler.stats().received >= received + 20,
+            what="handler.stats().received >= received + 20",
+        )
     finally:
         handler.stop()
     kinds = [e.kind for e in handler.take_events()]

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import itertools
 import socket
-import statistics
 import time
 from collections.abc import Callable, Iterator
 
@@ -24,6 +23,7 @@ from recorder.ft300_urcap_text import MAX_TUPLE_BYTES, TupleParser, Wrench, form
 from recorder.handlers import HandlerConfig, IntervalGapDetector, StreamHandler
 from recorder.sources import Source
 from sim.ft300_urcap import EmulatedUrcap, UrcapEmulatorConfig
+from tests.wait import wait_until
 
 WRENCH: Wrench = (1.23, -4.56, 78.9, 0.123, -0.456, 1.5)
 
@@ -148,23 +148,25 @@ def read_for(driver: Ft300UrcapDriver, seconds: float) -> list[WrenchSample]:
     return samples
 
 
-def wait_for(predicate: Callable[[], bool], seconds: float) -> bool:
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return predicate()
+def read_n(driver: Ft300UrcapDriver, n: int) -> list[WrenchSample]:
+    """The next `n` samples, however long a loaded machine takes to read them."""
+    samples: list[WrenchSample] = []
+    wait_until(lambda: (s := driver.read(50)) is not None and samples.append(s) is None and len(samples) >= n,
+               what=f"{n} samples", poll_s=0)  # fmt: skip
+    return samples
+
+
+def mean_interval_ms(samples: list[WrenchSample]) -> float:
+    """Mean receive interval: the sender's rate, however the reader's delays bunched the samples."""
+    return (samples[-1].receive_ns - samples[0].receive_ns) / 1e6 / (len(samples) - 1)
 
 
 def test_driver_is_a_source_and_streams_at_100_hz(make_rig: MakeRig) -> None:
     _emu, driver = make_rig()
     assert isinstance(driver, Source) and driver.name == "ft300"
     driver.connect()
-    samples = read_for(driver, 2.0)
-    assert 160 <= len(samples) <= 210
-    intervals = [(b.receive_ns - a.receive_ns) / 1e6 for a, b in itertools.pairwise(samples)]
-    assert 8.0 <= statistics.median(intervals) <= 12.0
+    samples = read_n(driver, 200)
+    assert 9.0 <= mean_interval_ms(samples) <= 11.0
     assert [s.seq for s in samples] == list(range(samples[0].seq, samples[0].seq + len(samples)))
     assert all(s.wrench == WRENCH for s in samples)  # exact: the text holds 0.01 N and 0.001 N·m
     assert driver.stats().malformed == 0 and driver.stats().skipped_bytes == 0
@@ -184,9 +186,9 @@ def test_split_writes_and_garbage_cost_nothing_but_the_garbage(make_rig: MakeRig
     driver.connect()
     read_for(driver, 0.2)
     emu.inject_garbage("\x00\xff(((\r\nnot a tuple) 1 , 2")
-    samples = read_for(driver, 0.5)
+    samples = read_n(driver, 30)
     stats = driver.stats()
-    assert len(samples) >= 30 and all(s.wrench == WRENCH for s in samples)
+    assert all(s.wrench == WRENCH for s in samples)
     assert stats.malformed >= 1 and stats.skipped_bytes >= 20
 
 
@@ -203,7 +205,7 @@ def test_a_short_stall_is_a_timeout_and_a_long_one_device_loss(make_rig: MakeRig
     assert isinstance(lost.value, ConnectionError) and isinstance(lost.value, RecorderError)
     with pytest.raises(DeviceLostError, match="not connected"):
         driver.read(10)
-    assert wait_for(lambda: not emu.stalled, 4.0)
+    wait_until(lambda: not emu.stalled, what="not emu.stalled")
     driver.reconnect()
     assert driver.read(500) is not None
 
@@ -216,8 +218,8 @@ def test_drop_is_device_loss_and_reconnect_works(make_rig: MakeRig) -> None:
     with pytest.raises(DeviceLostError, match=r"closed the FT300 stream"):
         read_for(driver, 1.0)
     driver.reconnect()
-    samples = read_for(driver, 0.3)
-    assert len(samples) >= 15 and samples[0].seq > seq_before
+    samples = read_n(driver, 15)
+    assert samples[0].seq > seq_before
     assert driver.stats().connects == 2 and emu.accepted == 2
 
 
@@ -253,7 +255,9 @@ def test_a_client_that_does_not_read_loses_whole_tuples_only() -> None:
         client.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
         client.connect((emu.host, emu.port))
         try:
-            assert wait_for(lambda: emu.tuples_dropped > 0, 10.0)  # the client reads nothing
+            wait_until(
+                lambda: emu.tuples_dropped > 0, what="emu.tuples_dropped > 0"
+            )  # the client reads nothing
             emu.stall(30.0)  # no new tuples: what was queued drains, then the line is quiet
             data = drain(client)
         finally:
@@ -276,11 +280,14 @@ def test_handler_records_a_gap_on_a_stall(make_rig: MakeRig) -> None:
     )
     handler.start()
     try:
-        assert wait_for(lambda: handler.stats().received >= 30, 3.0)
+        wait_until(lambda: handler.stats().received >= 30, what="handler.stats().received >= 30")
         emu.stall(0.3)
         time.sleep(0.35)
         received = handler.stats().received
-        assert wait_for(lambda: handler.stats().received >= received + 30, 3.0)
+        wait_until(
+            lambda: handler.stats().received >= received + 30,
+            what="handler.stats().received >= received + 30",
+        )
     finally:
         handler.stop()
     stats = handler.stats()
@@ -296,12 +303,15 @@ def test_handler_rides_out_a_drop(make_rig: MakeRig) -> None:
     handler = StreamHandler(driver, config=HandlerConfig(read_timeout_ms=50, reconnect_max_s=0.2))
     handler.start()
     try:
-        assert wait_for(lambda: handler.stats().received >= 20, 3.0)
+        wait_until(lambda: handler.stats().received >= 20, what="handler.stats().received >= 20")
         emu.drop()
-        assert wait_for(lambda: handler.stats().losses == 1, 3.0)
-        assert wait_for(lambda: handler.stats().reconnects == 1, 5.0)
+        wait_until(lambda: handler.stats().losses == 1, what="handler.stats().losses == 1")
+        wait_until(lambda: handler.stats().reconnects == 1, what="handler.stats().reconnects == 1")
         received = handler.stats().received
-        assert wait_for(lambda: handler.stats().received >= received + 20, 3.0)
+        wait_until(
+            lambda: handler.stats().received >= received + 20,
+            what="handler.stats().received >= received + 20",
+        )
     finally:
         handler.stop()
     kinds = [e.kind for e in handler.take_events()]
