@@ -26,11 +26,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from schemas import topics
 from schemas.trial import TrialReader
 from sim.feed import FeedClient, WorldSample
 from sim.launcher import SimRig
 from slipkit.devices import sim_ft300_url
 from tests.faults.procs import ROOT
+from tests.partial import flushed
+from tests.wait import wait_until as wait_for_state
 
 MS = 1_000_000
 AT_REST_MPS = 1e-4
@@ -232,12 +235,13 @@ def test_a_one_second_stall_mid_record_is_a_gap_not_a_crash(
     proc = subprocess.Popen([sys.executable, "-m", "slipkit", *args], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True)  # fmt: skip
     procs.append(proc)
-    partial = tmp_path / "stalled.mcap.partial"
-    deadline = time.monotonic() + 30
-    while not partial.exists():
-        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
-        time.sleep(0.02)
-    time.sleep(1.0)
+    partial, scratch = tmp_path / "stalled.mcap.partial", tmp_path / "so-far.mcap"
+
+    def recording() -> bool:  # a second of it (100 Hz) before the stall, which then falls mid-trial
+        assert proc.poll() is None, proc.communicate()
+        return flushed(partial, scratch, topics.ROBOT_STATE) >= 100
+
+    wait_for_state(recording, what="a second of /robot/state in the recording", timeout=60, poll_s=0.1)
     rig.faults.stall(1.0)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, (proc.returncode, err)

@@ -16,6 +16,7 @@ Each test replays the issue's command on the simulated rig, as a user runs it (a
 
 from __future__ import annotations
 
+import functools
 import os
 import signal
 import subprocess
@@ -37,6 +38,7 @@ from schemas.trial import PARTIAL_SUFFIX, TrialReader
 from sim.launcher import find_free_host
 from tests.faults.conftest import write_plain_trial
 from tests.faults.procs import RIG_SCAN_S, ROOT, Result, error_problem, kill_rigs, rigs_of, wait_gone
+from tests.partial import flushed
 
 pytestmark = pytest.mark.slow
 
@@ -222,6 +224,11 @@ ENDED_EARLY = "maneuver ended early"
 ATTEMPTS = 3
 
 
+def tmp_so_far(out: Path) -> Path:
+    """Where to recover what a trial writing into `out` has flushed so far (outside `out`)."""
+    return out.with_name(f"{out.name}-so-far.mcap")
+
+
 def interrupt_a_trial(cli: Callable[..., Cli], plan: Path, out: Path, *signums: int) -> Result:
     """`slipkit run PLAN --sim --out OUT`, `signums` sent (0.3 s apart) mid-trial; retried in a fresh
     OUT when the trial ended by itself before the signal."""
@@ -229,8 +236,9 @@ def interrupt_a_trial(cli: Callable[..., Cli], plan: Path, out: Path, *signums: 
         if out.exists():
             out.rename(out.with_name(f"{out.name}-faltered-{attempt}"))
         c = cli("run", str(plan), "--sim", "--out", str(out))
-        c.wait_until((out / f"{TRIAL}.mcap{PARTIAL_SUFFIX}").exists, "trial recording")
-        time.sleep(0.8)  # mid-trial: approaching or holding
+        # mid-trial (approaching or holding), with some of it flushed to check afterwards
+        so_far = functools.partial(flushed, out / f"{TRIAL}.mcap{PARTIAL_SUFFIX}", tmp_so_far(out))
+        c.wait_until(lambda: so_far() > 20, "trial recording")  # noqa: B023  # called in this iteration
         faltered = ENDED_EARLY in c.err
         c.signal(*signums, gap_s=0.3)
         result = c.finish()
@@ -288,8 +296,8 @@ def test_sighup_finishes_a_recording_and_sigterm_stops_the_rig(
         out = tmp_path / "rec"
         out.mkdir()
         c = cli("record", str(out), "--sim", "--trial", "hup")
-        c.wait_until((out / f"hup.mcap{PARTIAL_SUFFIX}").exists, "the recording")
-        time.sleep(1.0)
+        partial = out / f"hup.mcap{PARTIAL_SUFFIX}"
+        c.wait_until(lambda: flushed(partial, tmp_path / "hup-so-far.mcap") > 50, "the recording")
         c.signal(signal.SIGHUP)
         result = c.finish()
         assert result.code == 0 and f"recorded {out / 'hup.mcap'}" in result.out, result

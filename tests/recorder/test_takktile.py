@@ -176,7 +176,7 @@ def test_streams_at_the_set_rate(make_backend: MakeBackend, drivers: list[TakkTi
         waited = np.array([t.taken_ns - t.ready_ns for t in taken])
         # Median interval: robust to a scheduling hiccup between a take and its stamp.
         intervals = np.diff(stamps) - waited[1:]
-        assert float(np.median(intervals)) == pytest.approx(1e9 / rate_hz, rel=0.05), (np.diff(stamps), waited)
+        assert float(np.median(intervals)) == pytest.approx(1e9 / rate_hz, rel=0.05), intervals
         driver.close()
 
 

@@ -11,11 +11,11 @@ from pathlib import Path
 import pytest
 
 from schemas import topics
-from schemas.errors import TrialError
 from schemas.recover import recover
 from schemas.trial import TrialReader
 from sim.launcher import SimRig
 from tests.cli import assert_clean_error, slipkit, slipkit_popen
+from tests.partial import flushed
 from tests.wait import wait_until
 
 FLUSH_INTERVAL_NS = 500_000_000
@@ -60,15 +60,6 @@ def recorder(tmp_path: Path) -> Iterator[list[subprocess.Popen[str]]]:
         proc.wait(timeout=10)
 
 
-def recorded_samples(partial: Path, scratch: Path) -> int:
-    """Sync samples the recording has flushed to `partial` so far (a recovered copy in `scratch`)."""
-    try:
-        report = recover(partial, scratch, overwrite=True)
-    except TrialError:  # nothing flushed yet: a header at most
-        return 0
-    return report.per_topic.get(topics.SYNC_SAMPLE, 0)
-
-
 def start_recording(
     procs: list[subprocess.Popen[str]], out: Path, name: str, *, samples: int = READY_SAMPLES
 ) -> subprocess.Popen[str]:
@@ -81,7 +72,7 @@ def start_recording(
 
     def recording() -> bool:
         assert proc.poll() is None, proc.communicate()
-        return partial.exists() and recorded_samples(partial, scratch) >= samples
+        return flushed(partial, scratch) >= samples
 
     wait_until(recording, what=f"{samples} sync samples in {partial}", timeout=120, poll_s=0.1)
     return proc
