@@ -15,7 +15,7 @@ DEFAULT_TIMEOUT_S = 20.0
 
 
 def wait_until(
-    condition: Callable[[], T], *, what: str, timeout: float = DEFAULT_TIMEOUT_S, poll_s: float = 0.005
+    condition: Callable[[], T | None], *, what: str, timeout: float = DEFAULT_TIMEOUT_S, poll_s: float = 0.005
 ) -> T:
     """Poll `condition` until it returns something true and return that; at the deadline, one
     last look, then `AssertionError` naming `what` and the last value seen."""

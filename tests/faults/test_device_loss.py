@@ -18,7 +18,7 @@ import subprocess
 import sys
 import textwrap
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +29,8 @@ from schemas.metadata import TimingReport
 from schemas.trial import PARTIAL_SUFFIX, TrialReader
 from sim.launcher import SimRig
 from tests.faults.procs import ROOT, rigs_of
+from tests.partial import flushed
+from tests.wait import wait_until
 
 DURATION_S = 3.5
 MS = 1_000_000
@@ -129,10 +131,20 @@ def test_rtde_drop_and_stall_mid_record(
     sim_rig: SimRig, tmp_path: Path, procs: list[subprocess.Popen[str]]
 ) -> None:
     proc = record(procs, ["-m", "slipkit"], tmp_path, sim_rig)
-    wait_for(tmp_path / f"lost.mcap{PARTIAL_SUFFIX}", proc)
-    time.sleep(0.8)
+    partial, scratch = tmp_path / f"lost.mcap{PARTIAL_SUFFIX}", tmp_path / "so-far.mcap"
+
+    def robot_states(at_least: int) -> Callable[[], bool]:
+        def enough() -> bool:
+            assert proc.poll() is None, proc.communicate()
+            return flushed(partial, scratch, topics.ROBOT_STATE) >= at_least
+
+        return enough
+
+    wait_until(robot_states(50), what="robot states in the recording", timeout=60, poll_s=0.1)
     sim_rig.faults.drop_rtde()  # every RTDE connection closed: the receiver must reconnect
-    time.sleep(1.0)
+    dropped_at = flushed(partial, scratch, topics.ROBOT_STATE)
+    # reconnected: half a second of robot states written since the drop
+    wait_until(robot_states(dropped_at + 50), what="robot states after the drop", timeout=60, poll_s=0.1)
     sim_rig.faults.stall(0.15)  # no packages for 150 ms (< the 250 ms stale timeout): a gap only
     spawned = rigs_of(proc.pid)
     out, err = proc.communicate(timeout=30)

@@ -167,8 +167,14 @@ def read_for(driver: Ft300Driver, seconds: float) -> list[WrenchSample]:
 def read_n(driver: Ft300Driver, n: int) -> list[WrenchSample]:
     """The next `n` samples, however long a loaded machine takes to read them."""
     samples: list[WrenchSample] = []
-    wait_until(lambda: (s := driver.read(50)) is not None and samples.append(s) is None and len(samples) >= n,
-               what=f"{n} samples", poll_s=0)  # fmt: skip
+
+    def enough() -> bool:
+        sample = driver.read(50)  # blocks up to 50 ms for the next one
+        if sample is not None:
+            samples.append(sample)
+        return len(samples) >= n
+
+    wait_until(enough, what=f"{n} samples", poll_s=0)
     return samples
 
 

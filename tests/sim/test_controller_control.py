@@ -17,7 +17,7 @@ import rtde_receive
 from sim.controller.commands import REALTIME, Cmd
 from sim.controller.ft_sensor import E_SERIES_ESTIMATE, ForceEstimateSpec
 from sim.controller.script_runtime import parse_register_offset
-from sim.feed import WorldSample
+from sim.feed import FeedClient, WorldSample
 from sim.launcher import SimRig
 from tests.conftest import SimRigPool
 from tests.wait import wait_until
@@ -94,12 +94,18 @@ def snapshot(receive: rtde_receive.RTDEReceiveInterface) -> tuple[float, list[fl
             return stamp, pose, speed
 
 
+def at_rest(receive: rtde_receive.RTDEReceiveInterface) -> tuple[float, list[float], list[float]] | None:
+    """The first `snapshot` with the TCP at rest, or None."""
+    now = snapshot(receive)
+    return now if now[2] == pytest.approx([0.0] * 6, abs=1e-9) else None
+
+
 def wait_controller_s(receive: rtde_receive.RTDEReceiveInterface, seconds: float, since: float) -> float:
     """Wait until the controller's clock reads `since + seconds`; its time then."""
-    return wait_until(
-        lambda: (now := receive.getTimestamp()) >= since + seconds and now,
-        what=f"{seconds} s of controller time",
+    now: float = wait_until(
+        lambda: (t := receive.getTimestamp()) >= since + seconds and t, what=f"{seconds} s of controller time"
     )
+    return now
 
 
 def test_control_interface_uploads_and_starts_the_script(eseries_arm: Arm) -> None:
@@ -144,9 +150,8 @@ def test_speedl_ramps_to_the_commanded_twist_and_speedstop_stops(eseries_arm: Ar
     t_b, pose_b, speed_b = snapshot(receive)
     assert speed_b[2] == pytest.approx(-0.02, abs=1e-6)
     assert pose_b[2] - pose_a[2] == pytest.approx(-0.02 * (t_b - t_a), abs=1e-5)  # v x controller time
-    assert control.speedStop(2.0)
-    t_c, pose_c, speed_c = snapshot(receive)
-    assert speed_c == pytest.approx([0.0] * 6, abs=1e-9)
+    assert control.speedStop(2.0)  # returns once stopped; the receive thread may be a package behind
+    t_c, pose_c, _ = wait_until(lambda: at_rest(receive), what="the arm at rest")
     # Braking at 2 m/s^2 covers v^2 / 2a = 0.1 mm, after whatever the controller ran at speed
     # until the stop arrived (no longer than until it had stopped).
     braking_m = pose_b[2] - pose_c[2]
@@ -191,6 +196,12 @@ def estimate_readings(receive: rtde_receive.RTDEReceiveInterface, seconds: float
     return list(readings.values())
 
 
+def in_contact(feed: FeedClient) -> WorldSample | None:
+    """The feed's newest sample if the fingertip touches in it."""
+    sample = feed.latest()
+    return sample if sample is not None and sample.in_contact else None
+
+
 def between(samples: list[WorldSample], start_s: float, end_s: float) -> list[WorldSample]:
     """The feed's samples from controller time `start_s` to `end_s`."""
     return [s for s in samples if start_s <= s.controller_time_s <= end_s]
@@ -211,7 +222,8 @@ def test_force_mode_settles_at_the_commanded_force(surface: str, make_sim_rig: C
     with interfaces(rig) as (control, receive), rig.feed() as feed:
         assert press_with_force_mode(control, 5.0)
         zeroed_at = receive.getTimestamp()  # no later than the zeroing: the drift bound holds
-        touched = wait_until(lambda: (s := feed.latest()) is not None and s.in_contact and s, what="contact")
+        touched = wait_until(lambda: in_contact(feed), what="contact")
+        assert touched is not None
         since = wait_controller_s(receive, 0.5, since=touched.controller_time_s)  # settled
         readings = estimate_readings(receive)
         until = receive.getTimestamp()
