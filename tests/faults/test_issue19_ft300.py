@@ -33,6 +33,7 @@ from sim.launcher import SimRig
 from slipkit.devices import open_ft300, open_robot, open_takktile, sim_ft300_mount, sim_ft300_url
 from tests.conftest import SimRigPool
 from tests.maneuvers.rigtools import CONFIG, START, strokes
+from tests.wait import wait_until
 
 pytestmark = pytest.mark.slow
 
@@ -55,11 +56,23 @@ def _record(
         wrench=lambda: open_ft300(url, mount),
     )
     session.start()
-    time.sleep(0.6)
+
+    def ft300_received() -> int:
+        status = session.status()
+        assert status.state in ("starting", "recording"), status.state
+        stats = status.streams.get("ft300")
+        return 0 if stats is None or status.state != "recording" else stats.received
+
+    wait_until(lambda: ft300_received() >= 50, what="half a second of FT300 frames recorded")
     for command in fault.split(";"):
         rig.faults.command(command.strip())
-        time.sleep(0.15)
-    time.sleep(wait_s)
+        time.sleep(0.15)  # the faults' sequence, as the behaviour under test
+    # the stream carried on after them: half a second more, and at least `wait_s` in all
+    after_faults, until = ft300_received(), time.monotonic() + wait_s
+    wait_until(
+        lambda: ft300_received() >= after_faults + 50 and time.monotonic() >= until,
+        what="FT300 frames after the faults",
+    )
     return session.stop()
 
 
