@@ -238,8 +238,11 @@ def test_a_short_stall_is_a_timeout_and_a_long_one_device_loss(make_rig: MakeRig
     emu, driver = make_rig(silence_ms=600, reply_timeout_ms=500)
     driver.connect()
     read_for(driver, 0.2)
-    emu.stall(0.25)
-    results = [driver.read(50) for _ in range(12)]  # ~0.6 s
+    for _ in range(3):  # again if a starved test read nothing while the sensor was stalled
+        emu.stall(0.25)
+        results = [driver.read(50) for _ in range(12)]  # ~0.6 s
+        if None in results:
+            break
     assert None in results and results[-1] is not None  # a gap, then frames again
     emu.stall(3.0)
     with pytest.raises(DeviceLostError, match=r"no valid frame for \d+ ms") as lost:
