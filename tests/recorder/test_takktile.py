@@ -24,11 +24,12 @@ from recorder.errors import (
 )
 from recorder.sources import Source
 from recorder.takktile import TakkTileConfig, TakkTileDriver, find_boards
-from recorder.takktile_frames import FrameDecoder, TakkTileCalibrator
+from recorder.takktile_frames import FrameDecoder, RawFrame, TakkTileCalibrator
 from schemas.metadata import Calibration, RigInfo
 from sim.takktile_board import EmulatedTakkTileBackend
 from sim.takktile_firmware import BoardConfig
 from sim.takktile_sources import ConstantSource, PressureSample, PressureSource, ScriptedSource
+from tests.wait import wait_until
 
 MakeBackend = Callable[..., EmulatedTakkTileBackend]
 TAXELS = (101.3, 96.0, 110.0, 121.5, 133.0, 140.0)
@@ -329,17 +330,18 @@ def test_unplug_raises_lost_and_reconnect_recovers(
     driver.tare(n_frames=5)
     tare_kpa = driver.calibrator.tare.zero_kpa.copy()
     errors: list[BaseException] = []
+    frames: list[RawFrame] = []
 
     def reader() -> None:
         try:
             while True:
-                driver.read_frame(timeout_ms=5000)
+                frames.append(driver.read_frame(timeout_ms=5000))
         except RecorderError as exc:
             errors.append(exc)
 
     thread = threading.Thread(target=reader, daemon=True)
     thread.start()
-    time.sleep(0.05)
+    wait_until(lambda: frames, what="the reader streaming")  # then back in a blocking read
     backend.unplug()
     thread.join(timeout=1.0)
     assert not thread.is_alive(), "an unplug must end a blocked read at once"
