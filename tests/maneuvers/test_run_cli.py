@@ -2,17 +2,13 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
 from maneuvers.plan import EXAMPLE_PLANS
 from schemas.trial import TrialReader
-
-ROOT = Path(__file__).resolve().parents[2]
+from tests.cli import assert_clean_error, slipkit
 
 PLAN = """
 name = "cli"
@@ -31,27 +27,6 @@ pause_before_s = 0.2
 pause_turn_s = 0.1
 pause_after_s = 0.2
 """
-
-
-@dataclass(frozen=True)
-class Result:
-    code: int
-    out: str
-    err: str
-
-
-def slipkit(*args: str, timeout: float = 120.0) -> Result:
-    proc = subprocess.run([sys.executable, "-m", "slipkit", *args], capture_output=True, text=True,
-                          timeout=timeout, cwd=ROOT, check=False)  # fmt: skip
-    return Result(proc.returncode, proc.stdout, proc.stderr)
-
-
-def one_error_line(result: Result) -> str:
-    assert result.code != 0, result
-    assert "Traceback" not in result.err + result.out, result.err
-    lines = [line for line in result.err.splitlines() if line.strip()]
-    assert len(lines) == 1, result.err
-    return lines[0]
 
 
 @pytest.mark.parametrize(
@@ -82,8 +57,7 @@ def test_bad_plans_are_rejected_naming_key_and_value(
 ) -> None:
     plan = tmp_path / "bad.toml"
     plan.write_text(PLAN.replace(*edit))
-    line = one_error_line(slipkit("run", str(plan), "--dry-run"))
-    assert message in line
+    assert_clean_error(slipkit("run", str(plan), "--dry-run"), message)
 
 
 def test_dry_run_lists_trials_and_moves_nothing(tmp_path: Path) -> None:
@@ -120,7 +94,7 @@ def test_sim_run_records_then_resume_skips(tmp_path: Path) -> None:
     assert "done: 1 of 1 trials" in first.err
 
     again = slipkit("run", str(plan), "--sim", "--out", str(out))
-    assert "1 of 1 trials are already recorded" in one_error_line(again)
+    assert_clean_error(again, "1 of 1 trials are already recorded")
     resumed = slipkit("run", str(plan), "--sim", "--out", str(out), "--resume")
     assert resumed.code == 0, resumed.err
     assert "skipped cli-000-planar-translation-5cmps-5N-r0" in resumed.err
@@ -154,7 +128,7 @@ def test_run_uses_the_rig_files_values_and_the_plan_overrides_them(tmp_path: Pat
     assert "envelope: force ≤ 9 N, speed ≤ 0.06 m/s, ω ≤ 0.8 rad/s" in overridden.out
     rig.write_text("[limits]\nmax_speed_mps = 0.04\n")  # below the plan's 0.05 m/s strokes
     bounded = slipkit("run", str(slow_moves_plan(tmp_path)), "--rig", str(rig), "--dry-run", "--sim")
-    assert "0.05 m/s exceeds the speed limit 0.04 m/s" in one_error_line(bounded)
+    assert_clean_error(bounded, "0.05 m/s exceeds the speed limit 0.04 m/s")
 
 
 def slow_moves_plan(tmp_path: Path) -> Path:
@@ -169,10 +143,8 @@ def test_a_typo_in_the_rig_files_safety_key_is_one_error_with_a_suggestion(tmp_p
     plan.write_text(PLAN)
     rig.write_text("[limits]\nmax_sped_mps = 0.05\n")
     result = slipkit("run", str(plan), "--rig", str(rig), "--dry-run", "--sim")
-    assert (
-        one_error_line(result)
-        == f"error: {rig}: limits.max_sped_mps: unknown key; did you mean 'max_speed_mps'?"
-    )
+    line = assert_clean_error(result, "limits.max_sped_mps")
+    assert line == f"error: {rig}: limits.max_sped_mps: unknown key; did you mean 'max_speed_mps'?"
 
 
 @pytest.mark.slow

@@ -15,7 +15,7 @@ import pytest
 import typer
 
 from slipkit.cli import COMMAND_MODULES, _command_module
-from tests.slipkit.conftest import ROOT
+from tests.cli import ROOT
 
 DEMO_PLAN = ROOT / "maneuvers" / "example_plans" / "demo_campaign.toml"  # no import: start-up is measured
 HEAVY = ("rerun", "polars", "scipy")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 import subprocess
 
-from tests.slipkit.conftest import ROOT
+from tests.cli import ROOT
 
 #: `docs/hardware.md`, `hardware.md §2`, `trial-format.md`: a Markdown file named in text.
 CITED = re.compile(r"(?<![\w/.-])((?:[\w-]+/)*[\w-]+\.md)\b")

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.slipkit.conftest import ROOT
+from tests.cli import ROOT
 
 README = ROOT / "README.md"
 #: Where no RTDE controller listens: the filled-in rig file's robot, so a robot command fails fast.
