@@ -159,7 +159,7 @@ def rewrite_s(messages: Sequence[Message], out: Path, interval_s: float) -> tupl
     ) as writer:
         for topic, typename, data, stamp_ns in messages:
             clock[0] = stamp_ns
-            writer.write_cdr(topic, typename, data, stamp_ns)
+            writer.write_cdr_many(topic, typename, [data], [stamp_ns])
     cpu = time.process_time() - started
     size = path.stat().st_size
     path.unlink()

@@ -14,12 +14,14 @@ import time
 from collections import deque
 from collections.abc import Sequence
 
+import numpy as np
+
 from recorder.clock import Clock, MonotonicClock
 from recorder.errors import DeviceLostError, DeviceTimeoutError, RecorderError
 from recorder.ft_mount import FtMount, FtTare, fingertip_wrench, make_tare
 from recorder.handlers import HandlerConfig, IntervalGapDetector, Stamped, StreamHandler
 from recorder.history import NAN6
-from recorder.interp import Vector6, fraction, lerp6
+from recorder.interp import Vector6, lerp
 from recorder.sources import RobotSample, Source
 from recorder.wrench import WrenchSample
 
@@ -183,7 +185,10 @@ class FtForceSource:
         t0, t1 = times[i - 1], times[i]
         if t1 - t0 > self.hold_ns:  # across a gap: nothing to interpolate
             return None
-        return lerp6(self._values[i - 1], self._values[i], fraction(t0, t1, t_ns))
+        a, b, c, d, e, f = lerp(
+            np.array([self._values[i - 1]]), np.array([self._values[i]]), np.array([(t_ns - t0) / (t1 - t0)])
+        )[0].tolist()
+        return (a, b, c, d, e, f)
 
     def wrench(self, sample: RobotSample) -> Vector6:
         reading = self.reading_at(sample.sample_ns)

@@ -8,7 +8,7 @@ The library API behind `slipkit record` and `slipkit run`::
     state = session.latest_robot()        # RobotSample | None (force regulation)
     session.write_maneuver_state(phase=PHASE_SLIDE, commanded_twist=twist, ...)
     session.write("/my/topic", msg)       # any other stream, thread-safe
-    live = session.subscribe()            # bounded queue of SyncResult for a live view
+    live = session.subscribe()            # bounded queue of SyncBatch for a live view
     print(session.status())               # snapshot for a live display
     result = session.stop()               # finish: the renamed .mcap and its TimingReport
 
@@ -53,7 +53,8 @@ from recorder.history import NAN6
 from recorder.rigfile import RigConfig
 from recorder.runtime import RealtimeSettings
 from recorder.sources import FrameLike, ReplaySource, RobotSample, Source, TakkTileDevice, TakkTileInfo
-from recorder.sync import SyncBatch, SyncConfig, SyncLoop, SyncResult
+from recorder.replaygrid import ReplayLoop
+from recorder.sync import SyncBatch, SyncConfig, SyncLoop
 from recorder.trialsink import TrialSink
 from recorder.ur import RobotGapDetector
 from schemas import topics
@@ -129,7 +130,7 @@ class SessionStatus:
     skipped_deadlines: int
     streams: dict[str, StreamStats]
     rates_hz: dict[str, float]  # over the last second or so: takktile, robot, sync
-    last: SyncResult | None  # the newest /sync/sample
+    last: SyncBatch | None  # the newest tick's /sync/samples (its last row is the newest)
 
 
 class _RateMeter:
@@ -192,11 +193,11 @@ class RecordingSession:
         self._error: BaseException | None = None
         self._result: RecordingResult | None = None
         self._started_ns = 0
-        self._last: SyncResult | None = None
+        self._last: SyncBatch | None = None
         self._maneuver_seq = 0
         self._maneuver_lock = threading.Lock()
         self._rates = _RateMeter()
-        self._subscribers: list[queue.Queue[SyncResult]] = []
+        self._subscribers: list[queue.Queue[SyncBatch]] = []
         self.subscriber_drops = 0
         self._realtime = RealtimeSettings(
             switch_interval_s=config.switch_interval_s, freeze_gc=config.freeze_gc
@@ -328,7 +329,8 @@ class RecordingSession:
                 "check that it is streaming (cables, controller state)"
             )
 
-    def _open_trial(self) -> None:
+    def _open_trial(self, replay: Callable[..., SyncLoop] | None = None) -> None:
+        """Open the file and build the loop (`replay`: a `ReplayLoop` factory instead of the live loop)."""
         assert self.takktile is not None and self._tk is not None and self._rb is not None
         info = self.takktile.info()
         unit = self.config.rig.unit
@@ -354,8 +356,8 @@ class RecordingSession:
             *((topics.FT_WRENCH,) if self.wrench is not None else ()),
         ):
             self._writer.register_topic(topic, topics.TOPIC_TYPES[topic])  # no first-write stall
-        self._sink = TrialSink(self._writer, on_sync=self._remember, on_sync_batch=self._remember_batch)
-        self._loop = SyncLoop(
+        self._sink = TrialSink(self._writer, on_sync_batch=self._remember)
+        self._loop = (SyncLoop if replay is None else replay)(
             takktile=self._tk,
             robot=self._rb,
             compensate=self.takktile.compensate,
@@ -436,28 +438,22 @@ class RecordingSession:
             configuration=configuration,
         )
 
-    def _remember(self, result: SyncResult) -> None:
-        self._last = result
+    def _remember(self, batch: SyncBatch) -> None:
+        self._last = batch
         for q in self._subscribers:
             try:
-                q.put_nowait(result)
+                q.put_nowait(batch)
             except queue.Full:  # a slow consumer loses samples; the loop never waits
-                self.subscriber_drops += 1
+                self.subscriber_drops += len(batch)
 
-    def _remember_batch(self, batch: SyncBatch) -> None:
-        if self._subscribers:
-            for i in range(len(batch)):
-                self._remember(batch.result(i))
-        else:
-            self._last = batch.result(len(batch) - 1)
+    def subscribe(self, maxsize: int = 512) -> queue.Queue[SyncBatch]:
+        """A bounded queue receiving every sync sample, one `SyncBatch` per tick (for a live view
+        on its own thread; `maxsize` counts batches).
 
-    def subscribe(self, maxsize: int = 512) -> queue.Queue[SyncResult]:
-        """A bounded queue receiving every sync sample (for a live view on its own thread).
-
-        The loop never blocks on it: when it is full, samples are dropped (`subscriber_drops`).
-        Subscribe before `start()` (or accept missing the first samples).
+        The loop never blocks on it: when it is full, batches are dropped (`subscriber_drops`
+        counts their samples). Subscribe before `start()` (or accept missing the first samples).
         """
-        q: queue.Queue[SyncResult] = queue.Queue(maxsize=maxsize)
+        q: queue.Queue[SyncBatch] = queue.Queue(maxsize=maxsize)
         self._subscribers.append(q)
         return q
 
@@ -713,7 +709,8 @@ class RecordingSession:
         ]
         t0 = min(starts) if starts else clock.now_ns()
         clock.advance_to(t0)
-        self._open_trial()
+        stride, last_data_ns = self._sync_config.replay_stride, _last_receive_ns(sources)
+        self._open_trial(lambda **loop: ReplayLoop(stride=stride, last_data_ns=last_data_ns, **loop))
         loop = self._loop
         assert loop is not None
         self._started_ns = t0
@@ -726,7 +723,7 @@ class RecordingSession:
             return tk.exhausted and rb.exhausted and loop.counters.ticks > 0
 
         try:
-            loop.run(done, stride=loop.config.replay_stride, last_data_ns=_last_receive_ns(sources))
+            loop.run(done)
         except BaseException as exc:
             self._error = exc
         self._finish(loop)

@@ -2,9 +2,10 @@
 
 Each tick runs at an absolute deadline `t0 + k·period` (never `sleep(period − dt)`, so lateness
 cannot accumulate) on an injected `Clock`: tests assert the exact schedule with a fake clock, a
-replay runs it as fast as possible on a `VirtualClock`. A tick drains both handlers, hands every
-robot sample and every frame to the sink (the raw streams), and resolves pending frames into
-sync samples with the robot state *at the frame's time* (its host receive time):
+replay runs it as fast as possible on a `VirtualClock` (`recorder.replaygrid.ReplayLoop`, which
+ticks more coarsely with the same results). A tick drains both handlers, hands its robot samples
+and frames to the sink (the raw streams), and resolves its pending frames together, as arrays (a
+live tick has one or two), into sync samples with the robot state *at the frame's time*:
 
 * `interpolate` (default): between the robot samples bracketing the frame time (by their
   controller time mapped onto the host clock): position, twist and wrench linearly, orientation
@@ -31,33 +32,25 @@ import numpy as np
 from recorder.clock import Clock
 from recorder.force import ForceSource, TcpForceSource
 from recorder.handlers import Stamped, StreamEvent, StreamHandler, StreamStats
-from recorder.history import I64, NAN6, NO_ROBOT, RobotAt, RobotHistory, RobotRows
+from recorder.history import I64, NAN6, RobotHistory, RobotRows
 from recorder.interp import FloatRows
-from recorder.replaygrid import ceil_to_grid, resolution_times
-from recorder.sources import Compensated, FloatArray, FrameLike, RobotSample
+from recorder.sources import Compensated, FrameLike, RobotSample
 from recorder.syncconfig import SYNC_MODES, SyncConfig, SyncMode
 from recorder.timing import TimingCollector
 from recorder.wrench import WrenchSample
 
 __all__ = [
     "NAN6",
-    "NO_ROBOT",
     "SYNC_MODES",
     "DiagnosticEntry",
-    "RobotAt",
     "RobotHistory",
     "RobotRows",
     "SyncBatch",
     "SyncConfig",
     "SyncLoop",
     "SyncMode",
-    "SyncResult",
     "SyncSink",
 ]
-
-# From this many pending frames a tick resolves them with numpy (a replay's ~50); below it the
-# per-frame path is cheaper than numpy's fixed costs (live, 1-2 frames a tick).
-BATCH_MIN_FRAMES = 16
 
 
 # diagnostic_msgs/DiagnosticStatus levels
@@ -65,23 +58,9 @@ LEVEL_OK, LEVEL_WARN, LEVEL_ERROR = 0, 1, 2
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
-class SyncResult:
-    """One `/sync/sample`: a frame's unit channels and the robot state at its time."""
-
-    seq: int
-    takktile_seq: int
-    stamp_ns: int
-    mode: SyncMode
-    robot: RobotAt
-    pressure_kpa: tuple[float, ...]
-    pressure_zeroed_kpa: tuple[float, ...]
-    pressure_zeroed_counts: tuple[float, ...]
-    temperature_c: tuple[float, ...]
-
-
-@dataclass(frozen=True, slots=True, kw_only=True)
 class SyncBatch:
-    """Consecutive `/sync/sample`s as columns (what a tick resolving many frames emits)."""
+    """Consecutive `/sync/sample`s as columns: a frame's unit channels and the robot state at its
+    time, one row per frame (a live tick emits one or two, a replay tick ~100)."""
 
     seq: I64
     takktile_seq: I64
@@ -96,20 +75,6 @@ class SyncBatch:
     def __len__(self) -> int:
         return int(self.seq.size)
 
-    def result(self, i: int) -> SyncResult:
-        """Row `i` as a `SyncResult`."""
-        return SyncResult(
-            seq=int(self.seq[i]),
-            takktile_seq=int(self.takktile_seq[i]),
-            stamp_ns=int(self.stamp_ns[i]),
-            mode=self.mode,
-            robot=self.robot.at(i),
-            pressure_kpa=tuple(self.pressure_kpa[i].tolist()),
-            pressure_zeroed_kpa=tuple(self.pressure_zeroed_kpa[i].tolist()),
-            pressure_zeroed_counts=tuple(self.pressure_zeroed_counts[i].tolist()),
-            temperature_c=tuple(self.temperature_c[i].tolist()),
-        )
-
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class DiagnosticEntry:
@@ -122,17 +87,12 @@ class DiagnosticEntry:
 
 
 class SyncSink(Protocol):
-    """Where the loop's output goes (the session writes it to the trial file)."""
-
-    def on_robot(self, sample: Stamped[RobotSample]) -> None: ...
-
-    def on_frame(self, frame: Stamped[FrameLike], compensated: Compensated) -> None: ...
+    """Where the loop's output goes (the session writes it to the trial file); each is called
+    once per tick with what the tick has (never with nothing)."""
 
     def on_robots(self, samples: Sequence[Stamped[RobotSample]]) -> None: ...
 
     def on_frames(self, frames: Sequence[Stamped[FrameLike]], compensated: Sequence[Compensated]) -> None: ...
-
-    def on_sync(self, result: SyncResult) -> None: ...
 
     def on_sync_batch(self, batch: SyncBatch) -> None: ...
 
@@ -157,7 +117,11 @@ class LoopCounters:
 
 
 class SyncLoop:
-    """Drains the handlers on an absolute schedule and emits one sync sample per frame."""
+    """Drains the handlers on an absolute schedule and emits one sync sample per frame.
+
+    It ticks every period (live); `recorder.replaygrid.ReplayLoop` ticks a replay more coarsely
+    with the same results.
+    """
 
     def __init__(
         self,
@@ -178,7 +142,9 @@ class SyncLoop:
         self.takktile = takktile
         self.robot = robot
         self._compensate = compensate
-        self._channels = list(channels)
+        self._channels = np.array([0 if i is None else i for i in channels], dtype=np.intp)
+        self._dead = np.array([i is None for i in channels], dtype=np.bool_)
+        self._any_dead = bool(self._dead.any())
         self.sink = sink
         self.clock = clock
         self._force = force or TcpForceSource()
@@ -194,9 +160,7 @@ class SyncLoop:
         self._seq = 0
         self._t0_ns: int | None = None
         self._k = 0
-        self._stride = 1  # deadlines per tick (> 1: a replay; see `_resolve_on_grid`)
         self._last_summary_ns: int | None = None
-        self._last_sync_time_ns = 0
 
     @property
     def pending(self) -> int:
@@ -218,34 +182,21 @@ class SyncLoop:
         self._t0_ns = self.clock.now_ns() if t0_ns is None else t0_ns
         self._k = 0
 
-    def run(
-        self, should_stop: Callable[[], bool], *, stride: int = 1, last_data_ns: int | None = None
-    ) -> None:
-        """Tick on the schedule until `should_stop()` (checked before each tick); resumable.
-
-        `stride` > 1 ticks on every stride-th deadline only (a replay on a virtual clock); with
-        `last_data_ns` (the last sample's receive time) it also ticks at the first deadline at or
-        after it, where a loop ticking every period would have seen the end of the data.
-        """
-        if stride < 1:
-            raise ValueError(f"stride must be >= 1, got {stride}")
+    def run(self, should_stop: Callable[[], bool]) -> None:
+        """Tick on the schedule until `should_stop()` (checked before each tick); resumable."""
         if self._t0_ns is None:
             self.start()
-        assert self._t0_ns is not None
-        end_k = None if last_data_ns is None else max(0, -((self._t0_ns - last_data_ns) // self.period_ns))
         while not should_stop():
-            self.step(stride, end_k=end_k)
+            self.step()
 
-    def step(self, stride: int = 1, *, end_k: int | None = None) -> None:
-        """Sleep to the next deadline and run one tick (the next deadline is `stride` later, but
-        not past deadline `end_k`)."""
-        self._stride = stride
+    def step(self) -> None:
+        """Sleep to the next deadline and run one tick."""
         deadline = self.deadline_ns(self._k)
         self.clock.sleep_until(deadline)
         wake = self.clock.now_ns()
         self.tick(deadline_ns=deadline, wake_ns=wake)
         end = self.clock.now_ns()
-        self._k = min(self._k + stride, end_k) if end_k is not None and self._k < end_k else self._k + stride
+        self._k = self._next_k(self._k)
         if end > self.deadline_ns(self._k):  # overran: skip the deadlines already passed
             assert self._t0_ns is not None
             k_next = (end - self._t0_ns) // self.period_ns + 1
@@ -254,6 +205,10 @@ class SyncLoop:
             self.counters.skipped_deadlines += skipped
             self.timing.skipped(skipped)
 
+    def _next_k(self, k: int) -> int:
+        """The deadline after deadline `k` (live: the next one)."""
+        return k + 1
+
     def tick(self, *, deadline_ns: int, wake_ns: int, final: bool = False) -> None:
         """One tick's work (public for tests): drain, write raw streams, sync, diagnostics."""
         clock = self.clock
@@ -261,7 +216,8 @@ class SyncLoop:
         t1 = clock.now_ns()
         self._drain_frames()
         t2 = clock.now_ns()
-        self._resolve(t2, final=final)
+        if self._pending:
+            self._resolve(t2, final=final)
         t3 = clock.now_ns()
         late = wake_ns - deadline_ns > self.config.late_tick_ns
         self.counters.ticks += 1
@@ -292,11 +248,8 @@ class SyncLoop:
     # -- stages ----------------------------------------------------------------------------
     def _drain_robot(self, now_ns: int, *, final: bool = False) -> None:
         drained = self.robot.drain()
-        if len(drained) >= BATCH_MIN_FRAMES:
+        if drained:
             self.sink.on_robots(drained)  # /robot/state: the controller's own values, as received
-        else:
-            for item in drained:
-                self.sink.on_robot(item)
         self.counters.robot_samples += len(drained)
         if not self._replace_force:
             for item in drained:
@@ -321,56 +274,22 @@ class SyncLoop:
 
     def _drain_frames(self) -> None:
         drained = self.takktile.drain()
+        if not drained:
+            return
         compensated = [self._compensate(item.value) for item in drained]
-        if len(drained) >= BATCH_MIN_FRAMES:
-            self.sink.on_frames(drained, compensated)
-        else:
-            for item, c in zip(drained, compensated, strict=True):
-                self.sink.on_frame(item, c)
+        self.sink.on_frames(drained, compensated)
         self._pending.extend(zip(drained, compensated, strict=True))
         self.counters.frames += len(drained)
 
     def _resolve(self, now_ns: int, *, final: bool) -> None:
-        robot_up = self.robot.connected
-        mode = self.config.mode
-        if mode == "interpolate" and self._pending:
-            if self._stride > 1:
-                self._resolve_on_grid(now_ns, final=final, robot_up=robot_up)
-                return
-            if len(self._pending) >= BATCH_MIN_FRAMES:
-                self._resolve_rows(now_ns, final=final or not robot_up)
-                return
-        while self._pending:
-            item, compensated = self._pending[0]
-            t = item.value.sample_ns
-            may_wait = not final and robot_up and now_ns - t < self.config.max_wait_ns
-            at = self.history.resolve(t, mode, may_wait=may_wait)
-            if at is None:
-                break
-            self._pending.popleft()
-            self._emit(item, compensated, at)
-
-    def _emit(self, item: Stamped[FrameLike], c: Compensated, at: RobotAt) -> None:
-        ch = self._channels
-        result = SyncResult(
-            seq=self._seq,
-            takktile_seq=item.seq,
-            stamp_ns=item.value.sample_ns,
-            mode=self.config.mode,
-            robot=at,
-            pressure_kpa=_pick(c.pressure_kpa, ch),
-            pressure_zeroed_kpa=_pick(c.pressure_zeroed_kpa, ch),
-            pressure_zeroed_counts=_pick(c.pressure_zeroed_counts, ch),
-            temperature_c=_pick(c.temperature_c, ch),
-        )
-        self._seq += 1
-        self.counters.synced += 1
-        if not at.bracketed:
-            self.counters.held += 1
-        if not at.valid:
-            self.counters.invalid += 1
-        self.timing.sample(item.value.sample_ns, at.skew_ns)
-        self.sink.on_sync(result)
+        """Sync the pending frames whose robot state is known now (a frame waits for its later
+        bracket at most `max_wait_ns` after its time, and not at all while the robot is lost)."""
+        t = self._pending_times()
+        if final or not self.robot.connected:
+            may_wait = np.zeros(t.size, dtype=np.bool_)
+        else:
+            may_wait = now_ns - t < self.config.max_wait_ns
+        self._emit(t, self.history.resolve(t, self.config.mode, may_wait))
 
     def _pending_times(self) -> I64:
         """The pending frames' sample times: where the robot state is wanted."""
@@ -378,88 +297,30 @@ class SyncLoop:
             (item.value.sample_ns for item, _ in self._pending), dtype=np.int64, count=len(self._pending)
         )
 
-    def _pending_receipts(self) -> I64:
-        """The pending frames' receive times: when the loop could first see them."""
-        return np.fromiter(
-            (item.receive_ns for item, _ in self._pending), dtype=np.int64, count=len(self._pending)
-        )
-
-    def _resolve_rows(self, now_ns: int, *, final: bool) -> None:
-        """`_resolve` of many pending frames at once (interpolate mode); the same results."""
-        t = self._pending_times()
-        may_wait = np.zeros(t.size, dtype=np.bool_) if final else (now_ns - t < self.config.max_wait_ns)
-        self._emit_rows(t, self.history.resolve_rows(t, may_wait))
-
-    def _resolve_on_grid(self, now_ns: int, *, final: bool, robot_up: bool) -> None:
-        """A replay tick standing for `stride` deadlines: each frame resolved as at its own deadline."""
-        t, seen = self._pending_times(), self._pending_receipts()
-        # every frame's state comes from the samples received by its resolution time: from the
-        # last sample already received when the first frame arrived on
-        window = self.history.window(int(t[0]), received_by_ns=int(seen[0]))
-        if not window.in_receive_order:
-            self._resolve_tick_by_tick(now_ns, final=final, robot_up=robot_up)
-            return
-        at = resolution_times(
-            t,
-            window,
-            seen_ns=seen,
-            t0_ns=self.deadline_ns(0),
-            period_ns=self.period_ns,
-            max_wait_ns=self.config.max_wait_ns,
-            robot_up=robot_up,
-        )
-        k = t.size if final else int(np.searchsorted(at, now_ns, side="right"))
-        if k:
-            known_at = np.minimum(at[:k], now_ns)
-            rows = self.history.resolve_rows(
-                t[:k], np.zeros(k, dtype=np.bool_), window=window, known_at_ns=known_at
-            )
-            self._emit_rows(t, rows)
-
-    def _resolve_tick_by_tick(self, now_ns: int, *, final: bool, robot_up: bool) -> None:
-        """`_resolve_on_grid` when robot samples arrived out of sample-time order (rare): the
-        per-frame path at every deadline, over the samples received by then."""
-        received = sorted(self.history.items(), key=lambda it: it.receive_ns)
-        known = RobotHistory(self.config)
-        first = int(ceil_to_grid(self._pending_receipts()[:1], self.deadline_ns(0), self.period_ns)[0])
-        deadlines = [*range(first, now_ns, self.period_ns), now_ns]
-        j = 0
-        for deadline in deadlines:
-            while j < len(received) and received[j].receive_ns <= deadline:
-                known.add(received[j])
-                j += 1
-            last = final and deadline == now_ns
-            while self._pending:
-                item, compensated = self._pending[0]
-                if item.receive_ns > deadline:
-                    break
-                t = item.value.sample_ns
-                may_wait = not last and robot_up and deadline - t < self.config.max_wait_ns
-                at = known.resolve(t, "interpolate", may_wait=may_wait)
-                if at is None:
-                    break
-                self._pending.popleft()
-                self._emit(item, compensated, at)
-
-    def _emit_rows(self, t: I64, robot: RobotRows) -> None:
-        """Emit the first `len(robot)` pending frames as one batch."""
-        k = int(robot.seq.size)
+    def _emit(self, t: I64, robot: RobotRows) -> None:
+        """Emit the first `len(robot)` pending frames (at times `t`) as one batch."""
+        k = len(robot)
         if k == 0:
             return
         pending = self._pending
         done = [pending.popleft() for _ in range(k)]
-        comps = [c for _, c in done]
-        ch = self._channels
+        # (k, 4, n): the four per-barometer quantities of each frame, then the unit's channels
+        values = np.array(
+            [(c.pressure_kpa, c.pressure_zeroed_kpa, c.pressure_zeroed_counts, c.temperature_c) for _, c in done],
+            dtype=np.float64,
+        )[:, :, self._channels]
+        if self._any_dead:
+            values[:, :, self._dead] = math.nan
         batch = SyncBatch(
             seq=np.arange(self._seq, self._seq + k, dtype=np.int64),
             takktile_seq=np.fromiter((item.seq for item, _ in done), dtype=np.int64, count=k),
             stamp_ns=t[:k],
             mode=self.config.mode,
             robot=robot,
-            pressure_kpa=_pick_rows([c.pressure_kpa for c in comps], ch),
-            pressure_zeroed_kpa=_pick_rows([c.pressure_zeroed_kpa for c in comps], ch),
-            pressure_zeroed_counts=_pick_rows([c.pressure_zeroed_counts for c in comps], ch),
-            temperature_c=_pick_rows([c.temperature_c for c in comps], ch),
+            pressure_kpa=values[:, 0],
+            pressure_zeroed_kpa=values[:, 1],
+            pressure_zeroed_counts=values[:, 2],
+            temperature_c=values[:, 3],
         )
         self._seq += k
         c = self.counters
@@ -509,19 +370,6 @@ class SyncLoop:
             )
         )
         return entries
-
-
-def _pick(values: FloatArray | Sequence[float], channels: Sequence[int | None]) -> tuple[float, ...]:
-    return tuple(math.nan if i is None else float(values[i]) for i in channels)
-
-
-def _pick_rows(values: Sequence[FloatArray], channels: Sequence[int | None]) -> FloatRows:
-    rows = np.asarray(values, dtype=np.float64)
-    out = np.full((len(values), len(channels)), math.nan)
-    for j, i in enumerate(channels):
-        if i is not None:
-            out[:, j] = rows[:, i]
-    return out
 
 
 def _event_entry(event: StreamEvent) -> DiagnosticEntry:

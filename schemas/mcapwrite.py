@@ -1,8 +1,8 @@
 """A chunked, indexed MCAP writer with a batch path: many messages of one channel in one call.
 
 `mcap.writer.Writer` builds every message record with several Python calls (~8 µs each); a
-replayed import writes tens of thousands a second, so this writer packs a message record with one
-`struct` call and a batch of equal-sized payloads as one numpy structured array. Everything else
+replayed import writes tens of thousands a second, so this writer packs a batch of equal-sized
+payloads (one channel, one call; a live tick's one or two rows alike) as one numpy array. Everything else
 (header, schemas, channels, metadata, chunks, indexes, statistics, summary, footer) is serialised
 by `mcap.records`, so the files are the ones the mcap library writes: schemas and channels in the
 data section before their first message, zstd/lz4 chunks with CRCs, one MessageIndex per channel
@@ -40,23 +40,14 @@ from mcap.records import (
 MAGIC = b"\x89MCAP0\r\n"
 Compression = Literal["zstd", "lz4", "none"]
 
-_MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log, publish
-_MESSAGE_FIXED = 2 + 4 + 8 + 8  # the record content before the payload
+_MESSAGE_FIXED = 2 + 4 + 8 + 8  # the record content before the payload: channel, sequence, times
 _INDEX_HEAD = struct.Struct("<BQHI")  # opcode, record length, channel, entries byte length
 
 
-def _message_dtype(size: int) -> np.dtype[Any]:
-    return np.dtype(
-        [
-            ("opcode", "u1"),
-            ("length", "<u8"),
-            ("channel", "<u2"),
-            ("sequence", "<u4"),
-            ("log_time", "<u8"),
-            ("publish_time", "<u8"),
-            ("data", "u1", (size,)),
-        ]
-    )
+_CONSTANT_HEAD = struct.Struct("<BQH")  # opcode, record length, channel
+_CONSTANT = _CONSTANT_HEAD.size
+_VARYING = np.dtype([("sequence", "<u4"), ("log_time", "<u8"), ("publish_time", "<u8")])  # packed
+_RECORD_HEAD = _CONSTANT + _VARYING.itemsize  # the record before the payload
 
 
 class _OpenChunk:
@@ -64,8 +55,8 @@ class _OpenChunk:
 
     def __init__(self) -> None:
         self.buffer = bytearray()
-        # per channel, in insertion order: (k, 2) arrays from batches, flat [t, offset, ...] lists
-        self.index: dict[int, list[npt.NDArray[np.uint64] | list[int]]] = {}
+        # per channel, in insertion order: (k, 2) arrays of (log time, offset)
+        self.index: dict[int, list[npt.NDArray[np.uint64]]] = {}
         self.start_time = 0
         self.end_time = 0
         self.messages = 0
@@ -75,13 +66,6 @@ class _OpenChunk:
         self.end_time = last if self.messages == 0 else max(self.end_time, last)
         self.messages += count
 
-    def add_entry(self, channel_id: int, log_time: int, offset: int) -> None:
-        pieces = self.index.setdefault(channel_id, [])
-        if pieces and isinstance(pieces[-1], list):
-            pieces[-1] += (log_time, offset)
-        else:
-            pieces.append([log_time, offset])
-
     def add_entries(self, channel_id: int, log_times: npt.NDArray[np.uint64], offsets: Any) -> None:
         entries = np.empty((log_times.size, 2), dtype="<u8")
         entries[:, 0] = log_times
@@ -89,10 +73,7 @@ class _OpenChunk:
         self.index.setdefault(channel_id, []).append(entries)
 
     def index_bytes(self, channel_id: int) -> bytes:
-        return b"".join(
-            p.tobytes() if isinstance(p, np.ndarray) else struct.pack(f"<{len(p)}Q", *p)
-            for p in self.index[channel_id]
-        )
+        return b"".join(p.tobytes() for p in self.index[channel_id])
 
 
 class McapWriter:
@@ -115,7 +96,6 @@ class McapWriter:
         self._message_count = 0
         self._start_time = 0
         self._end_time = 0
-        self._dtypes: dict[int, np.dtype[Any]] = {}
 
     # -- records outside chunks ------------------------------------------------------------
     def start(self, *, profile: str, library: str) -> None:
@@ -148,19 +128,6 @@ class McapWriter:
         self._metadata_indexes.append(MetadataIndex(offset=offset, length=length, name=name))
 
     # -- messages --------------------------------------------------------------------------
-    def add_message(self, channel_id: int, *, sequence: int, log_time: int, data: bytes) -> None:
-        """One message (log time = publish time)."""
-        chunk = self._chunk
-        offset = len(chunk.buffer)
-        chunk.buffer += _MESSAGE_HEAD.pack(
-            Opcode.MESSAGE, _MESSAGE_FIXED + len(data), channel_id, sequence, log_time, log_time
-        )
-        chunk.buffer += data
-        chunk.add_entry(channel_id, log_time, offset)
-        chunk.note_times(log_time, log_time, 1)
-        self._count(channel_id, log_time, log_time, 1)
-        self._maybe_finalize_chunk()
-
     def add_messages(
         self,
         channel_id: int,
@@ -169,33 +136,42 @@ class McapWriter:
         log_times: npt.NDArray[np.int64] | Sequence[int],
         payloads: npt.NDArray[np.uint8] | Sequence[bytes],
     ) -> None:
-        """Messages of one channel in one call: `payloads` is an (N, size) uint8 array or N bytes."""
+        """Messages of one channel (log time = publish time): `payloads` is an (N, size) uint8
+        array or N bytes; a live tick writes one or two, a replay tick ~100."""
         times = np.asarray(log_times, dtype=np.uint64)
         n = int(times.size)
         if n == 0:
             return
         rows = _as_rows(payloads, n)
-        if rows is None:  # payloads of different lengths: one record at a time
-            for k, (t, data) in enumerate(zip(times.tolist(), payloads, strict=True)):
-                self.add_message(channel_id, sequence=first_sequence + k, log_time=t, data=bytes(data))
+        if isinstance(rows, list):  # payloads of different lengths: a batch per run of one length
+            start = 0
+            for run in rows:
+                k = int(run.shape[0])
+                self.add_messages(
+                    channel_id, first_sequence=first_sequence + start, log_times=times[start : start + k], payloads=run
+                )
+                start += k
             return
-        size = rows.shape[1]
-        dtype = self._dtypes.get(size)
-        if dtype is None:
-            dtype = self._dtypes[size] = _message_dtype(size)
-        records = np.empty(n, dtype=dtype)
-        records["opcode"] = Opcode.MESSAGE
-        records["length"] = _MESSAGE_FIXED + size
-        records["channel"] = channel_id
-        records["sequence"] = (first_sequence + np.arange(n, dtype=np.uint64)) & 0xFFFFFFFF
-        records["log_time"] = times
-        records["publish_time"] = times
-        records["data"] = rows
+        size = int(rows.shape[1])
+        record = _RECORD_HEAD + size
+        # Assembled as bytes columns: the constant opcode, length and channel, then the sequence
+        # and times, then the payload (cheaper on a few rows than a structured array's fields).
+        records = np.empty((n, record), dtype=np.uint8)
+        records[:, :_CONSTANT] = np.frombuffer(
+            _CONSTANT_HEAD.pack(Opcode.MESSAGE, _MESSAGE_FIXED + size, channel_id), dtype=np.uint8
+        )
+        varying = np.empty(n, dtype=_VARYING)
+        varying["sequence"] = np.arange(first_sequence, first_sequence + n, dtype=np.uint64) & 0xFFFFFFFF
+        varying["log_time"] = times
+        varying["publish_time"] = times
+        records[:, _CONSTANT:_RECORD_HEAD] = varying.view(np.uint8).reshape(n, _VARYING.itemsize)
+        records[:, _RECORD_HEAD:] = rows
         chunk = self._chunk
         base = len(chunk.buffer)
-        chunk.buffer += records.tobytes()
-        chunk.add_entries(channel_id, times, base + np.arange(n, dtype=np.uint64) * dtype.itemsize)
-        first, last = int(times.min()), int(times.max())
+        chunk.buffer += records.data
+        chunk.add_entries(channel_id, times, base + np.arange(n, dtype=np.uint64) * record)
+        listed = times.tolist()
+        first, last = min(listed), max(listed)
         chunk.note_times(first, last, n)
         self._count(channel_id, first, last, n)
         self._maybe_finalize_chunk()
@@ -327,8 +303,10 @@ class McapWriter:
         self._chunk = _OpenChunk()
 
 
-def _as_rows(payloads: npt.NDArray[np.uint8] | Sequence[bytes], n: int) -> npt.NDArray[np.uint8] | None:
-    """`payloads` as an (n, size) uint8 array; None when their lengths differ."""
+def _as_rows(
+    payloads: npt.NDArray[np.uint8] | Sequence[bytes], n: int
+) -> npt.NDArray[np.uint8] | list[npt.NDArray[np.uint8]]:
+    """`payloads` as an (n, size) uint8 array, or as such arrays of consecutive runs of one length."""
     if isinstance(payloads, np.ndarray):
         if payloads.dtype != np.uint8 or payloads.ndim != 2 or payloads.shape[0] != n:
             shape = f"{payloads.dtype}{payloads.shape}"
@@ -336,7 +314,12 @@ def _as_rows(payloads: npt.NDArray[np.uint8] | Sequence[bytes], n: int) -> npt.N
         return payloads
     if len(payloads) != n:
         raise ValueError(f"{n} log times but {len(payloads)} payloads")
-    size = len(payloads[0])
-    if any(len(p) != size for p in payloads):
-        return None
-    return np.frombuffer(b"".join(payloads), dtype=np.uint8).reshape(n, size)
+    sizes = [len(p) for p in payloads]
+    if all(size == sizes[0] for size in sizes):
+        return np.frombuffer(b"".join(payloads), dtype=np.uint8).reshape(n, sizes[0])
+    runs, start = [], 0
+    for k in range(1, n + 1):
+        if k == n or sizes[k] != sizes[start]:
+            runs.append(np.frombuffer(b"".join(payloads[start:k]), dtype=np.uint8).reshape(k - start, sizes[start]))
+            start = k
+    return runs

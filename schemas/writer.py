@@ -259,20 +259,7 @@ class TrialWriter:
         typename = getattr(message, "__msgtype__", None)
         if not isinstance(typename, str):
             raise SchemaMismatchError(f"{topic}: {type(message).__name__} is not a typestore message")
-        self.write_cdr(topic, typename, serialize(message, typename), stamp_ns)
-
-    def write_cdr(self, topic: str, typename: str, data: bytes, stamp_ns: int) -> None:
-        """Write an already serialized message (the fast path for fixed-layout encoders)."""
-        with self._lock:
-            writer = self._require_open()
-            channel_id = self._channel(topic, typename)
-            sequence = self._sequence[channel_id]
-            self._sequence[channel_id] = sequence + 1
-            try:
-                writer.add_message(channel_id, sequence=sequence, log_time=self.wall_ns(stamp_ns), data=data)
-                self._wrote(1)
-            except OSError as exc:
-                self._fail(exc)
+        self.write_cdr_many(topic, typename, [serialize(message, typename)], [stamp_ns])
 
     def write_cdr_many(
         self,
@@ -281,7 +268,8 @@ class TrialWriter:
         payloads: npt.NDArray[np.uint8] | Sequence[bytes],
         stamps_ns: npt.NDArray[np.int64] | Sequence[int],
     ) -> None:
-        """Write serialized messages of one topic in one call (an (N, size) uint8 array or N bytes)."""
+        """Write serialized messages of one topic in one call (an (N, size) uint8 array or N bytes;
+        the fast path for the fixed-layout encoders); `stamps_ns` are host monotonic times."""
         stamps = np.asarray(stamps_ns, dtype=np.int64)
         if stamps.size == 0:
             return

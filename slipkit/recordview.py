@@ -67,19 +67,20 @@ def render_status(status: SessionStatus, *, trial: str, hint: str = "") -> Rende
     )
     parts: list[RenderableType] = [head, streams]
     last = status.last
-    if last is not None:
+    if last is not None:  # the newest tick's samples: show the newest
         robot = last.robot
+        force, speed = robot.tcp_force[-1].tolist(), robot.tcp_speed[-1].tolist()
         parts.append(
             Text(
-                f"skew {robot.skew_ns / 1e6:.2f} ms   age {robot.age_ns / 1e6:.2f} ms   "
-                f"normal force {_fmt(robot.tcp_force[2], '.2f')} N   "
-                f"speed {_fmt(math.hypot(robot.tcp_speed[0], robot.tcp_speed[1]) * 1000, '.1f')} mm/s"
-                + ("" if robot.valid else "   robot data invalid"),
+                f"skew {int(robot.skew_ns[-1]) / 1e6:.2f} ms   age {int(robot.age_ns[-1]) / 1e6:.2f} ms   "
+                f"normal force {_fmt(force[2], '.2f')} N   "
+                f"speed {_fmt(math.hypot(speed[0], speed[1]) * 1000, '.1f')} mm/s"
+                + ("" if robot.valid[-1] else "   robot data invalid"),
             )
         )
         bars = Table.grid(padding=(0, 1))
         for channel, (kpa, zeroed) in enumerate(
-            zip(last.pressure_kpa, last.pressure_zeroed_kpa, strict=True)
+            zip(last.pressure_kpa[-1].tolist(), last.pressure_zeroed_kpa[-1].tolist(), strict=True)
         ):
             bars.add_row(f"p{channel}", _bar(zeroed), f"{_fmt(kpa, '8.3f')} kPa", f"{_fmt(zeroed, '+.3f')}")
         parts.append(bars)

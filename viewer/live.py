@@ -104,7 +104,7 @@ class _RobotLike(Protocol):
 
 
 class SyncResultLike(Protocol):
-    """The recorder's in-memory sync sample (recorder.sync.SyncResult): robot state nested, no header."""
+    """An in-memory sync sample record: the robot state nested, no header."""
 
     @property
     def seq(self) -> int: ...
@@ -226,7 +226,7 @@ class LiveView:
     def offer(self, sample: SyncSampleLike | SyncResultLike, wall_ns: int | None = None) -> bool:
         """Queue one sync sample without blocking; False (and `dropped` + 1) if the queue is full.
 
-        `sample` is a /sync/sample message or the recorder's SyncResult; its host time is `wall_ns`,
+        `sample` is a /sync/sample message or an in-memory record; its host time is `wall_ns`,
         else its header stamp, else its `stamp_ns` (monotonic) + the wall-clock offset.
         """
         return self._put(_SYNC, sample, wall_ns)
@@ -448,7 +448,7 @@ def host_time_ns(message: Any, wall_ns: int | None, wall_offset_ns: int) -> int:
 def sync_frame(samples: Sequence[tuple[Any, int | None]], wall_offset_ns: int = 0) -> pl.DataFrame:
     """The /sync/sample frame (TrialReader's column names) of a batch of (sample, wall_ns)."""
     messages = [m for m, _ in samples]
-    robots = [getattr(m, "robot", None) or m for m in messages]  # SyncResult nests the robot state
+    robots = [getattr(m, "robot", None) or m for m in messages]  # a record may nest the robot state
     columns: dict[str, Any] = {
         "log_time_ns": np.asarray([host_time_ns(m, w, wall_offset_ns) for m, w in samples], dtype=np.int64),
         "seq": np.asarray([m.seq for m in messages], dtype=np.int64),

@@ -244,7 +244,7 @@ def write_trial(folder: Path, spec: TrialSpec) -> Path:
             encoded.append((topic, typename, stamps, encode_rows(typename, template, values)))
         for k in range(rec.stamp_ns.shape[0]):
             for topic, typename, stamps, rows in encoded:
-                w.write_cdr(topic, typename, rows[k], int(stamps[k]))
+                w.write_cdr_many(topic, typename, rows[k : k + 1], stamps[k : k + 1])
     return path
 
 

@@ -107,38 +107,89 @@ def compensate(frame: FrameLike) -> Compensated:
     )
 
 
+@dataclass(frozen=True)
+class RobotRow:
+    """One frame's robot state out of a `RobotRows` (plain values, for assertions)."""
+
+    valid: bool
+    seq: int
+    age_ns: int
+    skew_ns: int
+    bracketed: bool
+    tcp_pose: tuple[float, ...]
+    tcp_speed: tuple[float, ...]
+    tcp_force: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class SyncRow:
+    """One `/sync/sample` out of a `SyncBatch` (plain values, for assertions)."""
+
+    seq: int
+    takktile_seq: int
+    stamp_ns: int
+    mode: str
+    robot: RobotRow
+    pressure_kpa: tuple[float, ...]
+    pressure_zeroed_kpa: tuple[float, ...]
+    pressure_zeroed_counts: tuple[float, ...]
+    temperature_c: tuple[float, ...]
+
+
+def sync_rows(batch: SyncBatch) -> list[SyncRow]:
+    r = batch.robot
+    return [
+        SyncRow(
+            seq=int(batch.seq[i]),
+            takktile_seq=int(batch.takktile_seq[i]),
+            stamp_ns=int(batch.stamp_ns[i]),
+            mode=batch.mode,
+            robot=RobotRow(
+                valid=bool(r.valid[i]),
+                seq=int(r.seq[i]),
+                age_ns=int(r.age_ns[i]),
+                skew_ns=int(r.skew_ns[i]),
+                bracketed=bool(r.bracketed[i]),
+                tcp_pose=tuple(r.tcp_pose[i].tolist()),
+                tcp_speed=tuple(r.tcp_speed[i].tolist()),
+                tcp_force=tuple(r.tcp_force[i].tolist()),
+            ),
+            pressure_kpa=tuple(batch.pressure_kpa[i].tolist()),
+            pressure_zeroed_kpa=tuple(batch.pressure_zeroed_kpa[i].tolist()),
+            pressure_zeroed_counts=tuple(batch.pressure_zeroed_counts[i].tolist()),
+            temperature_c=tuple(batch.temperature_c[i].tolist()),
+        )
+        for i in range(len(batch))
+    ]
+
+
 class ListSink:
-    """Collects what a SyncLoop emits."""
+    """Collects what a SyncLoop emits (`sync`: one `SyncRow` per sample, `batches`: as emitted)."""
 
     def __init__(self) -> None:
         self.robot: list[Stamped[RobotSample]] = []
         self.frames: list[Stamped[FrameLike]] = []
-        self.sync: list[object] = []
+        self.sync: list[SyncRow] = []
+        self.batches: list[SyncBatch] = []
         self.diagnostics: list[tuple[int, list[object]]] = []
         self.wrenches: list[Stamped[WrenchSample]] = []
 
     def on_wrenches(self, samples: Sequence[Stamped[WrenchSample]]) -> None:
+        assert samples, "a sink is never called with nothing"
         self.wrenches.extend(samples)
 
-    def on_robot(self, sample: Stamped[RobotSample]) -> None:
-        self.robot.append(sample)
-
-    def on_frame(self, frame: Stamped[FrameLike], compensated: Compensated) -> None:
-        self.frames.append(frame)
-
     def on_robots(self, samples: Sequence[Stamped[RobotSample]]) -> None:
-        for sample in samples:
-            self.on_robot(sample)
+        assert samples, "a sink is never called with nothing"
+        self.robot.extend(samples)
 
     def on_frames(self, frames: Sequence[Stamped[FrameLike]], compensated: Sequence[Compensated]) -> None:
-        for frame, c in zip(frames, compensated, strict=True):
-            self.on_frame(frame, c)
-
-    def on_sync(self, result: object) -> None:
-        self.sync.append(result)
+        assert frames and len(frames) == len(compensated)
+        self.frames.extend(frames)
 
     def on_sync_batch(self, batch: SyncBatch) -> None:
-        self.sync.extend(batch.result(i) for i in range(len(batch)))
+        assert len(batch) > 0, "a sink is never called with nothing"
+        self.batches.append(batch)
+        self.sync.extend(sync_rows(batch))
 
     def on_diagnostics(self, stamp_ns: int, entries: object) -> None:
         self.diagnostics.append((stamp_ns, list(entries)))  # type: ignore[call-overload]

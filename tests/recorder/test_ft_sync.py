@@ -12,7 +12,7 @@ from recorder.ft_mount import FtMount
 from recorder.ft_stream import FtForceSource, FtStream
 from recorder.handlers import StreamHandler
 from recorder.sources import ListReplaySource, RobotSample
-from recorder.sync import SyncConfig, SyncLoop, SyncResult
+from recorder.sync import SyncConfig, SyncLoop
 from recorder.wrench import WrenchSample
 from tests.recorder.fakes import ListSink, compensate
 from tests.recorder.test_sync import MS, RecordingClock, frames_at, robot_line
@@ -65,7 +65,7 @@ def test_sync_wrench_is_the_sensors_interpolated_at_the_frame_time() -> None:
     for _ in range(65):
         loop.step()
     loop.finish()
-    out = [s for s in sink.sync if isinstance(s, SyncResult)]
+    out = sink.sync
     assert len(out) == 60
     for s in out:
         expected = RAMP_N_PER_S * s.stamp_ns / 1e9  # the environment pushes up: +Fz in the base frame
@@ -86,7 +86,7 @@ def test_a_silent_sensor_gives_nan_not_a_stalled_recording() -> None:
     for _ in range(65):
         loop.step()
     loop.finish()
-    out = [s for s in sink.sync if isinstance(s, SyncResult)]
+    out = sink.sync
     assert len(out) == 60  # every frame synced although the sensor went quiet at 0.3 s
     late = [s for s in out if s.stamp_ns > 400 * MS]
     early = [s for s in out if s.stamp_ns < 280 * MS]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from functools import partial
 
 import numpy as np
 import pytest
@@ -14,8 +15,9 @@ from hypothesis import strategies as st
 from recorder.clock import VirtualClock
 from recorder.handlers import HandlerConfig, StreamHandler
 from recorder.sources import ListReplaySource, RobotSample
-from recorder.sync import RobotHistory, SyncBatch, SyncConfig, SyncLoop, SyncMode, SyncResult
-from tests.recorder.fakes import Frame, ListSink, QueueSource, compensate, robot_sample
+from recorder.replaygrid import ReplayLoop
+from recorder.sync import RobotHistory, SyncBatch, SyncConfig, SyncLoop, SyncMode
+from tests.recorder.fakes import Frame, ListSink, QueueSource, SyncRow, compensate, robot_sample
 
 MS = 1_000_000
 SPEED_MPS = 0.05
@@ -53,15 +55,17 @@ def build(
     sink: ListSink | None = None,
     clock: RecordingClock | None = None,
     channels: Sequence[int | None] = range(6),
+    stride: int | None = None,
     **config: int,
 ) -> tuple[SyncLoop, ListSink, RecordingClock]:
+    """A loop over replayed devices (`stride`: a `ReplayLoop` ticking on every stride-th deadline)."""
     clock = clock or RecordingClock(0)
     sink = sink or ListSink()
     takktile: StreamHandler[Frame] = StreamHandler(ListReplaySource("takktile", frames), clock=clock)
     robot: StreamHandler[RobotSample] = StreamHandler(ListReplaySource("robot", robots), clock=clock)
     clock.add_listener(takktile.pump)
     clock.add_listener(robot.pump)
-    loop = SyncLoop(
+    loop = (SyncLoop if stride is None else partial(ReplayLoop, stride=stride))(
         takktile=takktile,  # type: ignore[arg-type]
         robot=robot,
         compensate=compensate,
@@ -79,8 +83,8 @@ def run_ticks(loop: SyncLoop, n: int, t0_ns: int = 0) -> None:
         loop.step()
 
 
-def synced(sink: ListSink) -> list[SyncResult]:
-    return [s for s in sink.sync if isinstance(s, SyncResult)]
+def synced(sink: ListSink) -> list[SyncRow]:
+    return sink.sync
 
 
 def test_schedule_is_absolute_deadlines() -> None:
@@ -94,8 +98,8 @@ def test_overrun_skips_passed_deadlines_instead_of_bunching() -> None:
     clock = RecordingClock(0)
 
     class SlowSink(ListSink):
-        def on_frame(self, frame: object, compensated: object) -> None:
-            super().on_frame(frame, compensated)  # type: ignore[arg-type]
+        def on_frames(self, frames: Sequence[object], compensated: Sequence[object]) -> None:
+            super().on_frames(frames, compensated)  # type: ignore[arg-type]
             clock.advance_to(clock.now_ns() + 25 * MS)  # this tick's work takes 25 ms
 
     loop, _, _ = build(frames_at([15 * MS]), [], sink=SlowSink(), clock=clock)
@@ -260,8 +264,8 @@ def test_history_keeps_sample_time_order() -> None:
 
     for seq, t in enumerate([0, 8, 7, 16]):  # a lowered clock offset can reorder sample times
         history.add(Stamped(seq, t, robot_sample(t)))
-    at = history.resolve(7, "interpolate", may_wait=False)
-    assert at is not None and at.seq == 2 and at.age_ns == 0
+    at = history.resolve(np.array([7]), "interpolate", np.zeros(1, dtype=np.bool_))
+    assert at.seq.tolist() == [2] and at.age_ns.tolist() == [0]
     history.trim(100)
     assert len(history) == 2  # always keeps the newest two
 
@@ -274,91 +278,30 @@ def test_config_validation() -> None:
     assert SyncConfig(rate_hz=125).period_ns == 8 * MS
 
 
-@settings(max_examples=80, deadline=None)
-@given(
-    robot_steps=st.lists(st.integers(0, 80), min_size=0, max_size=40),  # ms between robot samples
-    frame_steps=st.lists(st.integers(0, 30), min_size=1, max_size=40),  # ms between frames
-    offset_ms=st.integers(-100, 400),
-    wait_from=st.integers(0, 45),
-    nan_force=st.booleans(),
-)
-def test_resolving_many_frames_at_once_equals_one_at_a_time(
-    robot_steps: list[int], frame_steps: list[int], offset_ms: int, wait_from: int, nan_force: bool
-) -> None:
-    """The numpy path of a replay tick gives, frame by frame, what the per-frame path gives."""
-    from recorder.handlers import Stamped
-
-    history = RobotHistory(SyncConfig())
-    t = 0
-    for seq, step in enumerate(robot_steps):
-        t += step * MS
-        angle = 0.3 * seq
-        sample = RobotSample(
-            controller_time_s=t / 1e9,
-            receive_ns=t,
-            sample_ns=t,
-            tcp_pose=(0.01 * seq, 0.0, 0.1, 0.0, math.pi - 0.05 * angle, angle),
-            tcp_speed=(0.5 * seq, -1.0, 0.0, 0.0, 0.0, 2.0),
-            tcp_force=(math.nan,) * 6
-            if nan_force and seq % 3 == 0
-            else (0.0, 0.0, float(seq), 0.0, 0.0, 0.0),
-        )
-        history.add(Stamped(seq, t, sample))
-    frame_t = np.cumsum(np.array(frame_steps, dtype=np.int64) * MS) + offset_ms * MS
-    may_wait = np.arange(frame_t.size) >= wait_from
-    rows = history.resolve_rows(frame_t, may_wait)
-    expected = []
-    for i, ti in enumerate(frame_t.tolist()):
-        at = history.resolve(ti, "interpolate", may_wait=bool(may_wait[i]))
-        if at is None:
-            break
-        expected.append(at)
-    assert rows.seq.size == len(expected)
-    for i, at in enumerate(expected):
-        got = rows.at(i)
-        assert (got.valid, got.seq, got.age_ns, got.skew_ns, got.bracketed) == (
-            at.valid, at.seq, at.age_ns, at.skew_ns, at.bracketed
-        )  # fmt: skip
-        for name in ("tcp_pose", "tcp_speed", "tcp_force"):
-            np.testing.assert_allclose(getattr(got, name), getattr(at, name), rtol=0, atol=1e-12)
-
-
-def test_a_replay_tick_of_many_frames_emits_one_batch_with_the_per_frame_results() -> None:
-    class BatchCounter(ListSink):
-        batches = 0
-
-        def on_sync_batch(self, batch: SyncBatch) -> None:
-            self.batches += 1
-            super().on_sync_batch(batch)
-
-    def run(stride: int) -> BatchCounter:
+def test_a_replay_tick_of_many_frames_emits_one_batch_with_the_fine_ticks_results() -> None:
+    def run(stride: int) -> ListSink:
         frames = frames_at([k * 10 * MS + 3 * MS for k in range(60)])
-        loop, sink, _ = build(frames, robot_line(0, 700 * MS, 8 * MS, latency_ns=MS), sink=BatchCounter())
+        loop, sink, _ = build(frames, robot_line(0, 700 * MS, 8 * MS, latency_ns=MS), stride=stride)
         loop.start(0)
         for _ in range(600 // (10 * stride) + 2):
-            loop.step(stride)
+            loop.step()
         loop.finish()
-        assert isinstance(sink, BatchCounter)
         return sink
 
     batched, single = run(50), run(1)
-    assert batched.batches == 2 and single.batches == 0  # 50 frames at 500 ms, 10 at finish
+    assert [len(b) for b in batched.batches] == [50, 10]  # 50 frames at 500 ms, 10 at finish
+    assert {len(b) for b in single.batches[:-1]} <= {1, 2}  # a live tick: one or two frames
     a, b = synced(batched), synced(single)
-    assert len(a) == 60
-    assert [(r.seq, r.takktile_seq, r.stamp_ns) for r in a] == [
-        (r.seq, r.takktile_seq, r.stamp_ns) for r in b
-    ]
-    assert [r.robot.seq for r in a] == [r.robot.seq for r in b] and all(r.robot.bracketed for r in a)
-    np.testing.assert_allclose([r.robot.tcp_pose for r in a], [r.robot.tcp_pose for r in b], atol=1e-12)
-    assert [r.pressure_kpa for r in a] == [r.pressure_kpa for r in b]
+    assert len(a) == 60 and a == b
+    assert all(r.robot.bracketed for r in a)
 
 
-def _replay(frames: list[Frame], robots: list[RobotSample], stride: int) -> list[SyncResult]:
-    loop, sink, _ = build(frames, robots)
+def _replay(frames: list[Frame], robots: list[RobotSample], stride: int) -> list[SyncRow]:
+    loop, sink, _ = build(frames, robots, stride=stride)
     t0 = min([f.receive_ns for f in frames] + [r.receive_ns for r in robots])
     loop.start(t0)
     tk, rb = loop.takktile, loop.robot
-    loop.run(lambda: tk.exhausted and rb.exhausted and loop.counters.ticks > 0, stride=stride)
+    loop.run(lambda: tk.exhausted and rb.exhausted and loop.counters.ticks > 0)
     loop.finish()
     return synced(sink)
 

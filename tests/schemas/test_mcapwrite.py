@@ -39,9 +39,7 @@ def _write(
             sizes = [size or int(rng.integers(1, 40)) for _ in range(n)]
             payloads = [rng.integers(0, 256, s, dtype=np.uint8).tobytes() for s in sizes]
             times = [t0 + 7 * k for k in range(n)]
-            if n == 1:
-                w.add_message(channels[topic], sequence=seq, log_time=times[0], data=payloads[0])
-            elif size:
+            if size:
                 rows = np.frombuffer(b"".join(payloads), dtype=np.uint8).reshape(n, size)
                 w.add_messages(channels[topic], first_sequence=seq, log_times=times, payloads=rows)
             else:

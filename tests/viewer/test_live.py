@@ -17,7 +17,6 @@ import pyarrow as pa  # type: ignore[import-untyped]
 import pytest
 from rerun.chunk import RrdReader
 
-from recorder.sync import RobotAt, SyncResult
 from tests.viewer.conftest import rows_by_entity
 from tests.viewer.synthetic import messages, script, trial_info
 from viewer import LiveView, LiveViewConfig, ViewerError, grpc_url, viewer_executable
@@ -155,15 +154,15 @@ def test_streams_to_a_running_server(grpc_server: int, caplog: pytest.LogCapture
 
 
 def test_recorder_and_executor_records_are_accepted(tmp_path: Path) -> None:
-    """The recorder's SyncResult (no header, robot nested) and plain records with stamp_ns only."""
+    """Sync records with the robot state nested (no header) and plain records with stamp_ns only."""
     out = tmp_path / "records.rrd"
     samples = _samples(120)
     results = [
-        SyncResult(
+        SimpleNamespace(
             seq=s.seq, takktile_seq=s.takktile_seq, stamp_ns=s.stamp_ns, mode="interpolate",
-            robot=RobotAt(valid=True, seq=s.seq, age_ns=0, skew_ns=0, bracketed=True,
-                          tcp_pose=tuple(s.tcp_pose), tcp_speed=tuple(s.tcp_speed),
-                          tcp_force=tuple(s.tcp_force)),
+            robot=SimpleNamespace(valid=True, seq=s.seq, age_ns=0, skew_ns=0, bracketed=True,
+                                  tcp_pose=tuple(s.tcp_pose), tcp_speed=tuple(s.tcp_speed),
+                                  tcp_force=tuple(s.tcp_force)),
             pressure_kpa=tuple(s.pressure_kpa), pressure_zeroed_kpa=tuple(s.pressure_zeroed_kpa),
             pressure_zeroed_counts=tuple(s.pressure_zeroed_counts), temperature_c=tuple(s.temperature_c),
         )
