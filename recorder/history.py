@@ -15,7 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from recorder.handlers import Stamped
-from recorder.interp import FloatRows, Vector6, fractions, interpolate_rotvecs, lerp
+from recorder.interp import FloatRows, Vector6, interpolate_rotvecs
 from recorder.sources import RobotSample
 from recorder.syncconfig import SyncConfig, SyncMode
 
@@ -153,7 +153,7 @@ class RobotHistory:
         if m == 0:
             return _rows(t, w, np.zeros(k, dtype=np.int64), self.config)
         usable = (w.times[:, None] <= t) & (w.receive[:, None] <= t)
-        has = usable.any(axis=0)
+        has: Bools = np.any(usable, axis=0)
         ia = np.where(has, m - 1 - np.argmax(usable[::-1], axis=0), 0)
         return _held(t, ia, has, w, self.config)
 
@@ -172,7 +172,10 @@ class RobotHistory:
 
 
 _EMPTY = HistoryWindow(
-    np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros((0, STATE))
+    np.zeros(0, dtype=np.int64),
+    np.zeros(0, dtype=np.int64),
+    np.zeros(0, dtype=np.int64),
+    np.zeros((0, STATE)),
 )
 
 
@@ -182,6 +185,9 @@ def interpolated(
     """`RobotHistory.resolve` in `interpolate` mode, over the samples of `w` (which must start at
     the last sample taken at or before the first frame, or earlier)."""
     n, m = int(t_ns.size), int(w.times.size)
+    if m == 0:
+        k = int(np.argmax(may_wait)) if may_wait.any() else n
+        return _rows(t_ns[:k], w, np.zeros(k, dtype=np.int64), config)
     after = np.searchsorted(w.times, t_ns, side="right")  # index of the first sample after t
     if known_at_ns is None:
         i, has_b = after, after < m
@@ -190,56 +196,59 @@ def interpolated(
             raise ValueError("known_at_ns needs samples received in sample-time order")
         known = np.searchsorted(w.receive, known_at_ns, side="right")  # a prefix is known
         i, has_b = np.minimum(after, known), after < known
-    has_a = i > 0
-    if m == 0:
-        wait = may_wait
-        k = int(np.argmax(wait)) if wait.any() else n
-        return _rows(t_ns[:k], w, np.zeros(k, dtype=np.int64), config)
-    ia, ib = np.maximum(i - 1, 0), np.minimum(after, m - 1)
+    ia, ib = i - 1, np.minimum(after, m - 1)  # ia = -1: no sample at or before the frame
+    has_a = ia >= 0
     ta, tb = w.times[ia], w.times[ib]
+    # bracketed: on a sample (exact), or between two close enough to interpolate across
     exact = has_a & (ta == t_ns)
     between = exact | (has_a & has_b & (tb - ta <= config.max_bracket_ns))
-    wait = ~between & ~has_b & may_wait
+    wait = may_wait & ~(between | has_b)  # no bracket, and the later sample may still come
     if wait.any():
         k = int(np.argmax(wait))
-        t_ns, ia, ib, ta, tb, has_a, exact, between = (
-            x[:k] for x in (t_ns, ia, ib, ta, tb, has_a, exact, between)
-        )
-    rows = _held(t_ns, ia, has_a, w, config)
-    mix = between & ~exact
-    if mix.any():  # interpolate where bracketed (on its own sample, or held, the values are a's)
-        j = np.flatnonzero(mix)
-        a, b = w.state[ia[j]], w.state[ib[j]]
-        u = fractions(ta[j], tb[j], t_ns[j])
-        values = lerp(a, b, u)
+        t_ns, ia, ib, ta, tb = t_ns[:k], ia[:k], ib[:k], ta[:k], tb[:k]
+        has_a, exact, between = has_a[:k], exact[:k], between[:k]
+    state = w.state[ia]
+    mix = between & ~exact  # then ta < t < tb: a fraction strictly inside (0, 1)
+    if mix.any():
+        j = slice(None) if mix.all() else mix
+        a, b = state[j], w.state[ib[j]]
+        u = (t_ns[j] - ta[j]) / (tb[j] - ta[j])
+        values = a + (b - a) * u[:, None]
         values[:, 3:6] = interpolate_rotvecs(a[:, 3:6], b[:, 3:6], u)
-        rows.tcp_pose[j] = values[:, :6]
-        rows.tcp_speed[j] = values[:, 6:12]
-        rows.tcp_force[j] = values[:, 12:]
-    rows.valid[between] = True
-    rows.skew_ns[between] = 0
-    rows.bracketed[:] = between
-    return rows
+        state[j] = values
+    age = t_ns - ta
+    valid = between | (age <= config.max_robot_age_ns)
+    return _attributed(state, has_a, age, bracketed=between, valid=valid, seq=w.seq[ia])
 
 
 def _held(t_ns: I64, ia: I64, has_a: Bools, w: HistoryWindow, config: SyncConfig) -> RobotRows:
     """Each frame's state held from sample `ia` (where `has_a`; no robot state elsewhere)."""
-    if not has_a.all():
-        out = _rows(t_ns, w, np.zeros(t_ns.size, dtype=np.int64), config)
-        if has_a.any():
-            j = np.flatnonzero(has_a)
-            part = _held(t_ns[j], ia[j], has_a[j], w, config)
-            for name in ("valid", "seq", "age_ns", "skew_ns", "tcp_pose", "tcp_speed", "tcp_force"):
-                getattr(out, name)[j] = getattr(part, name)
-        return out
-    state = w.state[ia]
     age = t_ns - w.times[ia]
+    no = np.zeros(t_ns.size, dtype=np.bool_)
+    return _attributed(
+        w.state[ia], has_a, age, bracketed=no, valid=age <= config.max_robot_age_ns, seq=w.seq[ia]
+    )
+
+
+def _attributed(
+    state: FloatRows, has_a: Bools, age: I64, *, bracketed: Bools, valid: Bools, seq: I64
+) -> RobotRows:
+    """The rows, from the states and ages of the samples attributed (none where not `has_a`)."""
+    skew = np.where(bracketed, 0, age)
+    if not has_a.all():
+        state[~has_a] = math.nan
+        valid, seq, age, skew = (
+            valid & has_a,
+            np.where(has_a, seq, 0),
+            np.where(has_a, age, 0),
+            np.where(has_a, skew, 0),
+        )
     return RobotRows(
-        valid=age <= config.max_robot_age_ns,
-        seq=w.seq[ia],
+        valid=valid,
+        seq=seq,
         age_ns=age,
-        skew_ns=age.copy(),
-        bracketed=np.zeros(t_ns.size, dtype=np.bool_),
+        skew_ns=skew,
+        bracketed=bracketed,
         tcp_pose=state[:, :6],
         tcp_speed=state[:, 6:12],
         tcp_force=state[:, 12:],

@@ -23,14 +23,18 @@ Vector6 = tuple[float, float, float, float, float, float]
 FloatRows = npt.NDArray[np.float64]  # (n, k)
 FloatColumn = npt.NDArray[np.float64]  # (n,)
 
-# Below this angle (rad) the series expansions replace sin(θ)/θ, avoiding 0/0.
+# Below this angle (rad) a rotation vector has no second form worth choosing.
 _SMALL_ANGLE = 1e-6
+# Divisors are at least this: sin(θ)/θ and θ/sin(θ) stay accurate for tiny θ, and 0/0 becomes 0.
+_TINY = 1e-300
 # Above this quaternion dot product (half-angle < ~0.5 mrad) normalised lerp replaces slerp:
 # its error (~angle³) is then below 1e-10 rad, and acos near 1 loses precision.
 _NLERP_DOT = 0.9999999
 
 
-def fractions(t0_ns: npt.NDArray[np.int64], t1_ns: npt.NDArray[np.int64], t_ns: npt.NDArray[np.int64]) -> FloatColumn:
+def fractions(
+    t0_ns: npt.NDArray[np.int64], t1_ns: npt.NDArray[np.int64], t_ns: npt.NDArray[np.int64]
+) -> FloatColumn:
     """Where each `t_ns` lies between `t0_ns` and `t1_ns`, clamped to [0, 1] (0 where they coincide)."""
     span = (t1_ns - t0_ns).astype(np.float64)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -47,32 +51,40 @@ def lerp(a: FloatRows, b: FloatRows, u: FloatColumn) -> FloatRows:
 
 
 def _norms(v: FloatRows) -> FloatColumn:
-    x, y, z = v[:, 0], v[:, 1], v[:, 2]
-    out: FloatColumn = np.sqrt(x * x + y * y + z * z)
+    out: FloatColumn = np.sqrt(np.einsum("ij,ij->i", v, v))
     return out
+
+
+def _quats(r: FloatRows) -> tuple[FloatColumn, FloatRows]:
+    """(w, xyz) of the unit quaternions of rotation vectors."""
+    angle = _norms(r)
+    half = angle * 0.5
+    # xyz = r·sin(θ/2)/θ, accurate down to tiny angles; θ = 0 gives 0/tiny = 0, as it should
+    k = np.sin(half) / np.maximum(angle, _TINY)
+    return np.cos(half), r * k[:, None]
+
+
+def _rotvecs(w: FloatColumn, xyz: FloatRows) -> tuple[FloatRows, FloatColumn]:
+    """Rotation vectors (angle in [0, π]) of quaternions of any norm, and their angles."""
+    s = _norms(xyz)
+    aw = np.abs(w)  # q and -q are the same rotation: the one with w >= 0 has angle <= π
+    angle = 2.0 * np.arctan2(s, aw)
+    # r = xyz·θ/|xyz| (scale-free), accurate down to tiny angles; |xyz| = 0 gives 0/tiny = 0
+    k = angle / np.maximum(s, _TINY)
+    out: FloatRows = xyz * np.copysign(k, w)[:, None]
+    return out, angle
 
 
 def rotvecs_to_quats(r: FloatRows) -> FloatRows:
     """Unit quaternions (w, x, y, z) of rotation vectors."""
-    angle = _norms(r)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        # k = sin(θ/2)/θ, by its series near 0
-        k = np.where(angle < _SMALL_ANGLE, 0.5 - angle * angle / 48.0, np.sin(angle / 2.0) / angle)
-    out = np.empty((r.shape[0], 4))
-    out[:, 0] = np.cos(angle / 2.0)
-    out[:, 1:] = r * k[:, None]
+    w, xyz = _quats(r)
+    out: FloatRows = np.column_stack((w, xyz))
     return out
 
 
 def quats_to_rotvecs(q: FloatRows) -> FloatRows:
     """Rotation vectors (angle in [0, π]) of quaternions (need not be exactly unit)."""
-    q = np.where(q[:, :1] < 0.0, -q, q)  # q and -q are the same rotation; pick the one with angle <= π
-    w, v = q[:, 0], q[:, 1:]
-    s = _norms(v)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        k = np.where(s < _SMALL_ANGLE, 2.0 / w, 2.0 * np.arctan2(s, w) / s)
-    out: FloatRows = v * k[:, None]
-    return out
+    return _rotvecs(q[:, 0], q[:, 1:])[0]
 
 
 def quat_to_rotvec(q: tuple[float, float, float, float]) -> Vec3:
@@ -81,39 +93,55 @@ def quat_to_rotvec(q: tuple[float, float, float, float]) -> Vec3:
     return (x, y, z)
 
 
+def _slerp_weights(dot: FloatColumn, u: FloatColumn) -> tuple[FloatColumn, FloatColumn]:
+    """Slerp's weights of q0 and q1 along the shorter arc, from their dot product."""
+    sign = np.where(dot < 0.0, -1.0, 1.0)  # -q1 is the same rotation: take the shorter arc
+    dot = np.abs(dot)
+    theta = np.arccos(np.minimum(1.0, dot))
+    sin_theta = np.sin(theta)
+    far = dot <= _NLERP_DOT
+    v = 1.0 - u
+    k0 = np.divide(np.sin(v * theta), sin_theta, out=v.copy(), where=far)
+    k1 = np.divide(np.sin(u * theta), sin_theta, out=u.copy(), where=far)
+    return k0, k1 * sign
+
+
 def slerp(q0: FloatRows, q1: FloatRows, u: FloatColumn) -> FloatRows:
     """Row-wise spherical linear interpolation along the shorter arc; unit results."""
-    dot = np.einsum("ij,ij->i", q0, q1)
-    flip = dot < 0.0
-    q1 = np.where(flip[:, None], -q1, q1)
-    dot = np.abs(dot)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        theta = np.arccos(np.minimum(1.0, dot))
-        sin_theta = np.sin(theta)
-        near = dot > _NLERP_DOT
-        k0 = np.where(near, 1.0 - u, np.sin((1.0 - u) * theta) / sin_theta)
-        k1 = np.where(near, u, np.sin(u * theta) / sin_theta)
+    k0, k1 = _slerp_weights(np.einsum("ij,ij->i", q0, q1), u)
     q = k0[:, None] * q0 + k1[:, None] * q1
-    out: FloatRows = q / np.sqrt(np.einsum("ij,ij->i", q, q))[:, None]
+    out: FloatRows = q / _norms(q)[:, None]
+    return out
+
+
+def _closest(r: FloatRows, angle: FloatColumn, near: FloatRows) -> FloatRows:
+    """`closest_rotvecs` of rotation vectors whose angles are known."""
+    # alt = r·c with c = 1 − 2π/|r| lies on r's line: it is the closer one iff |r|(|r| − π) > r·near
+    use_alt = (angle >= _SMALL_ANGLE) & (angle * (angle - math.pi) > np.einsum("ij,ij->i", r, near))
+    if not use_alt.any():
+        return r
+    c = 1.0 - np.divide(2.0 * math.pi, angle, out=np.zeros_like(angle), where=use_alt)
+    out: FloatRows = r * c[:, None]
     return out
 
 
 def closest_rotvecs(r: FloatRows, near: FloatRows) -> FloatRows:
     """Each `r` or its equivalent form `r·(1 − 2π/|r|)`, whichever is closer to `near`."""
-    angle = _norms(r)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        alt = r * (1.0 - 2.0 * math.pi / angle)[:, None]
-    d_r, d_alt = r - near, alt - near
-    use_alt = (angle >= _SMALL_ANGLE) & (np.einsum("ij,ij->i", d_alt, d_alt) < np.einsum("ij,ij->i", d_r, d_r))
-    out: FloatRows = np.where(use_alt[:, None], alt, r)
-    return out
+    return _closest(r, _norms(r), near)
 
 
 def interpolate_rotvecs(r0: FloatRows, r1: FloatRows, u: FloatColumn) -> FloatRows:
     """The orientations a fraction `u` of the way from `r0` to `r1` (slerp), in `r0`'s form."""
-    q = slerp(rotvecs_to_quats(r0), rotvecs_to_quats(r1), u)
-    r = closest_rotvecs(quats_to_rotvecs(q), r0)
-    out: FloatRows = np.where((u <= 0.0)[:, None], r0, r)
+    n = r0.shape[0]
+    w, xyz = _quats(np.concatenate((r0, r1)))  # both ends at once: half the calls on a few rows
+    w0, w1, xyz0, xyz1 = w[:n], w[n:], xyz[:n], xyz[n:]
+    k0, k1 = _slerp_weights(w0 * w1 + np.einsum("ij,ij->i", xyz0, xyz1), u)
+    # the rotation vector of the weighted sum does not depend on its norm: no normalising
+    r, angle = _rotvecs(k0 * w0 + k1 * w1, k0[:, None] * xyz0 + k1[:, None] * xyz1)
+    out = _closest(r, angle, r0)
+    at_start = u <= 0.0
+    if at_start.any():
+        out = np.where(at_start[:, None], r0, out)
     return out
 
 

@@ -50,10 +50,10 @@ from recorder.force import ForceSource, TcpForceSource
 from recorder.ft_stream import FtForceSource, FtStream
 from recorder.handlers import HandlerConfig, IntervalGapDetector, StreamHandler, StreamStats
 from recorder.history import NAN6
+from recorder.replaygrid import ReplayLoop
 from recorder.rigfile import RigConfig
 from recorder.runtime import RealtimeSettings
 from recorder.sources import FrameLike, ReplaySource, RobotSample, Source, TakkTileDevice, TakkTileInfo
-from recorder.replaygrid import ReplayLoop
 from recorder.sync import SyncBatch, SyncConfig, SyncLoop
 from recorder.trialsink import TrialSink
 from recorder.ur import RobotGapDetector

@@ -306,7 +306,10 @@ class SyncLoop:
         done = [pending.popleft() for _ in range(k)]
         # (k, 4, n): the four per-barometer quantities of each frame, then the unit's channels
         values = np.array(
-            [(c.pressure_kpa, c.pressure_zeroed_kpa, c.pressure_zeroed_counts, c.temperature_c) for _, c in done],
+            [
+                (c.pressure_kpa, c.pressure_zeroed_kpa, c.pressure_zeroed_counts, c.temperature_c)
+                for _, c in done
+            ],
             dtype=np.float64,
         )[:, :, self._channels]
         if self._any_dead:

@@ -36,7 +36,9 @@ FT_FRAME_ID = "ft300_sensor"
 class TrialSink:
     """Encodes the loop's output and writes it with a `TrialWriter`, one call per topic and tick."""
 
-    def __init__(self, writer: TrialWriter, *, on_sync_batch: Callable[[SyncBatch], None] | None = None) -> None:
+    def __init__(
+        self, writer: TrialWriter, *, on_sync_batch: Callable[[SyncBatch], None] | None = None
+    ) -> None:
         self.writer = writer
         self._on_sync_batch = on_sync_batch
         self._lock = threading.Lock()
@@ -44,51 +46,53 @@ class TrialSink:
                        topics.SYNC_SAMPLE: 0, topics.DIAGNOSTICS: 0, topics.FT_WRENCH: 0}  # fmt: skip
 
     def on_robots(self, samples: Sequence[Stamped[RobotSample]]) -> None:
-        n = len(samples)
         values = [s.value for s in samples]
-        sample_ns = np.fromiter((v.sample_ns for v in values), dtype=np.int64, count=n)
-        receive_ns = np.fromiter((v.receive_ns for v in values), dtype=np.int64, count=n)
+        ints = np.array([(s.seq, s.value.receive_ns, s.value.sample_ns) for s in samples], dtype=np.int64)
+        receive_ns = ints[:, 1]
         rows = encode.robot_state_rows(
-            wall_ns=sample_ns + self._wall_offset_ns(),
-            seq=np.fromiter((s.seq for s in samples), dtype=np.int64, count=n),
-            controller_time_s=np.fromiter((v.controller_time_s for v in values), dtype=np.float64, count=n),
+            wall_ns=ints[:, 2] + self._wall_offset_ns(),
+            seq=ints[:, 0],
+            controller_time_s=np.array([v.controller_time_s for v in values], dtype=np.float64),
             receive_ns=receive_ns,
-            sample_ns=sample_ns,
+            sample_ns=ints[:, 2],
             values=np.array([(*v.tcp_pose, *v.tcp_speed, *v.tcp_force) for v in values], dtype=np.float64),
         )
         self._write(topics.ROBOT_STATE, encode.ROBOT_STATE, rows, receive_ns)
 
     def on_frames(self, frames: Sequence[Stamped[FrameLike]], compensated: Sequence[Compensated]) -> None:
-        widths = [(len(c.pressure_kpa), len(f.value.pressure_adc)) for f, c in zip(frames, compensated, strict=True)]
+        widths = [
+            (len(c.pressure_kpa), len(f.value.pressure_adc)) for f, c in zip(frames, compensated, strict=True)
+        ]
         if len(set(widths)) > 1:  # frames of different layouts: one batch per layout
             for width in sorted(set(widths)):
                 same = [i for i, w in enumerate(widths) if w == width]
                 self.on_frames([frames[i] for i in same], [compensated[i] for i in same])
             return
-        n = len(frames)
-        receive = np.fromiter((f.receive_ns for f in frames), dtype=np.int64, count=n)
-        sample = np.fromiter((f.value.sample_ns for f in frames), dtype=np.int64, count=n)
-        seq = np.fromiter((f.seq for f in frames), dtype=np.int64, count=n)
-        wall = sample + self._wall_offset_ns()
-        raw = [i for i, f in enumerate(frames) if len(f.value.pressure_adc) > 0]
-        if raw:  # a replayed legacy frame may carry zeroed counts only
-            every = len(raw) == n
-            pick = slice(None) if every else raw
-            rows = encode.takktile_raw_rows(
-                wall_ns=wall[pick],
-                seq=seq[pick],
-                receive_ns=receive[pick],
-                sample_ns=sample[pick],
-                pressure_adc=np.array([frames[i].value.pressure_adc for i in raw], dtype=np.int64),
-                temperature_adc=np.array([frames[i].value.temperature_adc for i in raw], dtype=np.int64),
+        ints = np.array([(f.seq, f.receive_ns, f.value.sample_ns) for f in frames], dtype=np.int64)
+        seq, receive = ints[:, 0], ints[:, 1]
+        wall = ints[:, 2] + self._wall_offset_ns()
+        if widths[0][1] > 0:  # a replayed legacy frame may carry zeroed counts only
+            counts = np.array(
+                [(f.value.pressure_adc, f.value.temperature_adc) for f in frames], dtype=np.int64
             )
-            self._write(topics.TAKKTILE_RAW, encode.TAKKTILE_RAW, rows, receive[pick])
+            rows = encode.takktile_raw_rows(
+                wall_ns=wall,
+                seq=seq,
+                receive_ns=receive,
+                sample_ns=ints[:, 2],
+                pressure_adc=counts[:, 0],
+                temperature_adc=counts[:, 1],
+            )
+            self._write(topics.TAKKTILE_RAW, encode.TAKKTILE_RAW, rows, receive)
+        values = np.array(
+            [(c.pressure_kpa, c.pressure_zeroed_kpa, c.temperature_c) for c in compensated], dtype=np.float64
+        )
         rows = encode.takktile_pressure_rows(
             wall_ns=wall,
             seq=seq,
-            pressure_kpa=np.array([c.pressure_kpa for c in compensated], dtype=np.float64),
-            pressure_zeroed_kpa=np.array([c.pressure_zeroed_kpa for c in compensated], dtype=np.float64),
-            temperature_c=np.array([c.temperature_c for c in compensated], dtype=np.float64),
+            pressure_kpa=values[:, 0],
+            pressure_zeroed_kpa=values[:, 1],
+            temperature_c=values[:, 2],
         )
         self._write(topics.TAKKTILE_PRESSURE, encode.TAKKTILE_PRESSURE, rows, receive)
 

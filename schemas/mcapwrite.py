@@ -2,7 +2,8 @@
 
 `mcap.writer.Writer` builds every message record with several Python calls (~8 µs each); a
 replayed import writes tens of thousands a second, so this writer packs a batch of equal-sized
-payloads (one channel, one call; a live tick's one or two rows alike) as one numpy array. Everything else
+payloads (one channel, one call; a live tick's one or two rows alike) with one `struct` call per
+record head. Everything else
 (header, schemas, channels, metadata, chunks, indexes, statistics, summary, footer) is serialised
 by `mcap.records`, so the files are the ones the mcap library writes: schemas and channels in the
 data section before their first message, zstd/lz4 chunks with CRCs, one MessageIndex per channel
@@ -40,14 +41,10 @@ from mcap.records import (
 MAGIC = b"\x89MCAP0\r\n"
 Compression = Literal["zstd", "lz4", "none"]
 
-_MESSAGE_FIXED = 2 + 4 + 8 + 8  # the record content before the payload: channel, sequence, times
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log, publish
+_MESSAGE_FIXED = 2 + 4 + 8 + 8  # the record content before the payload
+_MESSAGE = int(Opcode.MESSAGE)  # a plain int packs faster than the enum
 _INDEX_HEAD = struct.Struct("<BQHI")  # opcode, record length, channel, entries byte length
-
-
-_CONSTANT_HEAD = struct.Struct("<BQH")  # opcode, record length, channel
-_CONSTANT = _CONSTANT_HEAD.size
-_VARYING = np.dtype([("sequence", "<u4"), ("log_time", "<u8"), ("publish_time", "<u8")])  # packed
-_RECORD_HEAD = _CONSTANT + _VARYING.itemsize  # the record before the payload
 
 
 class _OpenChunk:
@@ -55,8 +52,9 @@ class _OpenChunk:
 
     def __init__(self) -> None:
         self.buffer = bytearray()
-        # per channel, in insertion order: (k, 2) arrays of (log time, offset)
-        self.index: dict[int, list[npt.NDArray[np.uint64]]] = {}
+        # per channel, in insertion order: (first offset, record size, log times) of each batch;
+        # the index entries are expanded when the chunk is written (not on every call)
+        self.index: dict[int, list[tuple[int, int, list[int]]]] = {}
         self.start_time = 0
         self.end_time = 0
         self.messages = 0
@@ -66,14 +64,15 @@ class _OpenChunk:
         self.end_time = last if self.messages == 0 else max(self.end_time, last)
         self.messages += count
 
-    def add_entries(self, channel_id: int, log_times: npt.NDArray[np.uint64], offsets: Any) -> None:
-        entries = np.empty((log_times.size, 2), dtype="<u8")
-        entries[:, 0] = log_times
-        entries[:, 1] = offsets
-        self.index.setdefault(channel_id, []).append(entries)
-
     def index_bytes(self, channel_id: int) -> bytes:
-        return b"".join(p.tobytes() for p in self.index[channel_id])
+        """The channel's MessageIndex entries: (log time, offset) per message, in write order."""
+        parts = []
+        for base, size, times in self.index[channel_id]:
+            entries = np.empty((len(times), 2), dtype="<u8")
+            entries[:, 0] = times
+            entries[:, 1] = base + np.arange(len(times), dtype=np.uint64) * size
+            parts.append(entries.tobytes())
+        return b"".join(parts)
 
 
 class McapWriter:
@@ -138,8 +137,8 @@ class McapWriter:
     ) -> None:
         """Messages of one channel (log time = publish time): `payloads` is an (N, size) uint8
         array or N bytes; a live tick writes one or two, a replay tick ~100."""
-        times = np.asarray(log_times, dtype=np.uint64)
-        n = int(times.size)
+        listed = [int(t) for t in log_times] if not isinstance(log_times, np.ndarray) else log_times.tolist()
+        n = len(listed)
         if n == 0:
             return
         rows = _as_rows(payloads, n)
@@ -148,29 +147,24 @@ class McapWriter:
             for run in rows:
                 k = int(run.shape[0])
                 self.add_messages(
-                    channel_id, first_sequence=first_sequence + start, log_times=times[start : start + k], payloads=run
+                    channel_id,
+                    first_sequence=first_sequence + start,
+                    log_times=listed[start : start + k],
+                    payloads=run,
                 )
                 start += k
             return
         size = int(rows.shape[1])
-        record = _RECORD_HEAD + size
-        # Assembled as bytes columns: the constant opcode, length and channel, then the sequence
-        # and times, then the payload (cheaper on a few rows than a structured array's fields).
-        records = np.empty((n, record), dtype=np.uint8)
-        records[:, :_CONSTANT] = np.frombuffer(
-            _CONSTANT_HEAD.pack(Opcode.MESSAGE, _MESSAGE_FIXED + size, channel_id), dtype=np.uint8
-        )
-        varying = np.empty(n, dtype=_VARYING)
-        varying["sequence"] = np.arange(first_sequence, first_sequence + n, dtype=np.uint64) & 0xFFFFFFFF
-        varying["log_time"] = times
-        varying["publish_time"] = times
-        records[:, _CONSTANT:_RECORD_HEAD] = varying.view(np.uint8).reshape(n, _VARYING.itemsize)
-        records[:, _RECORD_HEAD:] = rows
+        record = _MESSAGE_HEAD.size + size
+        # each record's head packed by `struct`, then its payload: a live tick's rows cost a few µs
+        # (an array assembly would cost more in numpy calls), a replay's ~0.5 µs each
+        data = rows.tobytes()
         chunk = self._chunk
-        base = len(chunk.buffer)
-        chunk.buffer += records.data
-        chunk.add_entries(channel_id, times, base + np.arange(n, dtype=np.uint64) * record)
-        listed = times.tolist()
+        buffer, pack, length = chunk.buffer, _MESSAGE_HEAD.pack, _MESSAGE_FIXED + size
+        chunk.index.setdefault(channel_id, []).append((len(buffer), record, listed))
+        for k, t in enumerate(listed):
+            buffer += pack(_MESSAGE, length, channel_id, (first_sequence + k) & 0xFFFFFFFF, t, t)
+            buffer += data[k * size : (k + 1) * size]
         first, last = min(listed), max(listed)
         chunk.note_times(first, last, n)
         self._count(channel_id, first, last, n)
@@ -320,6 +314,8 @@ def _as_rows(
     runs, start = [], 0
     for k in range(1, n + 1):
         if k == n or sizes[k] != sizes[start]:
-            runs.append(np.frombuffer(b"".join(payloads[start:k]), dtype=np.uint8).reshape(k - start, sizes[start]))
+            runs.append(
+                np.frombuffer(b"".join(payloads[start:k]), dtype=np.uint8).reshape(k - start, sizes[start])
+            )
             start = k
     return runs

@@ -132,7 +132,9 @@ def write_layout_trial(
         schema = writer.register_schema(SYNC_TYPE, "ros2msg", definition.encode())
         channel = writer.register_channel(topics.SYNC_SAMPLE, "cdr", schema)
         for i in range(SAMPLES):
-            writer.add_messages(channel, first_sequence=i, log_times=[T0_NS + i * 10_000_000], payloads=[_message(store, i)])
+            writer.add_messages(
+                channel, first_sequence=i, log_times=[T0_NS + i * 10_000_000], payloads=[_message(store, i)]
+            )
         writer.finish()
     return path
 

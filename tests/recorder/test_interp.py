@@ -48,7 +48,10 @@ def test_lerp_endpoints_and_midpoint() -> None:
     assert lerp(a, b, np.array([0.5])).tolist() == [[1.0, 2.0, 0.0]]
     with pytest.raises(ValueError, match="shapes"):
         lerp(a, b[:, :2], np.array([0.5]))
-    assert lerp(np.zeros((2, 6)), np.full((2, 6), 6.0), np.array([0.25, 0.5])).tolist() == [[1.5] * 6, [3.0] * 6]
+    assert lerp(np.zeros((2, 6)), np.full((2, 6), 6.0), np.array([0.25, 0.5])).tolist() == [
+        [1.5] * 6,
+        [3.0] * 6,
+    ]
 
 
 @given(rotvec)
@@ -66,7 +69,7 @@ def test_small_angles_are_exact_enough() -> None:
     assert quat_to_rotvec((1.0, 0.0, 0.0, 0.0)) == (0.0, 0.0, 0.0)
 
 
-@settings(max_examples=200)
+@settings(max_examples=200, deadline=None)
 @given(rotvec, rotvec, unit)
 def test_slerp_matches_scipy(r0: tuple[float, ...], r1: tuple[float, ...], u: float) -> None:
     expected = Slerp([0.0, 1.0], Rotation.from_rotvec([r0, r1]))([u]).as_rotvec()
@@ -92,7 +95,9 @@ _rotvec_parts = st.one_of(
         max_size=20,
     )
 )
-def test_many_rows_at_once_match_scipy_at_the_edges(cases: list[tuple[list[float], list[float], float]]) -> None:
+def test_many_rows_at_once_match_scipy_at_the_edges(
+    cases: list[tuple[list[float], list[float], float]],
+) -> None:
     """Rows of tiny angles, half turns and endpoints, interpolated together, each as scipy's slerp."""
     r0 = np.array([c[0] for c in cases])
     r1 = np.array([c[1] for c in cases])

@@ -91,7 +91,8 @@ def moving(sim_rig_pool: SimRigPool, tmp_path_factory: pytest.TempPathFactory) -
             result = session.stop() if session.running else None
         truth = feed.history()
     assert result is not None
-    return Recording(result, truth, states, live.qsize(), panel.getvalue())
+    live_samples = sum(len(live.get_nowait()) for _ in range(live.qsize()))  # one batch per tick
+    return Recording(result, truth, states, live_samples, panel.getvalue())
 
 
 def read(path: Path, topic: str) -> pl.DataFrame:

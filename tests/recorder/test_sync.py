@@ -14,9 +14,9 @@ from hypothesis import strategies as st
 
 from recorder.clock import VirtualClock
 from recorder.handlers import HandlerConfig, StreamHandler
-from recorder.sources import ListReplaySource, RobotSample
 from recorder.replaygrid import ReplayLoop
-from recorder.sync import RobotHistory, SyncBatch, SyncConfig, SyncLoop, SyncMode
+from recorder.sources import ListReplaySource, RobotSample
+from recorder.sync import RobotHistory, SyncConfig, SyncLoop, SyncMode
 from tests.recorder.fakes import Frame, ListSink, QueueSource, SyncRow, compensate, robot_sample
 
 MS = 1_000_000

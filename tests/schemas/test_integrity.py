@@ -61,7 +61,10 @@ def _write_pressure_trial(path: Path, text: str, n: int = 20) -> Path:
             fields = [name for name, _ in store.fielddefs[PRESSURE][1] if name != "header"]
             message = store.types[PRESSURE](header=header, **{k: values[k] for k in fields})
             writer.add_messages(
-                channel, first_sequence=i, log_times=[stamp], payloads=[store.serialize_cdr(message, PRESSURE)]
+                channel,
+                first_sequence=i,
+                log_times=[stamp],
+                payloads=[store.serialize_cdr(message, PRESSURE)],
             )
         writer.finish()
     return path
