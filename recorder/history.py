@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -134,13 +135,21 @@ class RobotHistory:
         i sees only the samples received by `known_at_ns[i]` (as a live loop would have then); that
         needs `window.in_receive_order`.
         """
-        if t_ns.size == 0:
-            return _rows(np.zeros(0, dtype=np.int64), _EMPTY, np.zeros(0, dtype=np.int64), self.config)
+        if t_ns.size == 0 or (window is None and self._first_waits(int(t_ns[0]), mode, bool(may_wait[0]))):
+            return _NONE
         if mode == "last":
             w = window if window is not None else self.window(int(t_ns[0]), received_by_ns=int(t_ns[0]))
             return self._last_received(t_ns, may_wait, w)
         w = window if window is not None else self.window(int(t_ns[0]))
         return interpolated(t_ns, may_wait, w, self.config, known_at_ns=known_at_ns)
+
+    def _first_waits(self, t_ns: int, mode: SyncMode, may_wait: bool) -> bool:
+        """The first frame must wait (known without arrays: most live ticks that wait)."""
+        if not may_wait:
+            return False
+        if mode == "last":
+            return self.latest_receive_ns is None or self.latest_receive_ns <= t_ns
+        return self._last_time is None or self._last_time < t_ns  # no sample at or after it yet
 
     def _last_received(self, t_ns: I64, may_wait: Bools, w: HistoryWindow) -> RobotRows:
         # A sample received after t proves every sample received before t is already here.
@@ -151,7 +160,7 @@ class RobotHistory:
         # the newest sample (in sample-time order) taken and received at or before each frame
         m = int(w.times.size)
         if m == 0:
-            return _rows(t, w, np.zeros(k, dtype=np.int64), self.config)
+            return _rows(t)
         usable = (w.times[:, None] <= t) & (w.receive[:, None] <= t)
         has: Bools = np.any(usable, axis=0)
         ia = np.where(has, m - 1 - np.argmax(usable[::-1], axis=0), 0)
@@ -171,11 +180,20 @@ class RobotHistory:
         self._start, self._end = 0, n
 
 
-_EMPTY = HistoryWindow(
-    np.zeros(0, dtype=np.int64),
-    np.zeros(0, dtype=np.int64),
-    np.zeros(0, dtype=np.int64),
-    np.zeros((0, STATE)),
+def _frozen(a: npt.NDArray[Any]) -> npt.NDArray[Any]:
+    a.flags.writeable = False
+    return a
+
+
+_NONE = RobotRows(  # no frame resolved
+    valid=_frozen(np.zeros(0, dtype=np.bool_)),
+    seq=_frozen(np.zeros(0, dtype=np.int64)),
+    age_ns=_frozen(np.zeros(0, dtype=np.int64)),
+    skew_ns=_frozen(np.zeros(0, dtype=np.int64)),
+    bracketed=_frozen(np.zeros(0, dtype=np.bool_)),
+    tcp_pose=_frozen(np.zeros((0, 6))),
+    tcp_speed=_frozen(np.zeros((0, 6))),
+    tcp_force=_frozen(np.zeros((0, 6))),
 )
 
 
@@ -187,7 +205,7 @@ def interpolated(
     n, m = int(t_ns.size), int(w.times.size)
     if m == 0:
         k = int(np.argmax(may_wait)) if may_wait.any() else n
-        return _rows(t_ns[:k], w, np.zeros(k, dtype=np.int64), config)
+        return _rows(t_ns[:k])
     after = np.searchsorted(w.times, t_ns, side="right")  # index of the first sample after t
     if known_at_ns is None:
         i, has_b = after, after < m
@@ -255,15 +273,15 @@ def _attributed(
     )
 
 
-def _rows(t_ns: I64, w: HistoryWindow, seq: I64, config: SyncConfig) -> RobotRows:
+def _rows(t_ns: I64) -> RobotRows:
     """No robot state for these frames."""
     n = int(t_ns.size)
     nan = np.full((n, STATE), math.nan)
     zeros = np.zeros(n, dtype=np.int64)
     return RobotRows(
         valid=np.zeros(n, dtype=np.bool_),
-        seq=seq,
-        age_ns=zeros,
+        seq=zeros,
+        age_ns=zeros.copy(),
         skew_ns=zeros.copy(),
         bracketed=np.zeros(n, dtype=np.bool_),
         tcp_pose=nan[:, :6],

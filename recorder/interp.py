@@ -8,7 +8,8 @@ the two equivalent rotation-vector forms lies closer to the first input (no spur
 
 Every function works on rows: `(n, 3)` rotation vectors, `(n, 4)` quaternions `(w, x, y, z)`,
 `(n, 6)` poses and one fraction per row; a live tick passes one or two rows, a replay tick ~100.
-Norms are written out per component: on a few rows numpy's reductions cost more than the maths.
+On so few rows numpy's fixed cost per call dominates: the maths is written to make few calls
+(both ends converted at once, no normalising where the result does not depend on the norm).
 """
 
 from __future__ import annotations
@@ -30,16 +31,6 @@ _TINY = 1e-300
 # Above this quaternion dot product (half-angle < ~0.5 mrad) normalised lerp replaces slerp:
 # its error (~angle³) is then below 1e-10 rad, and acos near 1 loses precision.
 _NLERP_DOT = 0.9999999
-
-
-def fractions(
-    t0_ns: npt.NDArray[np.int64], t1_ns: npt.NDArray[np.int64], t_ns: npt.NDArray[np.int64]
-) -> FloatColumn:
-    """Where each `t_ns` lies between `t0_ns` and `t1_ns`, clamped to [0, 1] (0 where they coincide)."""
-    span = (t1_ns - t0_ns).astype(np.float64)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u: FloatColumn = np.where(span > 0, np.clip((t_ns - t0_ns) / span, 0.0, 1.0), 0.0)
-    return u
 
 
 def lerp(a: FloatRows, b: FloatRows, u: FloatColumn) -> FloatRows:
@@ -95,23 +86,14 @@ def quat_to_rotvec(q: tuple[float, float, float, float]) -> Vec3:
 
 def _slerp_weights(dot: FloatColumn, u: FloatColumn) -> tuple[FloatColumn, FloatColumn]:
     """Slerp's weights of q0 and q1 along the shorter arc, from their dot product."""
-    sign = np.where(dot < 0.0, -1.0, 1.0)  # -q1 is the same rotation: take the shorter arc
-    dot = np.abs(dot)
-    theta = np.arccos(np.minimum(1.0, dot))
+    c = np.abs(dot)  # -q1 is the same rotation: the shorter arc is to whichever of the two is nearer
+    theta = np.arccos(np.minimum(1.0, c))
     sin_theta = np.sin(theta)
-    far = dot <= _NLERP_DOT
+    far = c <= _NLERP_DOT
     v = 1.0 - u
-    k0 = np.divide(np.sin(v * theta), sin_theta, out=v.copy(), where=far)
+    k0 = np.divide(np.sin(v * theta), sin_theta, out=v, where=far)  # v is not needed after
     k1 = np.divide(np.sin(u * theta), sin_theta, out=u.copy(), where=far)
-    return k0, k1 * sign
-
-
-def slerp(q0: FloatRows, q1: FloatRows, u: FloatColumn) -> FloatRows:
-    """Row-wise spherical linear interpolation along the shorter arc; unit results."""
-    k0, k1 = _slerp_weights(np.einsum("ij,ij->i", q0, q1), u)
-    q = k0[:, None] * q0 + k1[:, None] * q1
-    out: FloatRows = q / _norms(q)[:, None]
-    return out
+    return k0, np.copysign(k1, dot)  # k1 >= 0: its sign says which of q1 and -q1
 
 
 def _closest(r: FloatRows, angle: FloatColumn, near: FloatRows) -> FloatRows:

@@ -7,7 +7,7 @@ deadline where a robot
 sample later than it has been received (or one at exactly its time), or where it has waited
 `max_wait_ns`, and never before the frame ahead of it. With robot samples received in
 sample-time order, what the loop knew at a deadline is a prefix of the history, so these times
-follow from the receive times alone; `RobotHistory.resolve_rows(known_at_ns=...)` then computes
+follow from the receive times alone; `recorder.history.interpolated(known_at_ns=...)` computes
 each frame's state from that prefix. (Received out of order, rare, the tick walks its deadlines
 one by one instead.) In `last` mode a frame's state does not depend on when it is resolved, so
 a coarse tick resolves as a live one does.

@@ -26,7 +26,7 @@ class SyncConfig:
     history_ns: int = 2_000_000_000  # robot samples kept for interpolation
     diagnostics_period_ns: int = 1_000_000_000  # summary rate of /diagnostics
     # A replay ticks once per this much recorded time: offline, waiting for data costs nothing,
-    # and a tick's fixed cost is then shared by ~100 frames (see `SyncLoop.run(stride=...)`).
+    # and a tick's fixed cost is then shared by ~100 frames (see `recorder.replaygrid.ReplayLoop`).
     replay_tick_ns: int = 1_000_000_000
 
     def __post_init__(self) -> None:

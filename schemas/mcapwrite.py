@@ -66,13 +66,15 @@ class _OpenChunk:
 
     def index_bytes(self, channel_id: int) -> bytes:
         """The channel's MessageIndex entries: (log time, offset) per message, in write order."""
-        parts = []
-        for base, size, times in self.index[channel_id]:
-            entries = np.empty((len(times), 2), dtype="<u8")
-            entries[:, 0] = times
-            entries[:, 1] = base + np.arange(len(times), dtype=np.uint64) * size
-            parts.append(entries.tobytes())
-        return b"".join(parts)
+        times: list[int] = []
+        offsets: list[int] = []
+        for base, size, batch in self.index[channel_id]:
+            times += batch
+            offsets += range(base, base + size * len(batch), size)
+        entries = np.empty((len(times), 2), dtype="<u8")
+        entries[:, 0] = times
+        entries[:, 1] = offsets
+        return entries.tobytes()
 
 
 class McapWriter:

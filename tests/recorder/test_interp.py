@@ -12,7 +12,6 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from recorder.interp import (
     closest_rotvecs,
-    fractions,
     interpolate_poses,
     interpolate_rotvecs,
     lerp,
@@ -34,11 +33,6 @@ def same_rotation(r0: np.ndarray, r1: np.ndarray, atol: float = 1e-9) -> bool:
     a = Rotation.from_rotvec(r0)
     b = Rotation.from_rotvec(r1)
     return bool(np.all((a.inv() * b).magnitude() < atol))
-
-
-def test_fractions_clamp_and_handle_equal_times() -> None:
-    t0, t1 = np.array([0, 0, 0, 7]), np.array([10, 10, 10, 7])
-    assert fractions(t0, t1, np.array([5, -5, 20, 7])).tolist() == [0.5, 0.0, 1.0, 0.0]
 
 
 def test_lerp_endpoints_and_midpoint() -> None:
