@@ -9,6 +9,7 @@ columns, so a tick reads them as array slices without copying.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -79,24 +80,44 @@ class RobotHistory:
     def __len__(self) -> int:
         return self._end - self._start
 
-    def add(self, item: Stamped[RobotSample]) -> None:
-        v = item.value
-        t = v.sample_ns
+    def add(self, items: Sequence[Stamped[RobotSample]]) -> None:
+        """Add a tick's samples (usually in sample-time order: then as one block)."""
+        n = len(items)
+        if n == 0:
+            return
+        times = [it.value.sample_ns for it in items]
+        if (self._last_time is not None and times[0] < self._last_time) or times != sorted(times):
+            for item in items:  # the clock mapping lowered its offset: keep the order by sample time
+                self._insert(item)
+            return
+        while self._end + n > self._times.size:
+            self._make_room()
+        s, e = self._end, self._end + n
+        self._times[s:e] = times
+        self._receive[s:e] = [it.receive_ns for it in items]
+        self._seq[s:e] = [it.seq for it in items]
+        self._state[s:e] = [(*it.value.tcp_pose, *it.value.tcp_speed, *it.value.tcp_force) for it in items]
+        self._end = e
+        self._last_time = times[-1]
+        self._note_receipts(max(it.receive_ns for it in items))
+
+    def _insert(self, item: Stamped[RobotSample]) -> None:
+        """One sample, at its place in sample-time order."""
         if self._end == self._times.size:
             self._make_room()
-        i = self._end
-        if self._last_time is not None and t < self._last_time:
-            # the clock mapping lowered its offset: keep the order by sample time
-            i = self._start + int(np.searchsorted(self._times[self._start : self._end], t, side="right"))
-            for column in (self._times, self._receive, self._seq, self._state):
-                column[i + 1 : self._end + 1] = column[i : self._end].copy()
-        else:
-            self._last_time = t
-        self._times[i], self._receive[i], self._seq[i] = t, item.receive_ns, item.seq
+        v, s, e = item.value, self._start, self._end
+        i = s + int(np.searchsorted(self._times[s:e], v.sample_ns, side="right"))
+        for column in (self._times, self._receive, self._seq, self._state):
+            column[i + 1 : e + 1] = column[i:e].copy()
+        self._times[i], self._receive[i], self._seq[i] = v.sample_ns, item.receive_ns, item.seq
         self._state[i] = (*v.tcp_pose, *v.tcp_speed, *v.tcp_force)
-        self._end += 1
-        r = item.receive_ns
-        self.latest_receive_ns = r if self.latest_receive_ns is None else max(self.latest_receive_ns, r)
+        self._end = e + 1
+        self._last_time = v.sample_ns if self._last_time is None else max(self._last_time, v.sample_ns)
+        self._note_receipts(item.receive_ns)
+
+    def _note_receipts(self, receive_ns: int) -> None:
+        latest = self.latest_receive_ns
+        self.latest_receive_ns = receive_ns if latest is None else max(latest, receive_ns)
 
     def trim(self, before_ns: int) -> None:
         """Forget samples taken before `before_ns`, keeping at least the newest two."""

@@ -252,8 +252,7 @@ class SyncLoop:
             self.sink.on_robots(drained)  # /robot/state: the controller's own values, as received
         self.counters.robot_samples += len(drained)
         if not self._replace_force:
-            for item in drained:
-                self.history.add(item)
+            self.history.add(drained)
             return
         readings = self._force.pull()
         if readings:
@@ -261,6 +260,7 @@ class SyncLoop:
         self._held.extend(drained)
         known = self._force.known_until_ns()
         give_up = now_ns - self.config.max_wait_ns  # a silent sensor: NaN wrench, not a stall
+        ready = []
         while self._held:
             item = self._held[0]
             t = item.value.sample_ns
@@ -268,9 +268,10 @@ class SyncLoop:
                 break
             self._held.popleft()
             wrench = self._force.wrench(item.value)
-            self.history.add(
+            ready.append(
                 Stamped(item.seq, item.receive_ns, dataclasses.replace(item.value, tcp_force=wrench))
             )
+        self.history.add(ready)
 
     def _drain_frames(self) -> None:
         drained = self.takktile.drain()

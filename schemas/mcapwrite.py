@@ -139,31 +139,27 @@ class McapWriter:
     ) -> None:
         """Messages of one channel (log time = publish time): `payloads` is an (N, size) uint8
         array or N bytes; a live tick writes one or two, a replay tick ~100."""
-        listed = [int(t) for t in log_times] if not isinstance(log_times, np.ndarray) else log_times.tolist()
+        listed = log_times.tolist() if isinstance(log_times, np.ndarray) else [int(t) for t in log_times]
         n = len(listed)
         if n == 0:
             return
-        rows = _as_rows(payloads, n)
-        if isinstance(rows, list):  # payloads of different lengths: a batch per run of one length
-            start = 0
-            for run in rows:
-                k = int(run.shape[0])
-                self.add_messages(
-                    channel_id,
-                    first_sequence=first_sequence + start,
-                    log_times=listed[start : start + k],
-                    payloads=run,
-                )
-                start += k
-            return
-        size = int(rows.shape[1])
+        runs = _payload_runs(payloads, n)
+        start = 0
+        for count, size, data in runs:  # one run unless the payloads' lengths differ
+            self._add_run(channel_id, first_sequence + start, listed[start : start + count], size, data)
+            start += count
+
+    def _add_run(
+        self, channel_id: int, first_sequence: int, listed: list[int], size: int, data: bytes
+    ) -> None:
+        """Messages with payloads of one `size`, concatenated in `data`."""
+        n = len(listed)
         record = _MESSAGE_HEAD.size + size
-        # each record's head packed by `struct`, then its payload: a live tick's rows cost a few µs
-        # (an array assembly would cost more in numpy calls), a replay's ~0.5 µs each
-        data = rows.tobytes()
         chunk = self._chunk
         buffer, pack, length = chunk.buffer, _MESSAGE_HEAD.pack, _MESSAGE_FIXED + size
         chunk.index.setdefault(channel_id, []).append((len(buffer), record, listed))
+        # each record's head packed by `struct`, then its payload: a live tick's rows cost a few µs
+        # (an array assembly would cost more in numpy calls), a replay's ~0.5 µs each
         for k, t in enumerate(listed):
             buffer += pack(_MESSAGE, length, channel_id, (first_sequence + k) & 0xFFFFFFFF, t, t)
             buffer += data[k * size : (k + 1) * size]
@@ -299,25 +295,19 @@ class McapWriter:
         self._chunk = _OpenChunk()
 
 
-def _as_rows(
-    payloads: npt.NDArray[np.uint8] | Sequence[bytes], n: int
-) -> npt.NDArray[np.uint8] | list[npt.NDArray[np.uint8]]:
-    """`payloads` as an (n, size) uint8 array, or as such arrays of consecutive runs of one length."""
+def _payload_runs(payloads: npt.NDArray[np.uint8] | Sequence[bytes], n: int) -> list[tuple[int, int, bytes]]:
+    """`payloads` as (count, size, concatenated bytes) of consecutive runs of one length (one run when
+    they all have one length, as an (n, size) array's rows do)."""
     if isinstance(payloads, np.ndarray):
         if payloads.dtype != np.uint8 or payloads.ndim != 2 or payloads.shape[0] != n:
             shape = f"{payloads.dtype}{payloads.shape}"
             raise ValueError(f"payloads must be an ({n}, size) uint8 array, got {shape}")
-        return payloads
+        return [(n, int(payloads.shape[1]), payloads.tobytes())]
     if len(payloads) != n:
         raise ValueError(f"{n} log times but {len(payloads)} payloads")
-    sizes = [len(p) for p in payloads]
-    if all(size == sizes[0] for size in sizes):
-        return np.frombuffer(b"".join(payloads), dtype=np.uint8).reshape(n, sizes[0])
     runs, start = [], 0
     for k in range(1, n + 1):
-        if k == n or sizes[k] != sizes[start]:
-            runs.append(
-                np.frombuffer(b"".join(payloads[start:k]), dtype=np.uint8).reshape(k - start, sizes[start])
-            )
+        if k == n or len(payloads[k]) != len(payloads[start]):
+            runs.append((k - start, len(payloads[start]), b"".join(payloads[start:k])))
             start = k
     return runs

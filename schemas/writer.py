@@ -270,22 +270,24 @@ class TrialWriter:
     ) -> None:
         """Write serialized messages of one topic in one call (an (N, size) uint8 array or N bytes;
         the fast path for the fixed-layout encoders); `stamps_ns` are host monotonic times."""
-        stamps = np.asarray(stamps_ns, dtype=np.int64)
-        if stamps.size == 0:
+        offset = self._anchor_wall_ns - self._anchor_mono_ns
+        if isinstance(stamps_ns, np.ndarray):
+            log_times: npt.NDArray[np.int64] | list[int] = stamps_ns.astype(np.int64) + offset
+        else:  # a few stamps (one message): plain ints, no numpy calls
+            log_times = [int(t) + offset for t in stamps_ns]
+        n = len(log_times)
+        if n == 0:
             return
         with self._lock:
             writer = self._require_open()
             channel_id = self._channel(topic, typename)
             sequence = self._sequence[channel_id]
-            self._sequence[channel_id] = sequence + int(stamps.size)
+            self._sequence[channel_id] = sequence + n
             try:
                 writer.add_messages(
-                    channel_id,
-                    first_sequence=sequence,
-                    log_times=stamps + (self._anchor_wall_ns - self._anchor_mono_ns),
-                    payloads=payloads,
+                    channel_id, first_sequence=sequence, log_times=log_times, payloads=payloads
                 )
-                self._wrote(int(stamps.size))
+                self._wrote(n)
             except OSError as exc:
                 self._fail(exc)
 

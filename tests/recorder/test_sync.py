@@ -263,11 +263,15 @@ def test_history_keeps_sample_time_order() -> None:
     from recorder.handlers import Stamped
 
     for seq, t in enumerate([0, 8, 7, 16]):  # a lowered clock offset can reorder sample times
-        history.add(Stamped(seq, t, robot_sample(t)))
+        history.add([Stamped(seq, t, robot_sample(t))])
     at = history.resolve(np.array([7]), "interpolate", np.zeros(1, dtype=np.bool_))
     assert at.seq.tolist() == [2] and at.age_ns.tolist() == [0]
     history.trim(100)
     assert len(history) == 2  # always keeps the newest two
+    at_once = RobotHistory(SyncConfig())
+    at_once.add([Stamped(seq, t, robot_sample(t)) for seq, t in enumerate([0, 8, 7, 16])])  # one tick's
+    at = at_once.resolve(np.array([7, 8]), "interpolate", np.zeros(2, dtype=np.bool_))
+    assert at.seq.tolist() == [2, 1] and at.age_ns.tolist() == [0, 0]
 
 
 def test_config_validation() -> None:
