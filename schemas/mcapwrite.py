@@ -305,6 +305,9 @@ def _payload_runs(payloads: npt.NDArray[np.uint8] | Sequence[bytes], n: int) -> 
         return [(n, int(payloads.shape[1]), payloads.tobytes())]
     if len(payloads) != n:
         raise ValueError(f"{n} log times but {len(payloads)} payloads")
+    size = len(payloads[0])
+    if all(len(p) == size for p in payloads):
+        return [(n, size, b"".join(payloads))]
     runs, start = [], 0
     for k in range(1, n + 1):
         if k == n or len(payloads[k]) != len(payloads[start]):
