@@ -3,9 +3,8 @@
 A replay ticks once per `SyncConfig.replay_tick_ns` of recorded time (`stride` deadlines), but its
 sync samples must be the ones a loop ticking every period (live, or a fine replay) produces: a
 frame is first seen at the first deadline at or after its receive time, resolves at the first
-deadline where a robot
-sample later than it has been received (or one at exactly its time), or where it has waited
-`max_wait_ns`, and never before the frame ahead of it. With robot samples received in
+deadline where a robot sample later than it has been received (or one at exactly its time), or
+where it has waited `max_wait_ns`, and never before the frame ahead of it. With robot samples received in
 sample-time order, what the loop knew at a deadline is a prefix of the history, so these times
 follow from the receive times alone; `recorder.history.interpolated(known_at_ns=...)` computes
 each frame's state from that prefix. (Received out of order, rare, the tick walks its deadlines
