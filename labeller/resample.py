@@ -2,7 +2,7 @@
 
 The grid is `t0 + k / rate` from the trial's first stamp. Continuous (float) columns are
 interpolated linearly between the two samples around a grid stamp, the TCP orientation by slerp
-(rotation vectors do not interpolate component-wise near pi; recorder.interp); every other column
+(rotation vectors do not interpolate component-wise near pi; schemas.rotations); every other column
 (counters, ids, flags, text) takes the nearer sample's value. Nothing is made up across a segment
 break: a grid stamp between two samples a gap (or a frame-counter jump) apart is left out, and the
 first grid stamp after a break starts a new segment of the result. A non-finite value on either
@@ -19,7 +19,7 @@ import polars as pl
 
 from labeller.errors import FrameError
 from labeller.frames import vector_columns
-from recorder.interp import interpolate_poses
+from schemas.rotations import interpolate_pose_rows
 
 I64 = npt.NDArray[np.int64]
 F64 = npt.NDArray[np.float64]
@@ -118,7 +118,7 @@ def resample(samples: pl.DataFrame, starts: npt.NDArray[np.bool_], rate_hz: floa
     if all(c in samples.columns and samples.get_column(c).null_count() == 0 for c in _POSE):
         pose = samples.select(pl.col(c).cast(pl.Float64) for c in _POSE).to_numpy()
         with np.errstate(invalid="ignore"):
-            mixed_pose = interpolate_poses(pose[grid.lo], pose[grid.hi], grid.u)
+            mixed_pose = interpolate_pose_rows(pose[grid.lo], pose[grid.hi], grid.u)
         mixed_pose = np.where((grid.u >= 1.0)[:, None], pose[grid.hi], mixed_pose)
         replaced += [pl.Series(c, mixed_pose[:, i]).cast(samples.schema[c]) for i, c in enumerate(_POSE)]
     return Resampled(out.with_columns(replaced), grid.starts)

@@ -18,7 +18,6 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from recorder.sources import Counts, FloatArray
 from schemas import layout as schemas_layout
 from schemas.layout import FixedLayout
 
@@ -170,91 +169,3 @@ def sync_sample_rows(
 
 
 # -- one message: batches of one, until every caller batches ----------------------------------
-def _one(value: Any) -> npt.NDArray[Any]:
-    return np.asarray([value])
-
-
-def robot_state(
-    *,
-    wall_ns: int,
-    seq: int,
-    controller_time_s: float,
-    receive_ns: int,
-    sample_ns: int,
-    tcp_pose: Sequence[float],
-    tcp_speed: Sequence[float],
-    tcp_force: Sequence[float],
-    frame_id: str = "",
-) -> bytes:
-    """CDR of slipkit_msgs/msg/RobotState."""
-    values = np.concatenate([tcp_pose, tcp_speed, tcp_force]).reshape(1, -1)
-    return robot_state_rows(
-        wall_ns=_one(wall_ns), seq=_one(seq), controller_time_s=_one(controller_time_s),
-        receive_ns=_one(receive_ns), sample_ns=_one(sample_ns), values=values, frame_id=frame_id,
-    ).tobytes()  # fmt: skip
-
-
-def ft_wrench(
-    *, wall_ns: int, seq: int, device_seq: int, receive_ns: int, wrench: Sequence[float], frame_id: str = ""
-) -> bytes:
-    """CDR of slipkit_msgs/msg/FtWrench."""
-    return ft_wrench_rows(
-        wall_ns=_one(wall_ns), seq=_one(seq), device_seq=_one(device_seq), receive_ns=_one(receive_ns),
-        wrench=_one(wrench), frame_id=frame_id,
-    ).tobytes()  # fmt: skip
-
-
-def sync_sample(
-    *,
-    wall_ns: int,
-    seq: int,
-    takktile_seq: int,
-    robot_seq: int,
-    stamp_ns: int,
-    sync_mode: int,
-    robot_valid: bool,
-    robot_age_ns: int,
-    robot_skew_ns: int,
-    arrays: Sequence[Sequence[float]],
-    frame_id: str = "",
-) -> bytes:
-    """CDR of slipkit_msgs/msg/SyncSample; `arrays`: the seven 6-vectors in message order."""
-    return sync_sample_rows(
-        wall_ns=_one(wall_ns), seq=_one(seq), takktile_seq=_one(takktile_seq), robot_seq=_one(robot_seq),
-        stamp_ns=_one(stamp_ns), sync_mode=sync_mode, robot_valid=_one(robot_valid),
-        robot_age_ns=_one(robot_age_ns), robot_skew_ns=_one(robot_skew_ns),
-        arrays=[_one(a) for a in arrays], frame_id=frame_id,
-    ).tobytes()  # fmt: skip
-
-
-def takktile_raw(
-    *,
-    wall_ns: int,
-    seq: int,
-    receive_ns: int,
-    sample_ns: int,
-    pressure_adc: Counts,
-    temperature_adc: Counts,
-    frame_id: str = "",
-) -> bytes:
-    """CDR of slipkit_msgs/msg/TakkTileRaw (both arrays must have the same length)."""
-    return takktile_raw_rows(
-        wall_ns=_one(wall_ns), seq=_one(seq), receive_ns=_one(receive_ns), sample_ns=_one(sample_ns),
-        pressure_adc=_one(pressure_adc), temperature_adc=_one(temperature_adc), frame_id=frame_id,
-    ).tobytes()  # fmt: skip
-
-
-def takktile_pressure(
-    *,
-    wall_ns: int,
-    seq: int,
-    pressure_kpa: FloatArray,
-    pressure_zeroed_kpa: FloatArray,
-    temperature_c: FloatArray,
-    frame_id: str = "",
-) -> bytes:
-    """CDR of slipkit_msgs/msg/TakkTilePressure."""
-    return takktile_pressure_rows(
-        wall_ns=_one(wall_ns), seq=_one(seq), pressure_kpa=_one(pressure_kpa),
-        pressure_zeroed_kpa=_one(pressure_zeroed_kpa), temperature_c=_one(temperature_c), frame_id=frame_id,
-    ).tobytes()  # fmt: skip

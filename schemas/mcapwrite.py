@@ -1,8 +1,9 @@
 """A chunked, indexed MCAP writer with a batch path: many messages of one channel in one call.
 
 `mcap.writer.Writer` builds every message record with several Python calls (~8 µs each); a
-replayed import writes tens of thousands a second, so this writer packs a message record with one
-`struct` call and a batch of equal-sized payloads as one numpy structured array. Everything else
+replayed import writes tens of thousands a second, so this writer packs a batch of equal-sized
+payloads (one channel, one call; a live tick's one or two rows alike) with one `struct` call per
+record head. Everything else
 (header, schemas, channels, metadata, chunks, indexes, statistics, summary, footer) is serialised
 by `mcap.records`, so the files are the ones the mcap library writes: schemas and channels in the
 data section before their first message, zstd/lz4 chunks with CRCs, one MessageIndex per channel
@@ -42,21 +43,8 @@ Compression = Literal["zstd", "lz4", "none"]
 
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log, publish
 _MESSAGE_FIXED = 2 + 4 + 8 + 8  # the record content before the payload
+_MESSAGE = int(Opcode.MESSAGE)  # a plain int packs faster than the enum
 _INDEX_HEAD = struct.Struct("<BQHI")  # opcode, record length, channel, entries byte length
-
-
-def _message_dtype(size: int) -> np.dtype[Any]:
-    return np.dtype(
-        [
-            ("opcode", "u1"),
-            ("length", "<u8"),
-            ("channel", "<u2"),
-            ("sequence", "<u4"),
-            ("log_time", "<u8"),
-            ("publish_time", "<u8"),
-            ("data", "u1", (size,)),
-        ]
-    )
 
 
 class _OpenChunk:
@@ -64,8 +52,9 @@ class _OpenChunk:
 
     def __init__(self) -> None:
         self.buffer = bytearray()
-        # per channel, in insertion order: (k, 2) arrays from batches, flat [t, offset, ...] lists
-        self.index: dict[int, list[npt.NDArray[np.uint64] | list[int]]] = {}
+        # per channel, in insertion order: (first offset, record size, log times) of each batch;
+        # the index entries are expanded when the chunk is written (not on every call)
+        self.index: dict[int, list[tuple[int, int, list[int]]]] = {}
         self.start_time = 0
         self.end_time = 0
         self.messages = 0
@@ -75,24 +64,17 @@ class _OpenChunk:
         self.end_time = last if self.messages == 0 else max(self.end_time, last)
         self.messages += count
 
-    def add_entry(self, channel_id: int, log_time: int, offset: int) -> None:
-        pieces = self.index.setdefault(channel_id, [])
-        if pieces and isinstance(pieces[-1], list):
-            pieces[-1] += (log_time, offset)
-        else:
-            pieces.append([log_time, offset])
-
-    def add_entries(self, channel_id: int, log_times: npt.NDArray[np.uint64], offsets: Any) -> None:
-        entries = np.empty((log_times.size, 2), dtype="<u8")
-        entries[:, 0] = log_times
-        entries[:, 1] = offsets
-        self.index.setdefault(channel_id, []).append(entries)
-
     def index_bytes(self, channel_id: int) -> bytes:
-        return b"".join(
-            p.tobytes() if isinstance(p, np.ndarray) else struct.pack(f"<{len(p)}Q", *p)
-            for p in self.index[channel_id]
-        )
+        """The channel's MessageIndex entries: (log time, offset) per message, in write order."""
+        times: list[int] = []
+        offsets: list[int] = []
+        for base, size, batch in self.index[channel_id]:
+            times += batch
+            offsets += range(base, base + size * len(batch), size)
+        entries = np.empty((len(times), 2), dtype="<u8")
+        entries[:, 0] = times
+        entries[:, 1] = offsets
+        return entries.tobytes()
 
 
 class McapWriter:
@@ -115,7 +97,6 @@ class McapWriter:
         self._message_count = 0
         self._start_time = 0
         self._end_time = 0
-        self._dtypes: dict[int, np.dtype[Any]] = {}
 
     # -- records outside chunks ------------------------------------------------------------
     def start(self, *, profile: str, library: str) -> None:
@@ -148,19 +129,6 @@ class McapWriter:
         self._metadata_indexes.append(MetadataIndex(offset=offset, length=length, name=name))
 
     # -- messages --------------------------------------------------------------------------
-    def add_message(self, channel_id: int, *, sequence: int, log_time: int, data: bytes) -> None:
-        """One message (log time = publish time)."""
-        chunk = self._chunk
-        offset = len(chunk.buffer)
-        chunk.buffer += _MESSAGE_HEAD.pack(
-            Opcode.MESSAGE, _MESSAGE_FIXED + len(data), channel_id, sequence, log_time, log_time
-        )
-        chunk.buffer += data
-        chunk.add_entry(channel_id, log_time, offset)
-        chunk.note_times(log_time, log_time, 1)
-        self._count(channel_id, log_time, log_time, 1)
-        self._maybe_finalize_chunk()
-
     def add_messages(
         self,
         channel_id: int,
@@ -169,33 +137,33 @@ class McapWriter:
         log_times: npt.NDArray[np.int64] | Sequence[int],
         payloads: npt.NDArray[np.uint8] | Sequence[bytes],
     ) -> None:
-        """Messages of one channel in one call: `payloads` is an (N, size) uint8 array or N bytes."""
-        times = np.asarray(log_times, dtype=np.uint64)
-        n = int(times.size)
+        """Messages of one channel (log time = publish time): `payloads` is an (N, size) uint8
+        array or N bytes; a live tick writes one or two, a replay tick ~100."""
+        listed = log_times.tolist() if isinstance(log_times, np.ndarray) else [int(t) for t in log_times]
+        n = len(listed)
         if n == 0:
             return
-        rows = _as_rows(payloads, n)
-        if rows is None:  # payloads of different lengths: one record at a time
-            for k, (t, data) in enumerate(zip(times.tolist(), payloads, strict=True)):
-                self.add_message(channel_id, sequence=first_sequence + k, log_time=t, data=bytes(data))
-            return
-        size = rows.shape[1]
-        dtype = self._dtypes.get(size)
-        if dtype is None:
-            dtype = self._dtypes[size] = _message_dtype(size)
-        records = np.empty(n, dtype=dtype)
-        records["opcode"] = Opcode.MESSAGE
-        records["length"] = _MESSAGE_FIXED + size
-        records["channel"] = channel_id
-        records["sequence"] = (first_sequence + np.arange(n, dtype=np.uint64)) & 0xFFFFFFFF
-        records["log_time"] = times
-        records["publish_time"] = times
-        records["data"] = rows
+        runs = _payload_runs(payloads, n)
+        start = 0
+        for count, size, data in runs:  # one run unless the payloads' lengths differ
+            self._add_run(channel_id, first_sequence + start, listed[start : start + count], size, data)
+            start += count
+
+    def _add_run(
+        self, channel_id: int, first_sequence: int, listed: list[int], size: int, data: bytes
+    ) -> None:
+        """Messages with payloads of one `size`, concatenated in `data`."""
+        n = len(listed)
+        record = _MESSAGE_HEAD.size + size
         chunk = self._chunk
-        base = len(chunk.buffer)
-        chunk.buffer += records.tobytes()
-        chunk.add_entries(channel_id, times, base + np.arange(n, dtype=np.uint64) * dtype.itemsize)
-        first, last = int(times.min()), int(times.max())
+        buffer, pack, length = chunk.buffer, _MESSAGE_HEAD.pack, _MESSAGE_FIXED + size
+        chunk.index.setdefault(channel_id, []).append((len(buffer), record, listed))
+        # each record's head packed by `struct`, then its payload: a live tick's rows cost a few µs
+        # (an array assembly would cost more in numpy calls), a replay's ~0.5 µs each
+        for k, t in enumerate(listed):
+            buffer += pack(_MESSAGE, length, channel_id, (first_sequence + k) & 0xFFFFFFFF, t, t)
+            buffer += data[k * size : (k + 1) * size]
+        first, last = min(listed), max(listed)
         chunk.note_times(first, last, n)
         self._count(channel_id, first, last, n)
         self._maybe_finalize_chunk()
@@ -327,16 +295,22 @@ class McapWriter:
         self._chunk = _OpenChunk()
 
 
-def _as_rows(payloads: npt.NDArray[np.uint8] | Sequence[bytes], n: int) -> npt.NDArray[np.uint8] | None:
-    """`payloads` as an (n, size) uint8 array; None when their lengths differ."""
+def _payload_runs(payloads: npt.NDArray[np.uint8] | Sequence[bytes], n: int) -> list[tuple[int, int, bytes]]:
+    """`payloads` as (count, size, concatenated bytes) of consecutive runs of one length (one run when
+    they all have one length, as an (n, size) array's rows do)."""
     if isinstance(payloads, np.ndarray):
         if payloads.dtype != np.uint8 or payloads.ndim != 2 or payloads.shape[0] != n:
             shape = f"{payloads.dtype}{payloads.shape}"
             raise ValueError(f"payloads must be an ({n}, size) uint8 array, got {shape}")
-        return payloads
+        return [(n, int(payloads.shape[1]), payloads.tobytes())]
     if len(payloads) != n:
         raise ValueError(f"{n} log times but {len(payloads)} payloads")
     size = len(payloads[0])
-    if any(len(p) != size for p in payloads):
-        return None
-    return np.frombuffer(b"".join(payloads), dtype=np.uint8).reshape(n, size)
+    if all(len(p) == size for p in payloads):
+        return [(n, size, b"".join(payloads))]
+    runs, start = [], 0
+    for k in range(1, n + 1):
+        if k == n or len(payloads[k]) != len(payloads[start]):
+            runs.append((k - start, len(payloads[start]), b"".join(payloads[start:k])))
+            start = k
+    return runs

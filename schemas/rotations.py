@@ -225,60 +225,100 @@ def compose_rows(a: F64, b: F64) -> F64:
     return out
 
 
+# The pairwise row maths below runs in the live sync loop on one or two rows per tick, where
+# numpy's fixed cost per call dominates: it is written to make few calls (both ends converted at
+# once, no normalising where the result does not depend on the norm).
+_TINY = 1e-300  # divisors are at least this: sin(θ)/θ and θ/sin(θ) stay accurate, 0/0 becomes 0
+
+
+def _norms(v: F64) -> F64:
+    out: F64 = np.sqrt(np.einsum("ij,ij->i", v, v))
+    return out
+
+
+def _quats(r: F64) -> tuple[F64, F64]:
+    """(w, xyz) of the unit quaternions of rotation vectors."""
+    angle = _norms(r)
+    half = angle * 0.5
+    # xyz = r·sin(θ/2)/θ, accurate down to tiny angles; θ = 0 gives 0/tiny = 0, as it should
+    k = np.sin(half) / np.maximum(angle, _TINY)
+    return np.cos(half), r * k[:, None]
+
+
+def _rotvecs(w: F64, xyz: F64) -> tuple[F64, F64]:
+    """Rotation vectors (angle in [0, π]) of quaternions of any norm, and their angles."""
+    s = _norms(xyz)
+    aw = np.abs(w)  # q and -q are the same rotation: the one with w >= 0 has angle <= π
+    angle = 2.0 * np.arctan2(s, aw)
+    # r = xyz·θ/|xyz| (scale-free), accurate down to tiny angles; |xyz| = 0 gives 0/tiny = 0
+    k = angle / np.maximum(s, _TINY)
+    out: F64 = xyz * np.copysign(k, w)[:, None]
+    return out, angle
+
+
 def rotvec_to_quat_rows(r: F64) -> F64:
     """Row-wise `rotvec_to_quat`: (n, 4) unit quaternions (w, x, y, z)."""
-    angle = np.sqrt(np.sum(r * r, axis=1))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        k = np.where(angle < _SMALL_ANGLE, 0.5 - angle * angle / 48.0, np.sin(angle / 2.0) / angle)
-    return np.column_stack((np.cos(angle / 2.0), r * k[:, None]))
+    w, xyz = _quats(r)
+    out: F64 = np.column_stack((w, xyz))
+    return out
 
 
 def quat_to_rotvec_rows(q: F64) -> F64:
     """Row-wise `quat_to_rotvec` of (n, 4) quaternions (w, x, y, z), not necessarily unit."""
-    q = np.where((q[:, 0] < 0.0)[:, None], -q, q)
-    w, v = q[:, 0], q[:, 1:]
-    s = np.sqrt(np.sum(v * v, axis=1))
-    angle = 2.0 * np.arctan2(s, w)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        k = np.where(s < _SMALL_ANGLE, 2.0 / w, angle / s)
-    out: F64 = v * k[:, None]
-    return out
+    return _rotvecs(q[:, 0], q[:, 1:])[0]
 
 
-def slerp_rows(q0: F64, q1: F64, u: F64) -> F64:
-    """Row-wise `slerp` of (n, 4) quaternion pairs at fractions u (n,)."""
-    dot = np.sum(q0 * q1, axis=1)
-    flip = dot < 0.0
-    q1 = np.where(flip[:, None], -q1, q1)
-    dot = np.where(flip, -dot, dot)
-    theta = np.arccos(np.minimum(1.0, dot))
+def _slerp_weights(dot: F64, u: F64) -> tuple[F64, F64]:
+    """Slerp's weights of q0 and q1 along the shorter arc, from their dot product."""
+    c = np.abs(dot)  # -q1 is the same rotation: the shorter arc is to whichever of the two is nearer
+    theta = np.arccos(np.minimum(1.0, c))
     sin_theta = np.sin(theta)
-    near = dot > _NLERP_DOT
-    with np.errstate(divide="ignore", invalid="ignore"):
-        k0 = np.where(near, 1.0 - u, np.sin((1.0 - u) * theta) / sin_theta)
-        k1 = np.where(near, u, np.sin(u * theta) / sin_theta)
-    q = k0[:, None] * q0 + k1[:, None] * q1
-    out: F64 = q / np.sqrt(np.sum(q * q, axis=1))[:, None]
+    far = c <= _NLERP_DOT
+    v = 1.0 - u
+    k0 = np.divide(np.sin(v * theta), sin_theta, out=v, where=far)  # v is not needed after
+    k1 = np.divide(np.sin(u * theta), sin_theta, out=u.copy(), where=far)
+    return k0, np.copysign(k1, dot)  # k1 >= 0: its sign says which of q1 and -q1
+
+
+def _closest(r: F64, angle: F64, near: F64) -> F64:
+    """`closest_rotvec_rows` of rotation vectors whose angles are known."""
+    # alt = r·c with c = 1 − 2π/|r| lies on r's line: it is the closer one iff |r|(|r| − π) > r·near
+    use_alt = (angle >= _SMALL_ANGLE) & (angle * (angle - math.pi) > np.einsum("ij,ij->i", r, near))
+    if not use_alt.any():
+        return r
+    c = 1.0 - np.divide(2.0 * math.pi, angle, out=np.zeros_like(angle), where=use_alt)
+    out: F64 = r * c[:, None]
     return out
 
 
 def closest_rotvec_rows(r: F64, near: F64) -> F64:
-    """Row-wise `closest_rotvec`."""
-    angle = np.sqrt(np.sum(r * r, axis=1))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        alt = r * (1.0 - 2.0 * math.pi / angle)[:, None]
-    d_r = np.sum((r - near) ** 2, axis=1)
-    d_alt = np.sum((alt - near) ** 2, axis=1)
-    use_alt = (angle >= _SMALL_ANGLE) & (d_alt < d_r)
-    out: F64 = np.where(use_alt[:, None], alt, r)
-    return out
+    """Row-wise `closest_rotvec`: each `r` or its equivalent form, whichever is closer to `near`."""
+    return _closest(r, _norms(r), near)
 
 
 def interpolate_rotvec_rows(r0: F64, r1: F64, u: F64) -> F64:
-    """Row-wise `interpolate_rotvec`: (n, 3) orientations a fraction u (n,) from r0 to r1."""
-    q = slerp_rows(rotvec_to_quat_rows(r0), rotvec_to_quat_rows(r1), u)
-    r = closest_rotvec_rows(quat_to_rotvec_rows(q), r0)
-    out: F64 = np.where((u <= 0.0)[:, None], r0, r)
+    """Row-wise `interpolate_rotvec`: (n, 3) orientations a fraction u (n,) from r0 to r1 by slerp,
+    in r0's form."""
+    n = r0.shape[0]
+    w, xyz = _quats(np.concatenate((r0, r1)))  # both ends at once: half the calls on a few rows
+    w0, w1, xyz0, xyz1 = w[:n], w[n:], xyz[:n], xyz[n:]
+    k0, k1 = _slerp_weights(w0 * w1 + np.einsum("ij,ij->i", xyz0, xyz1), u)
+    # the rotation vector of the weighted sum does not depend on its norm: no normalising
+    r, angle = _rotvecs(k0 * w0 + k1 * w1, k0[:, None] * xyz0 + k1[:, None] * xyz1)
+    out = _closest(r, angle, r0)
+    at_start = u <= 0.0
+    if at_start.any():
+        out = np.where(at_start[:, None], r0, out)
+    return out
+
+
+def interpolate_pose_rows(p0: F64, p1: F64, u: F64) -> F64:
+    """UR poses `[x, y, z, rx, ry, rz]` between rows of `p0` and `p1`: position lerp, orientation slerp."""
+    if p0.shape[-1:] != (6,) or p1.shape != p0.shape:
+        raise ValueError(f"poses are (n, 6) arrays, got shapes {p0.shape} and {p1.shape}")
+    out = np.empty_like(p0)
+    out[:, :3] = p0[:, :3] + (p1[:, :3] - p0[:, :3]) * u[:, None]
+    out[:, 3:] = interpolate_rotvec_rows(p0[:, 3:], p1[:, 3:], u)
     return out
 
 

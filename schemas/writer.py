@@ -259,20 +259,7 @@ class TrialWriter:
         typename = getattr(message, "__msgtype__", None)
         if not isinstance(typename, str):
             raise SchemaMismatchError(f"{topic}: {type(message).__name__} is not a typestore message")
-        self.write_cdr(topic, typename, serialize(message, typename), stamp_ns)
-
-    def write_cdr(self, topic: str, typename: str, data: bytes, stamp_ns: int) -> None:
-        """Write an already serialized message (the fast path for fixed-layout encoders)."""
-        with self._lock:
-            writer = self._require_open()
-            channel_id = self._channel(topic, typename)
-            sequence = self._sequence[channel_id]
-            self._sequence[channel_id] = sequence + 1
-            try:
-                writer.add_message(channel_id, sequence=sequence, log_time=self.wall_ns(stamp_ns), data=data)
-                self._wrote(1)
-            except OSError as exc:
-                self._fail(exc)
+        self.write_cdr_many(topic, typename, [serialize(message, typename)], [stamp_ns])
 
     def write_cdr_many(
         self,
@@ -281,23 +268,26 @@ class TrialWriter:
         payloads: npt.NDArray[np.uint8] | Sequence[bytes],
         stamps_ns: npt.NDArray[np.int64] | Sequence[int],
     ) -> None:
-        """Write serialized messages of one topic in one call (an (N, size) uint8 array or N bytes)."""
-        stamps = np.asarray(stamps_ns, dtype=np.int64)
-        if stamps.size == 0:
+        """Write serialized messages of one topic in one call (an (N, size) uint8 array or N bytes;
+        the fast path for the fixed-layout encoders); `stamps_ns` are host monotonic times."""
+        offset = self._anchor_wall_ns - self._anchor_mono_ns
+        if isinstance(stamps_ns, np.ndarray):
+            log_times: npt.NDArray[np.int64] | list[int] = stamps_ns.astype(np.int64) + offset
+        else:  # a few stamps (one message): plain ints, no numpy calls
+            log_times = [int(t) + offset for t in stamps_ns]
+        n = len(log_times)
+        if n == 0:
             return
         with self._lock:
             writer = self._require_open()
             channel_id = self._channel(topic, typename)
             sequence = self._sequence[channel_id]
-            self._sequence[channel_id] = sequence + int(stamps.size)
+            self._sequence[channel_id] = sequence + n
             try:
                 writer.add_messages(
-                    channel_id,
-                    first_sequence=sequence,
-                    log_times=stamps + (self._anchor_wall_ns - self._anchor_mono_ns),
-                    payloads=payloads,
+                    channel_id, first_sequence=sequence, log_times=log_times, payloads=payloads
                 )
-                self._wrote(int(stamps.size))
+                self._wrote(n)
             except OSError as exc:
                 self._fail(exc)
 

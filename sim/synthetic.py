@@ -123,7 +123,7 @@ def write_streams(path: Path, streams: Streams, meta: Metadata) -> Path:
         for k, stamp in enumerate(streams.stamp_ns.tolist()):
             clock[0] = stamp
             for topic, typename, stamps, rows in encoded:
-                writer.write_cdr(topic, typename, rows[k], int(stamps[k]))
+                writer.write_cdr_many(topic, typename, rows[k : k + 1], stamps[k : k + 1])
     return path
 
 

@@ -20,8 +20,8 @@ import numpy.typing as npt
 from recorder.bagimport.errors import UnknownTypeError
 from recorder.bagimport.reader import BagFile
 from recorder.bagimport.rotations import quat_to_rotvec
-from recorder.interp import quat_to_rotvec as quat_to_rotvec1
 from schemas.layout import ARRAY, BASE, NAME, NANOSEC, PRIMITIVES, SEC, SEQUENCE, Records
+from schemas.rotations import quat_to_rotvec as quat_to_rotvec1
 
 _NUMERIC = set(PRIMITIVES)
 _FLOATISH = _NUMERIC - {"bool"}

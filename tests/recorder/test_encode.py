@@ -144,19 +144,6 @@ def test_mismatched_shapes_are_refused() -> None:
         )  # fmt: skip
 
 
-def test_one_message_is_a_batch_of_one() -> None:
-    rows = encode.sync_sample_rows(
-        wall_ns=np.array([WALL_NS]), seq=np.array([1]), takktile_seq=np.array([2]), robot_seq=np.array([3]),
-        stamp_ns=np.array([4]), sync_mode=0, robot_valid=np.array([True]), robot_age_ns=np.array([5]),
-        robot_skew_ns=np.array([-6]), arrays=[np.full((1, 6), float(i)) for i in range(7)], frame_id="x",
-    )  # fmt: skip
-    one = encode.sync_sample(
-        wall_ns=WALL_NS, seq=1, takktile_seq=2, robot_seq=3, stamp_ns=4, sync_mode=0, robot_valid=True,
-        robot_age_ns=5, robot_skew_ns=-6, arrays=[[float(i)] * 6 for i in range(7)], frame_id="x",
-    )  # fmt: skip
-    assert one == rows.tobytes()
-
-
 # -- the encoders follow the .msg files ----------------------------------------------------------
 def store_with(typename: str, edit: Callable[[str], str]) -> Typestore:
     """Today's typestore with the `.msg` text of `typename` edited."""
