@@ -225,6 +225,11 @@ class FixedLayout:
                 "itemsize": size,
             }
         )
+        # what `encode` fills, worked out once: a live tick encodes one row per call
+        self._filled = tuple(
+            (leaf.path, leaf.kind == "time") for leaf in self.leaves if leaf.kind != "string" and leaf.nbytes
+        )
+        self._known = frozenset(leaf.path for leaf in self.leaves if leaf.kind != "string")
 
     @classmethod
     def of(
@@ -294,24 +299,23 @@ class FixedLayout:
         (then the template's stays): a field added to the definition is an error here, never a
         silent zero. Strings and lengths are the template's.
         """
-        unknown = set(values) - {leaf.path for leaf in self.leaves if leaf.kind != "string"}
-        if unknown:
+        if not self._known.issuperset(values):
+            unknown = set(values) - self._known
             raise ValueError(f"{self.typename} has no number or time field {', '.join(sorted(unknown))}")
-        flat = np.tile(self.template, n)
-        records = flat.view(self.dtype)
-        for leaf in self.leaves:
-            if leaf.kind == "string" or not leaf.nbytes:
-                continue
-            value = values.get(leaf.path)
+        rows: Rows = np.empty((n, self.size), dtype=np.uint8)
+        rows[:] = self.template
+        records = rows.reshape(-1).view(self.dtype)
+        for path, is_time in self._filled:
+            value = values.get(path)
             if value is None:
                 if partial:
                     continue
-                raise ValueError(f"{self.typename}: no value for the field {leaf.path}")
-            if leaf.kind == "time":
-                ns = np.asarray(value, dtype=np.int64)
-                records[leaf.path][SEC] = ns // 1_000_000_000
-                records[leaf.path][NANOSEC] = ns % 1_000_000_000
+                raise ValueError(f"{self.typename}: no value for the field {path}")
+            if is_time:
+                stamp = records[path]
+                sec, nanosec = np.divmod(np.asarray(value, dtype=np.int64), 1_000_000_000)
+                stamp[SEC] = sec
+                stamp[NANOSEC] = nanosec
             else:
-                records[leaf.path] = value
-        rows: Rows = flat.reshape(n, self.size)
+                records[path] = value
         return rows
