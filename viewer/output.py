@@ -127,12 +127,22 @@ def save_trial(trial_path: Path | str, output: Path | str, options: LogOptions |
     data = _load(trial_path, options)
     rec = new_recording(data, options)
     partial = output.with_name(output.name + ".partial")
+    # Encoded in memory and written by us: rerun's own file sink (rec.save) hangs when its first
+    # write fails (a full disk, a file-size limit), where this is one clear error.
+    stream = rec.binary_stream()
     try:
-        rec.save(partial, default_blueprint=blueprint_for(options, data))
+        rec.send_blueprint(blueprint_for(options, data), make_active=False, make_default=True)
         summary = _log(rec, data, options)
-        _flush(rec)
+        try:
+            encoded = stream.read(flush=True, flush_timeout_sec=FLUSH_TIMEOUT_S) or b""
+        except RuntimeError as exc:  # rerun raises RuntimeError when the flush fails
+            raise ViewerConnectionError(f"encoding the recording failed: {exc}.") from exc
         rec.disconnect()
-        os.replace(partial, output)
+        try:
+            partial.write_bytes(encoded)
+            os.replace(partial, output)
+        except OSError as exc:
+            raise ViewerError(f"{output}: cannot write the recording: {exc.strerror or exc}.") from exc
     except BaseException:
         rec.disconnect()
         partial.unlink(missing_ok=True)
