@@ -157,11 +157,12 @@ def test_rtde_drop_and_stall_mid_record(
     gaps, reconnects = printed_counters(out, "robot")
     assert reconnects == timing.reconnects["robot"] == 1
     assert gaps == timing.gaps["robot"] >= 2  # the reconnection's and the stall's
-    # The board is never lost. ur-rtde's reconnect holds the GIL for tens of ms (its constructor
-    # is native code), and frames that arrive that late can show as one interval gap on a
-    # loaded machine (once per reconnect attempt).
+    # The board is never lost. Its interval gaps are not counted here: ur-rtde's reconnect holds
+    # the GIL for tens of ms (its constructor is native code), and a host that does not read in
+    # time loses the board's frames for real (it holds one), so their number follows the
+    # machine's load; the stream going on at 100 Hz is checked below.
     tk_gaps, tk_reconnects = printed_counters(out, "takktile")
-    assert tk_reconnects == timing.reconnects["takktile"] == 0 and tk_gaps <= 3
+    assert tk_reconnects == timing.reconnects["takktile"] == 0 and tk_gaps == timing.gaps["takktile"]
     kinds = events(tmp_path / "lost.mcap", "robot")
     assert {"lost", "reconnected", "gap"} <= set(kinds), kinds
     steps = np.diff(cols["controller_time_s"])

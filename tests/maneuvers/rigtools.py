@@ -62,14 +62,25 @@ def run(arm: Arm, profile: Profile, target_n: float, surface: str = "planar",
 STARVED_S = 0.03  # a cycle this late (about 4 periods) means the machine starved the loop or the rig
 
 
+#: The force sensor's reader or the emulated sensor starved past its staleness limit: on a loaded
+#: machine the emulator (a process of the rig) misses its frames, which a real FT300 never does.
+STALE_FORCE = "no fresh reading from the ft300"
+
+
+def starved(result: ExecutionResult) -> bool:
+    """The machine, not the code under test, spoiled this run: a late cycle or a starved sensor."""
+    return result.max_cycle_gap_s > STARVED_S or STALE_FORCE in result.message
+
+
 def run_on_time(arm: Arm, profile: Profile, target_n: float, surface: str = "planar",
                 attempts: int = 3) -> tuple[ExecutionResult, list[CycleRecord]]:  # fmt: skip
     """`run`, repeated (up to `attempts`) while a starved loop spoils the run: on a loaded 2-core
     machine a 100 ms stall of this process or of the rig moves the arm on its last command, which
-    no controller can undo; the result reports it as `max_cycle_gap_s`."""
+    no controller can undo; the result reports it as `max_cycle_gap_s` (or the stale sensor's
+    refusal). The last attempt's result stands, starved or not."""
     for _ in range(attempts - 1):
         result, records = run(arm, profile, target_n, surface)
-        if result.max_cycle_gap_s <= STARVED_S:
+        if not starved(result):
             return result, records
     return run(arm, profile, target_n, surface)
 

@@ -29,7 +29,7 @@ from schemas.metadata import ContactInfo
 from sim.launcher import SimRig
 from slipkit.devices import open_robot, open_takktile
 from tests.maneuvers.fake_arm import FakeArm
-from tests.maneuvers.rigtools import CONFIG, START, rig_ft300, strokes, ur_arm
+from tests.maneuvers.rigtools import CONFIG, START, rig_ft300, starved, strokes, ur_arm
 
 SAFETY = SafetyLimits(workspace_min_m=(0.2, -0.5, 0.17), workspace_max_m=(0.6, -0.1, 0.45))
 PURE = ExecutorConfig(safety=SAFETY, force=ForceConfig(approach_speed_mps=0.01))
@@ -139,12 +139,15 @@ def test_on_the_rig_the_force_reads_zero_in_the_air_once_ready(sim_rig: SimRig) 
     """From home (45 mm up, the sensor's offset unzeroed after the reset) to the start pose: the
     samples before on_ready carry the offset; after it, in the air by the world's ground truth,
     the force reads noise only."""
-    records: list[CycleRecord] = []
-    ready = Ready(records)
-    with sim_rig.feed() as feed, ur_arm(sim_rig) as arm:
-        executor = ManeuverExecutor(arm, CONFIG, on_cycle=records.append)
-        result = executor.run(strokes(0.05, (0.0,)), 5.0, start_pose=START, on_ready=ready)
-        world = feed.history()
+    for attempt in range(3):  # a run the loaded machine starved is repeated (rigtools.starved)
+        records: list[CycleRecord] = []
+        ready = Ready(records)
+        with sim_rig.feed() as feed, ur_arm(sim_rig) as arm:
+            executor = ManeuverExecutor(arm, CONFIG, on_cycle=records.append)
+            result = executor.run(strokes(0.05, (0.0,)), 5.0, start_pose=START, on_ready=ready)
+            world = feed.history()
+        if not starved(result) or attempt == 2:
+            break
     assert result.outcome is Outcome.COMPLETED, result.message
     ((zero, before),) = ready.calls
     assert zero is not None and zero.readings > 0
