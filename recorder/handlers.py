@@ -205,37 +205,23 @@ class StreamHandler(Generic[T]):
         return True
 
     def _lose(self, exc: BaseException) -> None:
-        now = self._clock.now_ns()
         with self._lock:
-            self._connected = False
             self._losses += 1
-            self._lost_at_ns = now
-            self._events.append(
-                StreamEvent(
-                    stream=self.name,
-                    kind="lost",
-                    stamp_ns=now,
-                    count=0,
-                    message=f"{self.name} lost: {exc}",
-                )
-            )
+            self._lost_at_ns = self._stopped("lost", f"{self.name} lost: {exc}")
         log.warning("%s lost: %s", self.name, exc)
 
     def _fail(self, exc: BaseException) -> None:
-        now = self._clock.now_ns()
         self.failure = exc
         with self._lock:
-            self._connected = False
-            self._events.append(
-                StreamEvent(
-                    stream=self.name,
-                    kind="failed",
-                    stamp_ns=now,
-                    count=0,
-                    message=f"{self.name} reader stopped: {type(exc).__name__}: {exc}",
-                )
-            )
+            self._stopped("failed", f"{self.name} reader stopped: {type(exc).__name__}: {exc}")
         log.error("%s reader stopped: %r", self.name, exc)
+
+    def _stopped(self, kind: EventKind, message: str) -> int:
+        """Mark the stream down and record why (the lock held); returns the time it happened."""
+        now = self._clock.now_ns()
+        self._connected = False
+        self._events.append(StreamEvent(stream=self.name, kind=kind, stamp_ns=now, count=0, message=message))
+        return now
 
     def _accept(self, sample: T) -> None:
         with self._lock:

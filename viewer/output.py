@@ -129,7 +129,7 @@ def save_trial(trial_path: Path | str, output: Path | str, options: LogOptions |
     partial = output.with_name(output.name + ".partial")
     # Encoded in memory and written by us: rerun's own file sink (rec.save) hangs when its first
     # write fails (a full disk, a file-size limit), where this is one clear error.
-    stream = rec.binary_stream()
+    stream = rr.binary_stream(recording=rec)
     try:
         rec.send_blueprint(blueprint_for(options, data), make_active=False, make_default=True)
         summary = _log(rec, data, options)
