@@ -238,7 +238,13 @@ def interrupt_a_trial(cli: Callable[..., Cli], plan: Path, out: Path, *signums: 
         c = cli("run", str(plan), "--sim", "--out", str(out))
         # mid-trial (approaching or holding), with some of it flushed to check afterwards
         so_far = functools.partial(flushed, out / f"{TRIAL}.mcap{PARTIAL_SUFFIX}", tmp_so_far(out))
-        c.wait_until(lambda: so_far() > 20, "trial recording")  # noqa: B023  # called in this iteration
+        try:
+            c.wait_until(lambda: so_far() > 20, "trial recording")  # noqa: B023  # called in this iteration
+        except AssertionError:
+            if c.proc.poll() is None or ENDED_EARLY not in c.err:
+                raise
+            result = c.finish()  # the rig ended the trial before its recording began: again
+            continue
         faltered = ENDED_EARLY in c.err
         c.signal(*signums, gap_s=0.3)
         result = c.finish()
