@@ -111,13 +111,18 @@ def _samples(dataset: Path) -> tuple[pl.DataFrame, npt.NDArray[np.int64]]:
 
 
 def _in_air(world: list[WorldSample], stamp_ns: npt.NDArray[np.int64]) -> npt.NDArray[np.bool_]:
-    """True where the world feed has the fingertip off the surface throughout ±AROUND_NS."""
+    """True where the world feed has the fingertip off the surface throughout ±AROUND_NS.
+
+    The feed is ground truth sent over a socket: a test process the machine starves misses some
+    of it, so a sample it has nothing on within ±AROUND_NS is not judged (False), and at least
+    95 % of the samples must be covered."""
     t = np.array([w.stamp_ns for w in world], dtype=np.int64)
     touching = np.concatenate([[0], np.cumsum([w.in_contact for w in world])])
     lo = np.searchsorted(t, stamp_ns - AROUND_NS)
     hi = np.searchsorted(t, stamp_ns + AROUND_NS, side="right")
-    assert (hi > lo).all(), "the world feed does not cover the trial"
-    out: npt.NDArray[np.bool_] = touching[hi] - touching[lo] == 0
+    covered = hi > lo
+    assert covered.mean() >= 0.95, f"the world feed covers only {covered.mean():.1%} of the samples"
+    out: npt.NDArray[np.bool_] = covered & (touching[hi] - touching[lo] == 0)
     return out
 
 

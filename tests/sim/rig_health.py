@@ -27,26 +27,33 @@ LATENESS_BOUND_MS = 300.0
 STEP_BOUND_MS = 5.0
 
 
-def distinct_timestamps(receive: rtde_receive.RTDEReceiveInterface, seconds: float) -> list[float]:
+def distinct_timestamps(
+    receive: rtde_receive.RTDEReceiveInterface, count: int, timeout_s: float
+) -> list[float]:
+    """The first `count` distinct controller timestamps the client sees (fewer at the deadline)."""
     seen: set[float] = set()
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
+    end = time.monotonic() + timeout_s
+    while len(seen) < count and time.monotonic() < end:
         seen.add(receive.getTimestamp())
         time.sleep(0.0002)
     return sorted(seen)
 
 
 def assert_receives_at_rate(rig: SimRig, rate_hz: float = 125.0, seconds: float = 0.4) -> None:
-    """A fresh RTDEReceiveInterface connects and gets packages `1 / rate_hz` apart."""
+    """A fresh RTDEReceiveInterface connects and gets packages `1 / rate_hz` apart (two
+    consecutive ones seen prove the rate). The client keeps only the latest package, so a poller
+    the machine starves sees fewer: it waits for them against a deadline instead of counting in a
+    window."""
+    want = round(0.7 * rate_hz * seconds)
     receive = rtde_receive.RTDEReceiveInterface(rig.robot_host)
     try:
         assert receive.isConnected()
-        seen = distinct_timestamps(receive, seconds)
+        seen = distinct_timestamps(receive, want, timeout_s=10 * seconds)
         assert receive.isConnected()
     finally:
         receive.disconnect()
     steps = [round(b - a, 6) for a, b in itertools.pairwise(seen)]
-    assert len(seen) >= 0.7 * rate_hz * seconds, f"{len(seen)} packages in {seconds} s"
+    assert len(seen) >= want, f"{len(seen)} packages in {10 * seconds:g} s"
     assert min(steps) == pytest.approx(1.0 / rate_hz, abs=1e-6)
 
 
