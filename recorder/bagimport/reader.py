@@ -19,7 +19,6 @@ import struct
 from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from types import TracebackType
 from typing import Any, Literal, Self
 
 from rosbags.interfaces import Connection, MessageDefinitionFormat
@@ -38,6 +37,7 @@ from rosbags.typesys import (
 from rosbags.typesys.store import Typestore
 
 from recorder.bagimport.errors import BagReadError, UnknownTypeError
+from schemas.closing import ClosesOnExit
 
 log = logging.getLogger(__name__)
 
@@ -106,7 +106,7 @@ def bag_kind(path: Path) -> BagKind:
     )
 
 
-class BagFile:
+class BagFile(ClosesOnExit):
     """One bag, open for reading. Use as a context manager."""
 
     def __init__(self, path: Path | str) -> None:
@@ -145,14 +145,6 @@ class BagFile:
 
     def __enter__(self) -> Self:
         return self.open()
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     # -- what it holds ---------------------------------------------------------------------
     @property
