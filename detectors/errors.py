@@ -1,0 +1,15 @@
+"""The detectors package's errors: one base, each subclassing the built-in it resembles."""
+
+from __future__ import annotations
+
+
+class DetectorError(Exception):
+    """Base of every error raised by a detector, its loader, training or evaluation."""
+
+
+class DetectorSpecError(DetectorError, ValueError):
+    """A `--detector` spec names no shipped detector and does not import as `module:attribute`."""
+
+
+class ModelFileError(DetectorError, ValueError):
+    """A model file is missing, unreadable, of another detector, or for another window or channels."""
