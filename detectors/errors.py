@@ -13,3 +13,11 @@ class DetectorSpecError(DetectorError, ValueError):
 
 class ModelFileError(DetectorError, ValueError):
     """A model file is missing, unreadable, of another detector, or for another window or channels."""
+
+
+class DatasetError(DetectorError, ValueError):
+    """A dataset to train on is missing, lacks a split, or its arrays disagree."""
+
+
+class TrainingError(DetectorError, RuntimeError):
+    """Training cannot run (the optional extra is missing) or did not produce a model."""

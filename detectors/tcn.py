@@ -1,0 +1,196 @@
+"""`tcn`: the thesis's temporal convolutional network, inference in plain NumPy.
+
+Architecture (`TcnShape`): four residual blocks with dilations 1, 2, 4, 8; each block is two
+causal dilated 1-D convolutions of `kernel` taps, each followed by layer normalisation (over the
+channels at every time step) and ReLU; the block adds its input (through a 1x1 convolution when
+the channel count changes) and applies ReLU. The last time step's features then pass two fully
+connected layers (ReLU between) and a softmax over {no slip, slip}. With kernel 5 the receptive
+field is 1 + 2 * 4 * (1 + 2 + 4 + 8) = 121 samples, the whole 100-sample window.
+
+Causal convolution convention (shared with the JAX training code, `detectors.tcn_jax`):
+y[t] = b + sum_j x[t - (kernel - 1 - j) * d] @ w[j], with x = 0 before the window, w of shape
+(kernel, in, out). NumPy computes it as one matmul over `kernel` shifted copies of the input.
+Inputs are normalised per channel by the training split's mean and standard deviation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from detectors.base import F32, N_CHANNELS, DetectorIdentity, DetectorInput
+from detectors.errors import ModelFileError
+from detectors.modelfile import ModelFile, load_model
+
+KIND = "tcn"
+Weights = dict[str, npt.NDArray[np.float32]]
+LAYER_NORM_EPS = 1e-5
+INFERENCE_CHUNK = 1024  # windows per forward pass: bounded memory for any batch
+
+
+@dataclass(frozen=True, kw_only=True)
+class TcnShape:
+    """The network's sizes (saved in the model file's `meta["architecture"]`)."""
+
+    window: int = 100
+    channels: int = N_CHANNELS
+    hidden: int = 16
+    kernel: int = 5
+    dilations: tuple[int, ...] = (1, 2, 4, 8)
+    fc_hidden: int = 32
+    classes: int = 2
+
+    @property
+    def receptive_field(self) -> int:
+        return 1 + 2 * (self.kernel - 1) * sum(self.dilations)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TcnShape:
+        return cls(**{**data, "dilations": tuple(data["dilations"])})
+
+
+def weight_shapes(shape: TcnShape) -> dict[str, tuple[int, ...]]:
+    """Every array of the network by name (the model file's layout)."""
+    out: dict[str, tuple[int, ...]] = {}
+    cin = shape.channels
+    for i, _ in enumerate(shape.dilations):
+        for j, n_in in enumerate((cin, shape.hidden)):
+            out[f"block{i}.conv{j}.weight"] = (shape.kernel, n_in, shape.hidden)
+            out[f"block{i}.conv{j}.bias"] = (shape.hidden,)
+            out[f"block{i}.norm{j}.scale"] = (shape.hidden,)
+            out[f"block{i}.norm{j}.offset"] = (shape.hidden,)
+        if cin != shape.hidden:
+            out[f"block{i}.residual.weight"] = (cin, shape.hidden)
+            out[f"block{i}.residual.bias"] = (shape.hidden,)
+        cin = shape.hidden
+    out["fc1.weight"] = (shape.hidden, shape.fc_hidden)
+    out["fc1.bias"] = (shape.fc_hidden,)
+    out["fc2.weight"] = (shape.fc_hidden, shape.classes)
+    out["fc2.bias"] = (shape.classes,)
+    return out
+
+
+def parameter_count(shape: TcnShape) -> int:
+    return sum(int(np.prod(s)) for s in weight_shapes(shape).values())
+
+
+def init_weights(shape: TcnShape, rng: np.random.Generator) -> Weights:
+    """He-normal weights, zero biases, unit layer-norm scales."""
+    out: Weights = {}
+    for name, dims in weight_shapes(shape).items():
+        if name.endswith(".weight"):
+            fan_in = int(np.prod(dims[:-1]))
+            out[name] = (rng.standard_normal(dims) * np.sqrt(2.0 / fan_in)).astype(np.float32)
+        elif name.endswith(".scale"):
+            out[name] = np.ones(dims, np.float32)
+        else:
+            out[name] = np.zeros(dims, np.float32)
+    return out
+
+
+def _causal_conv(x: F32, w: F32, b: F32, dilation: int) -> F32:
+    """(B, T, in) -> (B, T, out): the `kernel` shifted copies side by side, one matmul."""
+    batch, steps, n_in = x.shape
+    kernel = w.shape[0]
+    pad = (kernel - 1) * dilation
+    padded = np.zeros((batch, steps + pad, n_in), dtype=x.dtype)
+    padded[:, pad:] = x
+    taps = np.concatenate([padded[:, j * dilation : j * dilation + steps] for j in range(kernel)], axis=2)
+    out: F32 = taps @ w.reshape(kernel * n_in, -1) + b
+    return out
+
+
+def _layer_norm_relu(x: F32, scale: F32, offset: F32) -> F32:
+    mean = x.mean(axis=-1, keepdims=True)
+    centred = x - mean
+    var = np.mean(centred * centred, axis=-1, keepdims=True)
+    out: F32 = np.maximum(centred / np.sqrt(var + LAYER_NORM_EPS) * scale + offset, 0.0)
+    return out
+
+
+def logits(weights: Weights, shape: TcnShape, x: F32) -> F32:
+    """Normalised windows (B, T, channels) -> class logits (B, classes)."""
+    h = x
+    for i, d in enumerate(shape.dilations):
+        y = h
+        for j in range(2):
+            y = _causal_conv(y, weights[f"block{i}.conv{j}.weight"], weights[f"block{i}.conv{j}.bias"], d)
+            y = _layer_norm_relu(y, weights[f"block{i}.norm{j}.scale"], weights[f"block{i}.norm{j}.offset"])
+        residual = h
+        if f"block{i}.residual.weight" in weights:
+            residual = h @ weights[f"block{i}.residual.weight"] + weights[f"block{i}.residual.bias"]
+        h = np.maximum(y + residual, 0.0)
+    last = h[:, -1, :]
+    hidden = np.maximum(last @ weights["fc1.weight"] + weights["fc1.bias"], 0.0)
+    out: F32 = hidden @ weights["fc2.weight"] + weights["fc2.bias"]
+    return out
+
+
+def slip_probability(logit: F32) -> F32:
+    """Softmax over the classes, the slip class's share (numerically stable)."""
+    shifted = logit - logit.max(axis=1, keepdims=True)
+    e = np.exp(shifted)
+    out: F32 = (e[:, 1] / e.sum(axis=1)).astype(np.float32)
+    return out
+
+
+class TcnDetector:
+    """The TCN of a model file (`slipkit train`), run in NumPy."""
+
+    def __init__(self, model: ModelFile) -> None:
+        try:
+            self.shape = TcnShape.from_dict(dict(model.meta["architecture"]))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ModelFileError(f"{model.path}: the TCN model has no valid architecture ({exc})") from None
+        if self.shape.window != model.window or self.shape.channels != len(model.channels):
+            raise ModelFileError(f"{model.path}: the architecture disagrees with the model's window or channels")
+        self.weights: Weights = {}
+        for name, dims in weight_shapes(self.shape).items():
+            array = model.array(name)
+            if array.shape != dims:
+                raise ModelFileError(f"{model.path}: array {name!r} has shape {array.shape}, expected {dims}")
+            self.weights[name] = np.ascontiguousarray(array, dtype=np.float32)
+        self.mean = np.asarray(model.array("input.mean"), np.float32).reshape(1, 1, -1)
+        std = np.asarray(model.array("input.std"), np.float32)
+        if self.mean.size != self.shape.channels or std.shape != (self.shape.channels,) or np.any(std <= 0):
+            raise ModelFileError(f"{model.path}: the input normalisation needs {self.shape.channels} stds > 0")
+        self.inv_std = (1.0 / std).reshape(1, 1, -1)
+        self._input = DetectorInput(window=model.window, channels=model.channels)
+        self._identity = DetectorIdentity(
+            name=KIND,
+            model_path=str(model.path),
+            model_sha256=model.sha256,
+            details={
+                "parameters": str(parameter_count(self.shape)),
+                "receptive_field": str(self.shape.receptive_field),
+            },
+        )
+
+    @classmethod
+    def load(cls, path: Path, *, window: int | None = None) -> TcnDetector:
+        return cls(load_model(path, KIND, window=window, channels=range(N_CHANNELS)))
+
+    @property
+    def input(self) -> DetectorInput:
+        return self._input
+
+    @property
+    def identity(self) -> DetectorIdentity:
+        return self._identity
+
+    def predict(self, windows: F32) -> F32:
+        x = np.asarray(windows, dtype=np.float32)
+        if x.ndim != 3 or x.shape[1:] != (self.shape.window, self.shape.channels):
+            raise ValueError(f"expected windows (B, {self.shape.window}, {self.shape.channels}), got {x.shape}")
+        parts = [
+            slip_probability(logits(self.weights, self.shape, (x[s : s + INFERENCE_CHUNK] - self.mean) * self.inv_std))
+            for s in range(0, x.shape[0], INFERENCE_CHUNK)
+        ]
+        return np.concatenate(parts) if parts else np.zeros(0, np.float32)

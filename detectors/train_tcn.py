@@ -1,0 +1,220 @@
+"""Training the TCN with JAX and optax (the optional extra `slipkit[train]`).
+
+Recipe (the thesis's where it is stated): the export's class-balanced windows, the loss weighted
+by inverse class frequency as well (so an unbalanced export still trains balanced); per-channel
+input normalisation from the training split; every training window mirrored at random by one of
+identity, x-flip, y-flip or 180-degree rotation of the 2x3 layout (`labeller.augment`, raw counts
+first, then normalised like real input: what a mirrored fingertip would read); Adam; shuffled
+mini-batches; early stopping on the validation loss with `patience`, keeping the best epoch's
+weights. Everything random comes from `seed` (NumPy), and XLA on CPU is deterministic.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import numpy.typing as npt
+import optax
+
+from detectors.base import N_CHANNELS
+from detectors.dataset import SplitWindows, dataset_sha256
+from detectors.modelfile import save_model
+from detectors.tcn import KIND, TcnShape, Weights, init_weights, parameter_count
+from detectors.tcn_jax import Params, logits
+from detectors.train import EpochHook, EpochStats, TrainConfig
+from labeller.augment import CHANNEL_MAPS
+
+F32 = npt.NDArray[np.float32]
+#: Channel maps drawn per training window: identity and the three symmetries of the 2x3 layout.
+AUGMENTATIONS = ("identity", "flip_x", "flip_y", "rotate_180")
+AUGMENT_MAPS = np.array([tuple(range(N_CHANNELS)), *(CHANNEL_MAPS[n] for n in AUGMENTATIONS[1:])])
+EVAL_BATCH = 512  # validation windows per jitted call (the last one padded and masked)
+IN_MEMORY_BYTES = 512 << 20  # a split up to this size is read into memory once, else per batch
+STATS_CHUNK = 8192
+
+
+def input_normalisation(split: SplitWindows) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Per-channel mean and standard deviation over every sample of the split's windows."""
+    total = np.zeros(N_CHANNELS)
+    squares = np.zeros(N_CHANNELS)
+    count = 0
+    for start in range(0, len(split), STATS_CHUNK):
+        x = split.windows(slice(start, start + STATS_CHUNK)).astype(np.float64).reshape(-1, N_CHANNELS)
+        total += x.sum(axis=0)
+        squares += (x * x).sum(axis=0)
+        count += x.shape[0]
+    mean = total / max(count, 1)
+    std = np.sqrt(np.maximum(squares / max(count, 1) - mean * mean, 0.0))
+    return mean, np.where(std > 1e-6, std, 1.0)  # a dead (constant) channel passes unscaled
+
+
+def class_weights(labels: npt.NDArray[np.integer]) -> F32:
+    """Inverse class frequency, 1.0 each for balanced labels."""
+    counts = np.bincount(np.asarray(labels, dtype=np.int64), minlength=2)[:2].astype(np.float64)
+    weights = np.where(counts > 0, counts.sum() / (2.0 * np.maximum(counts, 1.0)), 1.0)
+    return weights.astype(np.float32)
+
+
+def augment(windows: F32, rng: np.random.Generator) -> F32:
+    """Each window through one channel map drawn uniformly from AUGMENT_MAPS."""
+    maps = AUGMENT_MAPS[rng.integers(0, len(AUGMENT_MAPS), windows.shape[0])]
+    out: F32 = np.take_along_axis(windows, maps[:, None, :], axis=2)
+    return out
+
+
+def _source(split: SplitWindows) -> npt.NDArray[Any]:
+    """The split's windows in memory when they fit the budget, else the memory map."""
+    if split.counts.nbytes <= IN_MEMORY_BYTES:
+        return np.asarray(split.counts, dtype=np.float32)
+    return split.counts
+
+
+class _Model:
+    """The jitted training step and evaluation of one network shape and normalisation."""
+
+    def __init__(self, shape: TcnShape, mean: F32, std: F32, learning_rate: float) -> None:
+        self.shape = shape
+        self.mean = jnp.asarray(mean.reshape(1, 1, -1))
+        self.inv_std = jnp.asarray(1.0 / std.reshape(1, 1, -1))
+        self.optimiser = optax.adam(learning_rate)
+        self.step = jax.jit(self._step)
+        self.evaluate = jax.jit(self._evaluate)
+
+    def _losses(self, params: Params, x: jax.Array, y: jax.Array, w: jax.Array) -> tuple[jax.Array, jax.Array]:
+        out = logits(params, self.shape, (x - self.mean) * self.inv_std)
+        nll = -jnp.take_along_axis(jax.nn.log_softmax(out), y[:, None], axis=1)[:, 0]
+        return nll * w[y], (jnp.argmax(out, axis=1) == y)
+
+    def _loss(self, params: Params, x: jax.Array, y: jax.Array, w: jax.Array) -> tuple[jax.Array, jax.Array]:
+        weighted, correct = self._losses(params, x, y, w)
+        return jnp.sum(weighted) / jnp.sum(w[y]), jnp.sum(correct)
+
+    def _step(
+        self, params: Params, state: Any, x: jax.Array, y: jax.Array, w: jax.Array
+    ) -> tuple[Params, Any, jax.Array, jax.Array]:
+        (loss, correct), grads = jax.value_and_grad(self._loss, has_aux=True)(params, x, y, w)
+        updates, state = self.optimiser.update(grads, state, params)
+        return optax.apply_updates(params, updates), state, loss, correct  # type: ignore[return-value]
+
+    def _evaluate(
+        self, params: Params, x: jax.Array, y: jax.Array, w: jax.Array, mask: jax.Array
+    ) -> tuple[jax.Array, jax.Array, jax.Array]:
+        weighted, correct = self._losses(params, x, y, w)
+        return jnp.sum(weighted * mask), jnp.sum(w[y] * mask), jnp.sum(correct * mask)
+
+
+def _evaluate(model: _Model, params: Params, source: npt.NDArray[Any], labels: npt.NDArray[np.int32], w: jax.Array) -> tuple[float, float]:
+    """(weighted mean loss, accuracy) over a whole split, in fixed-size padded batches."""
+    loss = weight = correct = 0.0
+    n = labels.shape[0]
+    for start in range(0, n, EVAL_BATCH):
+        stop = min(start + EVAL_BATCH, n)
+        x = np.zeros((EVAL_BATCH, *source.shape[1:]), np.float32)
+        y = np.zeros(EVAL_BATCH, np.int32)
+        mask = np.zeros(EVAL_BATCH, np.float32)
+        x[: stop - start] = source[start:stop]
+        y[: stop - start] = labels[start:stop]
+        mask[: stop - start] = 1.0
+        parts = model.evaluate(params, jnp.asarray(x), jnp.asarray(y), w, jnp.asarray(mask))
+        loss, weight, correct = loss + float(parts[0]), weight + float(parts[1]), correct + float(parts[2])
+    return loss / max(weight, 1e-12), correct / max(n, 1)
+
+
+def train_tcn(
+    dataset: Path,
+    train: SplitWindows,
+    val: SplitWindows,
+    output: Path,
+    config: TrainConfig,
+    progress: EpochHook | None,
+) -> dict[str, Any]:
+    """Train, early-stop on `val`, save the best epoch's weights to `output`; returns the card."""
+    started = time.perf_counter()
+    rng = np.random.default_rng(config.seed)
+    shape = TcnShape(window=train.window)
+    mean, std = input_normalisation(train)
+    model = _Model(shape, mean.astype(np.float32), std.astype(np.float32), config.learning_rate)
+    params: Params = {k: jnp.asarray(v) for k, v in init_weights(shape, rng).items()}
+    state = model.optimiser.init(params)
+    train_x, val_x = _source(train), _source(val)
+    train_y = np.asarray(train.labels, np.int32)
+    val_y = np.asarray(val.labels, np.int32)
+    w_train, w_val = jnp.asarray(class_weights(train_y)), jnp.asarray(class_weights(val_y))
+    batch = min(config.batch_size, len(train))
+    steps = len(train) // batch  # the last partial batch is dropped: one compiled shape
+    curves: dict[str, list[float]] = {"train_loss": [], "train_accuracy": [], "val_loss": [], "val_accuracy": []}
+    best_loss, best_epoch, best = float("inf"), 0, params
+    for epoch in range(1, config.epochs + 1):
+        epoch_started = time.perf_counter()
+        order = rng.permutation(len(train))
+        loss_sum = correct_sum = 0.0
+        for k in range(steps):
+            idx = np.sort(order[k * batch : (k + 1) * batch])
+            x = np.asarray(train_x[idx], np.float32)
+            if config.augment:
+                x = augment(x, rng)
+            params, state, loss, correct = model.step(params, state, jnp.asarray(x), jnp.asarray(train_y[idx]), w_train)
+            loss_sum += float(loss) * batch
+            correct_sum += float(correct)
+        val_loss, val_accuracy = _evaluate(model, params, val_x, val_y, w_val)
+        curves["train_loss"].append(round(loss_sum / (steps * batch), 6))
+        curves["train_accuracy"].append(round(correct_sum / (steps * batch), 6))
+        curves["val_loss"].append(round(val_loss, 6))
+        curves["val_accuracy"].append(round(val_accuracy, 6))
+        if val_loss < best_loss:
+            best_loss, best_epoch, best = val_loss, epoch, params
+        if progress is not None:
+            progress.on_epoch(
+                EpochStats(
+                    epoch=epoch,
+                    epochs=config.epochs,
+                    train_loss=curves["train_loss"][-1],
+                    train_accuracy=curves["train_accuracy"][-1],
+                    val_loss=val_loss,
+                    val_accuracy=val_accuracy,
+                    best_epoch=best_epoch,
+                    seconds=time.perf_counter() - epoch_started,
+                )
+            )
+        if epoch - best_epoch >= config.patience:
+            break
+    weights: Weights = {k: np.asarray(v, dtype=np.float32) for k, v in best.items()}
+    card: dict[str, Any] = {
+        "detector": KIND,
+        "dataset": str(dataset),
+        "dataset_sha256": dataset_sha256(dataset),
+        "seed": config.seed,
+        "epochs": config.epochs,
+        "epochs_run": len(curves["val_loss"]),
+        "best_epoch": best_epoch,
+        "best_val_loss": round(best_loss, 6),
+        "best_val_accuracy": curves["val_accuracy"][best_epoch - 1],
+        "patience": config.patience,
+        "batch_size": batch,
+        "learning_rate": config.learning_rate,
+        "optimiser": "adam",
+        "augmentation": list(AUGMENTATIONS) if config.augment else [],
+        "class_weights": [float(v) for v in class_weights(train_y)],
+        "train_windows": len(train),
+        "val_windows": len(val),
+        "parameters": parameter_count(shape),
+        "curves": curves,
+        "wall_s": round(time.perf_counter() - started, 3),
+        "framework": {"jax": jax.__version__, "optax": optax.__version__},
+    }
+    save_model(
+        output,
+        kind=KIND,
+        window=shape.window,
+        channels=range(N_CHANNELS),
+        arrays={**weights, "input.mean": mean.astype(np.float32), "input.std": std.astype(np.float32)},
+        normalisation={"mean": mean.tolist(), "std": std.tolist(), "from": "train split, per channel"},
+        card=card,
+        extra={"architecture": shape.to_dict()},
+    )
+    return card
