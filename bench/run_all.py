@@ -33,6 +33,7 @@ BENCHES: dict[str, list[str]] = {  # name -> flags for --quick
     "durability": ["--kills", "5", "--seconds", "10"],
     "arm_link": ["--repeats", "1"],
     "cli_startup": ["--repeats", "3"],
+    "detect_inference": ["--calls", "500", "--repeats", "5", "--baseline-calls", "10"],
 }
 #: Benchmarks that need longer than `--timeout` (20 recordings of 30 s, one after another).
 MIN_TIMEOUT_S: dict[str, float] = {"durability": 1800.0}

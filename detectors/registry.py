@@ -56,7 +56,7 @@ def _attribute(spec: str) -> Callable[[Path | None], object]:
 def _check(spec: str, detector: object) -> Detector:
     if not isinstance(detector, Detector):
         raise DetectorSpecError(
-            f"--detector {spec!r}: returned a {type(detector).__name__}, not a detector "
+            f"--detector {spec!r}: returned {type(detector).__name__!r}, not a detector "
             "(needs .input, .identity and .predict(windows))"
         )
     try:

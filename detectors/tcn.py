@@ -15,6 +15,7 @@ Inputs are normalised per channel by the training split's mean and standard devi
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,7 @@ from detectors.modelfile import ModelFile, load_model
 
 KIND = "tcn"
 Weights = dict[str, npt.NDArray[np.float32]]
+Conv = Callable[[F32, F32, F32, int], F32]  # (x, w, b, dilation) -> y
 LAYER_NORM_EPS = 1e-5
 INFERENCE_CHUNK = 1024  # windows per forward pass: bounded memory for any batch
 
@@ -108,25 +110,34 @@ def _causal_conv(x: F32, w: F32, b: F32, dilation: int) -> F32:
 
 
 def _layer_norm_relu(x: F32, scale: F32, offset: F32) -> F32:
-    mean = x.mean(axis=-1, keepdims=True)
-    centred = x - mean
-    var = np.mean(centred * centred, axis=-1, keepdims=True)
-    out: F32 = np.maximum(centred / np.sqrt(var + LAYER_NORM_EPS) * scale + offset, 0.0)
+    """ReLU(layer norm over the channels), in place on one centred copy (half the passes)."""
+    centred = x - x.mean(axis=-1, keepdims=True)
+    std = np.einsum("...c,...c->...", centred, centred)[..., None]
+    std *= 1.0 / centred.shape[-1]
+    std += LAYER_NORM_EPS
+    np.sqrt(std, out=std)
+    centred /= std
+    centred *= scale
+    centred += offset
+    out: F32 = np.maximum(centred, 0.0, out=centred)
     return out
 
 
-def logits(weights: Weights, shape: TcnShape, x: F32) -> F32:
-    """Normalised windows (B, T, channels) -> class logits (B, classes)."""
+def logits(weights: Weights, shape: TcnShape, x: F32, conv: Conv | None = None) -> F32:
+    """Normalised windows (B, T, channels) -> class logits (B, classes); `conv` replaces the causal
+    convolution (the benchmark's baseline computes it by its definition)."""
+    conv = conv or _causal_conv
     h = x
     for i, d in enumerate(shape.dilations):
         y = h
         for j in range(2):
-            y = _causal_conv(y, weights[f"block{i}.conv{j}.weight"], weights[f"block{i}.conv{j}.bias"], d)
+            y = conv(y, weights[f"block{i}.conv{j}.weight"], weights[f"block{i}.conv{j}.bias"], d)
             y = _layer_norm_relu(y, weights[f"block{i}.norm{j}.scale"], weights[f"block{i}.norm{j}.offset"])
         residual = h
         if f"block{i}.residual.weight" in weights:
             residual = h @ weights[f"block{i}.residual.weight"] + weights[f"block{i}.residual.bias"]
-        h = np.maximum(y + residual, 0.0)
+        y += residual
+        h = np.maximum(y, 0.0, out=y)
     last = h[:, -1, :]
     hidden = np.maximum(last @ weights["fc1.weight"] + weights["fc1.bias"], 0.0)
     out: F32 = hidden @ weights["fc2.weight"] + weights["fc2.bias"]

@@ -61,6 +61,9 @@ class EpochStats:
 
 
 class EpochHook(Protocol):
+    def on_start(self, train_windows: int, val_windows: int) -> None:
+        """The data passed its checks; the first epoch (and its compilation) begins."""
+
     def on_epoch(self, stats: EpochStats) -> None: ...
 
 

@@ -23,7 +23,9 @@ import optax
 
 from detectors.base import N_CHANNELS
 from detectors.dataset import SplitWindows, dataset_sha256
+from detectors.errors import TrainingError
 from detectors.modelfile import save_model
+from detectors import tcn
 from detectors.tcn import KIND, TcnShape, Weights, init_weights, parameter_count
 from detectors.tcn_jax import Params, logits
 from detectors.train import EpochHook, EpochStats, TrainConfig
@@ -33,7 +35,7 @@ F32 = npt.NDArray[np.float32]
 #: Channel maps drawn per training window: identity and the three symmetries of the 2x3 layout.
 AUGMENTATIONS = ("identity", "flip_x", "flip_y", "rotate_180")
 AUGMENT_MAPS = np.array([tuple(range(N_CHANNELS)), *(CHANNEL_MAPS[n] for n in AUGMENTATIONS[1:])])
-EVAL_BATCH = 512  # validation windows per jitted call (the last one padded and masked)
+EVAL_BATCH = 1024  # validation windows per NumPy forward pass
 IN_MEMORY_BYTES = 512 << 20  # a split up to this size is read into memory once, else per batch
 STATS_CHUNK = 8192
 
@@ -83,16 +85,11 @@ class _Model:
         self.inv_std = jnp.asarray(1.0 / std.reshape(1, 1, -1))
         self.optimiser = optax.adam(learning_rate)
         self.step = jax.jit(self._step)
-        self.evaluate = jax.jit(self._evaluate)
-
-    def _losses(self, params: Params, x: jax.Array, y: jax.Array, w: jax.Array) -> tuple[jax.Array, jax.Array]:
-        out = logits(params, self.shape, (x - self.mean) * self.inv_std)
-        nll = -jnp.take_along_axis(jax.nn.log_softmax(out), y[:, None], axis=1)[:, 0]
-        return nll * w[y], (jnp.argmax(out, axis=1) == y)
 
     def _loss(self, params: Params, x: jax.Array, y: jax.Array, w: jax.Array) -> tuple[jax.Array, jax.Array]:
-        weighted, correct = self._losses(params, x, y, w)
-        return jnp.sum(weighted) / jnp.sum(w[y]), jnp.sum(correct)
+        out = logits(params, self.shape, (x - self.mean) * self.inv_std)
+        nll = -jnp.take_along_axis(jax.nn.log_softmax(out), y[:, None], axis=1)[:, 0]
+        return jnp.sum(nll * w[y]) / jnp.sum(w[y]), jnp.sum(jnp.argmax(out, axis=1) == y)
 
     def _step(
         self, params: Params, state: Any, x: jax.Array, y: jax.Array, w: jax.Array
@@ -101,28 +98,25 @@ class _Model:
         updates, state = self.optimiser.update(grads, state, params)
         return optax.apply_updates(params, updates), state, loss, correct  # type: ignore[return-value]
 
-    def _evaluate(
-        self, params: Params, x: jax.Array, y: jax.Array, w: jax.Array, mask: jax.Array
-    ) -> tuple[jax.Array, jax.Array, jax.Array]:
-        weighted, correct = self._losses(params, x, y, w)
-        return jnp.sum(weighted * mask), jnp.sum(w[y] * mask), jnp.sum(correct * mask)
 
 
-def _evaluate(model: _Model, params: Params, source: npt.NDArray[Any], labels: npt.NDArray[np.int32], w: jax.Array) -> tuple[float, float]:
-    """(weighted mean loss, accuracy) over a whole split, in fixed-size padded batches."""
+def evaluate(
+    weights: Weights, shape: TcnShape, source: npt.NDArray[Any], labels: npt.NDArray[np.int32], norm: tuple[F32, F32], w: F32
+) -> tuple[float, float]:
+    """(class-weighted mean loss, accuracy) over a whole split, by the NumPy inference the saved
+    model will run with (no second compilation, and early stopping judges the deployed code)."""
+    mean, std = norm[0].reshape(1, 1, -1), norm[1].reshape(1, 1, -1)
     loss = weight = correct = 0.0
-    n = labels.shape[0]
-    for start in range(0, n, EVAL_BATCH):
-        stop = min(start + EVAL_BATCH, n)
-        x = np.zeros((EVAL_BATCH, *source.shape[1:]), np.float32)
-        y = np.zeros(EVAL_BATCH, np.int32)
-        mask = np.zeros(EVAL_BATCH, np.float32)
-        x[: stop - start] = source[start:stop]
-        y[: stop - start] = labels[start:stop]
-        mask[: stop - start] = 1.0
-        parts = model.evaluate(params, jnp.asarray(x), jnp.asarray(y), w, jnp.asarray(mask))
-        loss, weight, correct = loss + float(parts[0]), weight + float(parts[1]), correct + float(parts[2])
-    return loss / max(weight, 1e-12), correct / max(n, 1)
+    for start in range(0, labels.shape[0], EVAL_BATCH):
+        x = (np.asarray(source[start : start + EVAL_BATCH], np.float32) - mean) / std
+        y = labels[start : start + EVAL_BATCH]
+        out = tcn.logits(weights, shape, x.astype(np.float32)).astype(np.float64)
+        shifted = out - out.max(axis=1, keepdims=True)
+        nll = np.log(np.exp(shifted).sum(axis=1)) - shifted[np.arange(y.size), y]
+        loss += float(np.sum(nll * w[y]))
+        weight += float(np.sum(w[y]))
+        correct += float(np.sum(np.argmax(out, axis=1) == y))
+    return loss / max(weight, 1e-12), correct / max(labels.shape[0], 1)
 
 
 def train_tcn(
@@ -139,16 +133,20 @@ def train_tcn(
     shape = TcnShape(window=train.window)
     mean, std = input_normalisation(train)
     model = _Model(shape, mean.astype(np.float32), std.astype(np.float32), config.learning_rate)
-    params: Params = {k: jnp.asarray(v) for k, v in init_weights(shape, rng).items()}
+    init = init_weights(shape, rng)
+    params: Params = {k: jnp.asarray(v) for k, v in init.items()}
     state = model.optimiser.init(params)
     train_x, val_x = _source(train), _source(val)
     train_y = np.asarray(train.labels, np.int32)
     val_y = np.asarray(val.labels, np.int32)
-    w_train, w_val = jnp.asarray(class_weights(train_y)), jnp.asarray(class_weights(val_y))
+    w_train, w_val = jnp.asarray(class_weights(train_y)), class_weights(val_y)
+    norm = (mean.astype(np.float32), std.astype(np.float32))
     batch = min(config.batch_size, len(train))
     steps = len(train) // batch  # the last partial batch is dropped: one compiled shape
     curves: dict[str, list[float]] = {"train_loss": [], "train_accuracy": [], "val_loss": [], "val_accuracy": []}
-    best_loss, best_epoch, best = float("inf"), 0, params
+    best_loss, best_epoch, best = float("inf"), 0, init
+    if progress is not None:
+        progress.on_start(len(train), len(val))
     for epoch in range(1, config.epochs + 1):
         epoch_started = time.perf_counter()
         order = rng.permutation(len(train))
@@ -161,13 +159,14 @@ def train_tcn(
             params, state, loss, correct = model.step(params, state, jnp.asarray(x), jnp.asarray(train_y[idx]), w_train)
             loss_sum += float(loss) * batch
             correct_sum += float(correct)
-        val_loss, val_accuracy = _evaluate(model, params, val_x, val_y, w_val)
+        weights = {k: np.asarray(v, dtype=np.float32) for k, v in params.items()}
+        val_loss, val_accuracy = evaluate(weights, shape, val_x, val_y, norm, w_val)
         curves["train_loss"].append(round(loss_sum / (steps * batch), 6))
         curves["train_accuracy"].append(round(correct_sum / (steps * batch), 6))
         curves["val_loss"].append(round(val_loss, 6))
         curves["val_accuracy"].append(round(val_accuracy, 6))
         if val_loss < best_loss:
-            best_loss, best_epoch, best = val_loss, epoch, params
+            best_loss, best_epoch, best = val_loss, epoch, weights
         if progress is not None:
             progress.on_epoch(
                 EpochStats(
@@ -183,7 +182,8 @@ def train_tcn(
             )
         if epoch - best_epoch >= config.patience:
             break
-    weights: Weights = {k: np.asarray(v, dtype=np.float32) for k, v in best.items()}
+    if best_epoch == 0:
+        raise TrainingError(f"{dataset}: the validation loss was never finite; no model written")
     card: dict[str, Any] = {
         "detector": KIND,
         "dataset": str(dataset),
@@ -212,7 +212,7 @@ def train_tcn(
         kind=KIND,
         window=shape.window,
         channels=range(N_CHANNELS),
-        arrays={**weights, "input.mean": mean.astype(np.float32), "input.std": std.astype(np.float32)},
+        arrays={**best, "input.mean": mean.astype(np.float32), "input.std": std.astype(np.float32)},
         normalisation={"mean": mean.tolist(), "std": std.tolist(), "from": "train split, per channel"},
         card=card,
         extra={"architecture": shape.to_dict()},

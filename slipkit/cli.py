@@ -34,6 +34,7 @@ COMMAND_MODULES: dict[str, tuple[str, ...]] = {
     "label": ("label",),
     "export": ("export",),
     "view": ("view",),
+    "train": ("train",),
     "bag": ("import", "export-bag"),
 }
 #: The options of `slipkit` itself (none takes a value): skipped to find the command's name.
@@ -126,6 +127,7 @@ def _known_errors() -> tuple[type[BaseException], ...]:
         ("labeller.errors", "LabellerError"),
         ("viewer.errors", "ViewerError"),
         ("sim.errors", "SimError"),
+        ("detectors.errors", "DetectorError"),
     ):
         base = getattr(sys.modules.get(module_name), attr, None)
         if isinstance(base, type) and issubclass(base, BaseException):

@@ -18,7 +18,7 @@ import numpy.typing as npt
 import pytest
 from scipy import signal
 
-from labeller.config import ExportConfig, Format
+from labeller.config import ExportConfig, Format, WindowConfig
 from labeller.pipeline import export_dataset
 from sim.synthetic import Fields
 from sim.synthetic_phases import TrialSpec, rotate, slide, static, write_trial
@@ -74,6 +74,18 @@ def vibration_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
         write_trial(trials, spec)
     out = tmp_path_factory.mktemp("ringing_dataset") / "ds"
     export_dataset([trials], out, ExportConfig(formats=(Format.NPY,), seed=0))
+    return out
+
+
+@pytest.fixture(scope="session")
+def small_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small export of 5 ringing trials in windows of 50 samples (3 / 1 / 1 trials); read-only!"""
+    trials = tmp_path_factory.mktemp("small_trials")
+    for spec in ringing_specs(5):
+        write_trial(trials, spec)
+    out = tmp_path_factory.mktemp("small_dataset") / "ds"
+    config = ExportConfig(formats=(Format.NPY,), window=WindowConfig(length=50), split=(0.6, 0.2, 0.2), seed=1)
+    export_dataset([trials], out, config)
     return out
 
 

@@ -51,11 +51,13 @@ def _undeclared(folders: list[str], declared: dict[str, Requirement]) -> set[str
 
 
 def test_every_package_imported_by_the_library_is_a_dependency() -> None:
-    assert _undeclared(PACKAGES, _requirements()) == set()
+    # The `train` extra (JAX, optax) is imported by detectors.train_tcn only, which
+    # detectors.train imports only after checking the extra is installed.
+    assert _undeclared(PACKAGES, _requirements("train")) == set()
 
 
 def test_every_package_imported_by_tests_and_bench_is_declared() -> None:
-    assert _undeclared(["tests", "bench"], _requirements("test", "lint")) == set()
+    assert _undeclared(["tests", "bench"], _requirements("test", "lint", "train")) == set()
 
 
 def _lock() -> dict[str, str]:
@@ -66,7 +68,7 @@ def _lock() -> dict[str, str]:
 
 def test_the_lock_pins_every_requirement_within_its_range() -> None:
     lock = _lock()
-    for name, requirement in _requirements("test", "lint").items():
+    for name, requirement in _requirements("test", "lint", "train").items():
         assert name in lock, f"{name} is not in requirements.lock: run `make lock`"
         assert requirement.specifier.contains(lock[name], prereleases=True), (
             f"requirements.lock pins {name}=={lock[name]}, outside {requirement}: run `make lock`"
