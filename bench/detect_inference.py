@@ -1,9 +1,10 @@
 """Benchmark: the shipped detectors' inference time per window on this CPU.
 
 Writes a TCN model file (initial weights: the time does not depend on their values) and a PSD
-model file, loads both through `detectors.registry.load_detector` as every caller does, and times
-`predict` on batches of 1 (a live detector's case: p50 and p99 per call) and 256 (offline
-evaluation: per-window time amortised over the batch, median of repeats). The baseline is the
+model file, loads them as every caller does (`load_detector`; for the TCN `TcnDetector.load`, the
+call it makes), and times `predict` on batches of 1 (a live detector's case: p50 and p99 per
+call) and 256 (offline evaluation: per-window time amortised over the batch, median of repeats).
+The baseline is the
 TCN's network with its causal convolutions computed by their definition (one matmul per time
 step and tap) against the shipped shifted-copies matmul, same weights, same run.
 
@@ -22,6 +23,7 @@ import numpy as np
 
 from bench._report import median_time, percentile, report
 from detectors import tcn
+from detectors.base import Detector
 from detectors.modelfile import save_model
 from detectors.registry import load_detector
 from detectors.tcn import TcnShape, init_weights
@@ -59,8 +61,8 @@ def _write_models(folder: Path, shape: TcnShape) -> tuple[Path, Path]:
     return tcn_path, psd_path
 
 
-def _per_call(fn: object, window: np.ndarray, calls: int) -> list[float]:
-    predict = fn.predict  # type: ignore[attr-defined]
+def _per_call(detector: Detector, window: np.ndarray, calls: int) -> list[float]:
+    predict = detector.predict
     for _ in range(min(50, calls)):
         predict(window)
     times = []
@@ -97,7 +99,7 @@ def main() -> None:
     batch = rng.normal(-200.0, 20.0, (BATCH, shape.window, 6)).astype(np.float32)
     with tempfile.TemporaryDirectory() as tmp:
         tcn_path, psd_path = _write_models(Path(tmp), shape)
-        tcn_detector = load_detector("tcn", tcn_path, window=shape.window)
+        tcn_detector = tcn.TcnDetector.load(tcn_path, window=shape.window)
         psd_detector = load_detector("psd", psd_path, window=shape.window)
     tcn_times = _per_call(tcn_detector, one, args.calls)
     psd_times = _per_call(psd_detector, one, args.calls)
@@ -105,7 +107,7 @@ def main() -> None:
     psd_batch = median_time(lambda: psd_detector.predict(batch), args.repeats) / BATCH
 
     # Baseline: the network itself (no normalisation, no softmax) with either convolution.
-    weights = tcn_detector.weights  # type: ignore[attr-defined]
+    weights = tcn_detector.weights
     fast = [median_time(lambda: tcn.logits(weights, shape, one), 1) for _ in range(args.baseline_calls * 4)]
     slow = [
         median_time(lambda: tcn.logits(weights, shape, one, conv=_definition_conv), 1)
@@ -126,7 +128,10 @@ def main() -> None:
             "tcn_network_batch1_p50_ms": percentile(fast, 50) * ms,
             "baseline_network_by_definition_batch1_p50_ms": percentile(slow, 50) * ms,
         },
-        ratio=("TCN network batch-1 p50, definition / vectorised", percentile(slow, 50) / percentile(fast, 50)),
+        ratio=(
+            "TCN network batch-1 p50, definition / vectorised",
+            percentile(slow, 50) / percentile(fast, 50),
+        ),
         targets={"tcn_batch1_p99_ms": "<= 2 ms"},
     )
 

@@ -44,6 +44,16 @@ class SplitWindows:
         return np.ascontiguousarray(self.counts[index], dtype=np.float32)
 
 
+@dataclass(frozen=True)
+class TrainingData:
+    """What training reads: the dataset's train and val splits and its frame rate."""
+
+    dataset: Path
+    train: SplitWindows
+    val: SplitWindows
+    rate_hz: float
+
+
 def open_split(dataset: Path, split: str) -> SplitWindows:
     """The windows of `split` ("train", "val" or "test") of the export in `dataset`."""
     folder = dataset / "npy" / split

@@ -11,7 +11,7 @@ import hashlib
 import json
 import os
 import zipfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,6 +23,7 @@ from detectors.errors import ModelFileError
 
 FORMAT = 1
 META = "meta"
+savez: Callable[..., None] = np.savez  # typed loosely: the array names are the keywords
 
 
 @dataclass(frozen=True)
@@ -55,7 +56,7 @@ def save_model(
     kind: str,
     window: int,
     channels: Sequence[int],
-    arrays: Mapping[str, npt.NDArray[Any]],
+    arrays: Mapping[str, npt.ArrayLike],
     normalisation: Mapping[str, Any],
     card: Mapping[str, Any],
     extra: Mapping[str, Any] | None = None,
@@ -76,7 +77,11 @@ def save_model(
     tmp = path.with_name(f".{path.name}.writing")
     try:
         with tmp.open("wb") as f:
-            np.savez(f, **{META: np.array(json.dumps(meta, sort_keys=True))}, **dict(arrays))
+            payload = {
+                META: np.array(json.dumps(meta, sort_keys=True)),
+                **{k: np.asarray(v) for k, v in arrays.items()},
+            }
+            savez(f, **payload)
         os.replace(tmp, path)
     except OSError as exc:
         tmp.unlink(missing_ok=True)
@@ -129,11 +134,14 @@ def load_model(
         meta["normalisation"] = dict(meta.get("normalisation", {}))
         meta["card"] = dict(meta.get("card", {}))
     except (KeyError, TypeError, ValueError) as exc:
-        raise ModelFileError(f"{path}: the model's metadata lacks a valid window or channels ({exc})") from None
+        raise ModelFileError(
+            f"{path}: the model's metadata lacks a valid window or channels ({exc})"
+        ) from None
     if window is not None and got_window != window:
         raise ModelFileError(f"{path}: a model for windows of {got_window} samples, not {window}")
     if channels is not None and got_channels != list(channels):
+        wanted = list(channels)
         raise ModelFileError(
-            f"{path}: a model for {len(got_channels)} channels {got_channels}, not {len(channels)} {list(channels)}"
+            f"{path}: a model for {len(got_channels)} channels {got_channels}, not {len(wanted)} {wanted}"
         )
     return ModelFile(path=path, sha256=_sha256(path), meta=meta, arrays=arrays)

@@ -26,7 +26,7 @@ import numpy.typing as npt
 from scipy import signal
 
 from detectors.base import F32, DetectorIdentity, DetectorInput
-from detectors.dataset import SplitWindows, dataset_sha256
+from detectors.dataset import SplitWindows, TrainingData, dataset_sha256
 from detectors.errors import ModelFileError
 from detectors.modelfile import ModelFile, load_model, save_model
 
@@ -67,7 +67,7 @@ def sweep_threshold(power: F64, labels: npt.NDArray[np.integer]) -> tuple[float,
     p = power[order]
     y = (labels[order] > 0).astype(np.int64)
     positives = int(y.sum())
-    if positives == 0 or positives == y.size:
+    if positives in {0, y.size}:
         raise ValueError("the threshold sweep needs windows of both classes")
     tp = np.cumsum(y)
     k = np.arange(1, p.size + 1)
@@ -119,16 +119,17 @@ def f1_score(predicted: npt.NDArray[np.bool_], labels: npt.NDArray[np.integer]) 
     return 2.0 * tp / denominator if denominator else 0.0
 
 
-def train_psd(
-    dataset: Path, train: SplitWindows, val: SplitWindows, output: Path, rate_hz: float, config: PsdConfig
-) -> dict[str, Any]:
-    """Fit the PSD detector on `train`, score it on `val`, and write its model file; returns the card."""
+def train_psd(data: TrainingData, output: Path, config: PsdConfig) -> dict[str, Any]:
+    """Fit the PSD detector on the train split, score it on val, write its model file; returns the card."""
     started = time.perf_counter()
+    dataset, train, val, rate_hz = data.dataset, data.train, data.val, data.rate_hz
     fit = fit_psd(train, rate_hz, config)
     band = (fit.band_low_hz, rate_hz / 2.0)
     val_power = np.concatenate(
         [
-            band_powers(val.windows(slice(s, min(s + CHUNK, len(val)))), rate_hz, (band[0],), config.segment)[0]
+            band_powers(val.windows(slice(s, min(s + CHUNK, len(val)))), rate_hz, (band[0],), config.segment)[
+                0
+            ]
             for s in range(0, len(val), CHUNK)
         ]
     )
@@ -200,7 +201,8 @@ class PsdDetector:
 
     def band_power(self, windows: F32) -> F64:
         """(B, W, 6) -> (B,) the band power the threshold is compared with."""
-        return band_powers(windows, self._input.rate_hz, (self._band_low,), self._segment)[0]
+        power: F64 = band_powers(windows, self._input.rate_hz, (self._band_low,), self._segment)[0]
+        return power
 
     def predict(self, windows: F32) -> F32:
         power = self.band_power(windows)

@@ -21,7 +21,9 @@ SHIPPED = ("psd", "tcn")
 
 def _shipped(name: str, model: Path | None, window: int | None) -> Detector:
     if model is None:
-        raise ModelFileError(f"--detector {name} needs a model file (train one with `slipkit train --detector {name}`)")
+        raise ModelFileError(
+            f"--detector {name} needs a model file (train one with `slipkit train --detector {name}`)"
+        )
     if name == "psd":
         from detectors.psd import PsdDetector
 
@@ -63,7 +65,9 @@ def _check(spec: str, detector: object) -> Detector:
         window = int(detector.input.window)
         channels = tuple(detector.input.channels)
     except Exception as exc:  # a broken property of a plug-in
-        raise DetectorSpecError(f"--detector {spec!r}: its .input is unusable: {type(exc).__name__}: {exc}") from exc
+        raise DetectorSpecError(
+            f"--detector {spec!r}: its .input is unusable: {type(exc).__name__}: {exc}"
+        ) from exc
     if window < 1 or any(not 0 <= c < N_CHANNELS for c in channels) or not channels:
         raise DetectorSpecError(
             f"--detector {spec!r}: its input (window {window}, channels {list(channels)}) is not "
@@ -76,12 +80,13 @@ def load_detector(spec: str, model: Path | None, *, window: int | None = None) -
     """The detector `spec` names, with its model file; `window` (if given) is the window length the
     caller feeds, and a model for another length is refused."""
     spec = spec.strip()
+    detector: object
     if spec in SHIPPED:
         detector = _shipped(spec, model, window)
     else:
         factory = _attribute(spec)
         try:
-            detector = factory(model)  # type: ignore[assignment]
+            detector = factory(model)
         except DetectorError:
             raise
         except Exception as exc:  # the plug-in's own failure, reported in its words

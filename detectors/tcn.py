@@ -161,7 +161,9 @@ class TcnDetector:
         except (KeyError, TypeError, ValueError) as exc:
             raise ModelFileError(f"{model.path}: the TCN model has no valid architecture ({exc})") from None
         if self.shape.window != model.window or self.shape.channels != len(model.channels):
-            raise ModelFileError(f"{model.path}: the architecture disagrees with the model's window or channels")
+            raise ModelFileError(
+                f"{model.path}: the architecture disagrees with the model's window or channels"
+            )
         self.weights: Weights = {}
         for name, dims in weight_shapes(self.shape).items():
             array = model.array(name)
@@ -171,7 +173,9 @@ class TcnDetector:
         self.mean = np.asarray(model.array("input.mean"), np.float32).reshape(1, 1, -1)
         std = np.asarray(model.array("input.std"), np.float32)
         if self.mean.size != self.shape.channels or std.shape != (self.shape.channels,) or np.any(std <= 0):
-            raise ModelFileError(f"{model.path}: the input normalisation needs {self.shape.channels} stds > 0")
+            raise ModelFileError(
+                f"{model.path}: the input normalisation needs {self.shape.channels} stds > 0"
+            )
         self.inv_std = (1.0 / std).reshape(1, 1, -1)
         self._input = DetectorInput(window=model.window, channels=model.channels)
         self._identity = DetectorIdentity(
@@ -199,9 +203,13 @@ class TcnDetector:
     def predict(self, windows: F32) -> F32:
         x = np.asarray(windows, dtype=np.float32)
         if x.ndim != 3 or x.shape[1:] != (self.shape.window, self.shape.channels):
-            raise ValueError(f"expected windows (B, {self.shape.window}, {self.shape.channels}), got {x.shape}")
+            raise ValueError(
+                f"expected windows (B, {self.shape.window}, {self.shape.channels}), got {x.shape}"
+            )
         parts = [
-            slip_probability(logits(self.weights, self.shape, (x[s : s + INFERENCE_CHUNK] - self.mean) * self.inv_std))
+            slip_probability(
+                logits(self.weights, self.shape, (x[s : s + INFERENCE_CHUNK] - self.mean) * self.inv_std)
+            )
             for s in range(0, x.shape[0], INFERENCE_CHUNK)
         ]
         return np.concatenate(parts) if parts else np.zeros(0, np.float32)

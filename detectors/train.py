@@ -13,7 +13,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-from detectors.dataset import SplitWindows, frame_rate_hz, open_split
+import numpy as np
+
+from detectors.dataset import TrainingData, frame_rate_hz, open_split
 from detectors.errors import DatasetError, ModelFileError, TrainingError
 from detectors.psd import PsdConfig, train_psd
 
@@ -74,16 +76,18 @@ class TrainResult:
     card: dict[str, Any]
 
 
-def _splits(dataset: Path) -> tuple[SplitWindows, SplitWindows]:
+def _data(dataset: Path) -> TrainingData:
     train, val = open_split(dataset, "train"), open_split(dataset, "val")
     if len(train) == 0 or len(val) == 0:
         empty = "train" if len(train) == 0 else "val"
         raise DatasetError(f"{dataset}: the {empty} split has no windows; training needs train and val")
-    if len({int(v) for v in set(train.labels.tolist())}) < 2:
+    if len(set(np.unique(train.labels).tolist())) < 2:
         raise DatasetError(f"{dataset}: the train split holds windows of one class only")
     if train.window != val.window:
-        raise DatasetError(f"{dataset}: train and val windows differ ({train.window} vs {val.window} samples)")
-    return train, val
+        raise DatasetError(
+            f"{dataset}: train and val windows differ ({train.window} vs {val.window} samples)"
+        )
+    return TrainingData(dataset=dataset, train=train, val=val, rate_hz=frame_rate_hz(dataset))
 
 
 def jax_available() -> bool:
@@ -107,14 +111,13 @@ def train(
         raise ModelFileError(f"{output.parent}: no such directory for the model file")
     if config.detector == "tcn" and not jax_available():
         raise TrainingError(EXTRA_HINT)
-    train_split, val_split = _splits(dataset)
-    rate = frame_rate_hz(dataset)
+    data = _data(dataset)
     if config.detector == "psd":
-        card = train_psd(dataset, train_split, val_split, output, rate, PsdConfig())
+        card = train_psd(data, output, PsdConfig())
     else:
         from detectors.train_tcn import train_tcn
 
-        card = train_tcn(dataset, train_split, val_split, output, config, progress)
+        card = train_tcn(data, output, config, progress)
     from detectors.modelfile import load_model
 
     model = load_model(output, config.detector)

@@ -21,11 +21,11 @@ import numpy as np
 import numpy.typing as npt
 import optax
 
+from detectors import tcn
 from detectors.base import N_CHANNELS
-from detectors.dataset import SplitWindows, dataset_sha256
+from detectors.dataset import SplitWindows, TrainingData, dataset_sha256
 from detectors.errors import TrainingError
 from detectors.modelfile import save_model
-from detectors import tcn
 from detectors.tcn import KIND, TcnShape, Weights, init_weights, parameter_count
 from detectors.tcn_jax import Params, logits
 from detectors.train import EpochHook, EpochStats, TrainConfig
@@ -96,12 +96,17 @@ class _Model:
     ) -> tuple[Params, Any, jax.Array, jax.Array]:
         (loss, correct), grads = jax.value_and_grad(self._loss, has_aux=True)(params, x, y, w)
         updates, state = self.optimiser.update(grads, state, params)
-        return optax.apply_updates(params, updates), state, loss, correct  # type: ignore[return-value]
-
+        return optax.apply_updates(params, updates), state, loss, correct
 
 
 def evaluate(
-    weights: Weights, shape: TcnShape, source: npt.NDArray[Any], labels: npt.NDArray[np.int32], norm: tuple[F32, F32], w: F32
+    weights: Weights,
+    shape: TcnShape,
+    source: npt.NDArray[Any],
+    labels: npt.NDArray[np.int32],
+    *,
+    norm: tuple[F32, F32],
+    w: F32,
 ) -> tuple[float, float]:
     """(class-weighted mean loss, accuracy) over a whole split, by the NumPy inference the saved
     model will run with (no second compilation, and early stopping judges the deployed code)."""
@@ -120,15 +125,11 @@ def evaluate(
 
 
 def train_tcn(
-    dataset: Path,
-    train: SplitWindows,
-    val: SplitWindows,
-    output: Path,
-    config: TrainConfig,
-    progress: EpochHook | None,
+    data: TrainingData, output: Path, config: TrainConfig, progress: EpochHook | None
 ) -> dict[str, Any]:
-    """Train, early-stop on `val`, save the best epoch's weights to `output`; returns the card."""
+    """Train, early-stop on val, save the best epoch's weights to `output`; returns the card."""
     started = time.perf_counter()
+    dataset, train, val = data.dataset, data.train, data.val
     rng = np.random.default_rng(config.seed)
     shape = TcnShape(window=train.window)
     mean, std = input_normalisation(train)
@@ -143,7 +144,12 @@ def train_tcn(
     norm = (mean.astype(np.float32), std.astype(np.float32))
     batch = min(config.batch_size, len(train))
     steps = len(train) // batch  # the last partial batch is dropped: one compiled shape
-    curves: dict[str, list[float]] = {"train_loss": [], "train_accuracy": [], "val_loss": [], "val_accuracy": []}
+    curves: dict[str, list[float]] = {
+        "train_loss": [],
+        "train_accuracy": [],
+        "val_loss": [],
+        "val_accuracy": [],
+    }
     best_loss, best_epoch, best = float("inf"), 0, init
     if progress is not None:
         progress.on_start(len(train), len(val))
@@ -156,11 +162,13 @@ def train_tcn(
             x = np.asarray(train_x[idx], np.float32)
             if config.augment:
                 x = augment(x, rng)
-            params, state, loss, correct = model.step(params, state, jnp.asarray(x), jnp.asarray(train_y[idx]), w_train)
+            params, state, loss, correct = model.step(
+                params, state, jnp.asarray(x), jnp.asarray(train_y[idx]), w_train
+            )
             loss_sum += float(loss) * batch
             correct_sum += float(correct)
         weights = {k: np.asarray(v, dtype=np.float32) for k, v in params.items()}
-        val_loss, val_accuracy = evaluate(weights, shape, val_x, val_y, norm, w_val)
+        val_loss, val_accuracy = evaluate(weights, shape, val_x, val_y, norm=norm, w=w_val)
         curves["train_loss"].append(round(loss_sum / (steps * batch), 6))
         curves["train_accuracy"].append(round(correct_sum / (steps * batch), 6))
         curves["val_loss"].append(round(val_loss, 6))

@@ -58,7 +58,9 @@ class EpochProgress:
         )
         if self._task is not None:
             self._progress.update(self._task, completed=stats.epoch, figures=figures)
-        self._progress.console.print(f"epoch {stats.epoch:3d}: {figures} ({stats.seconds:.1f} s)", markup=False)
+        self._progress.console.print(
+            f"epoch {stats.epoch:3d}: {figures} ({stats.seconds:.1f} s)", markup=False
+        )
 
 
 def render(result: TrainResult, console: Console) -> None:
@@ -67,7 +69,10 @@ def render(result: TrainResult, console: Console) -> None:
     table = Table(title=f"{card['detector']} model {result.path}", show_edge=False, header_style="bold")
     table.add_column("field")
     table.add_column("value", justify="right")
-    rows: list[tuple[str, str]] = [("sha256", result.sha256[:16]), ("dataset sha256", card["dataset_sha256"][:16])]
+    rows: list[tuple[str, str]] = [
+        ("sha256", result.sha256[:16]),
+        ("dataset sha256", card["dataset_sha256"][:16]),
+    ]
     if card["detector"] == "psd":
         rows += [
             ("band", f"{card['band_hz'][0]:g}-{card['band_hz'][1]:g} Hz"),
@@ -83,7 +88,10 @@ def render(result: TrainResult, console: Console) -> None:
             ("val loss", f"{card['best_val_loss']:.4f}"),
             ("val accuracy", f"{card['best_val_accuracy']:.3f}"),
         ]
-    rows += [("train / val windows", f"{card['train_windows']} / {card['val_windows']}"), ("wall", f"{card['wall_s']:.1f} s")]
+    rows += [
+        ("train / val windows", f"{card['train_windows']} / {card['val_windows']}"),
+        ("wall", f"{card['wall_s']:.1f} s"),
+    ]
     for field, value in rows:
         table.add_row(field, value)
     console.print(table)
@@ -93,19 +101,25 @@ def register(app: typer.Typer) -> None:
     @app.command("train")
     def train_command(
         dataset: Annotated[
-            Path, typer.Argument(help="Dataset directory written by `slipkit export` (with npy train and val).")
+            Path,
+            typer.Argument(help="Dataset directory written by `slipkit export` (with npy train and val)."),
         ],
         output: Annotated[Path, typer.Option("--output", "-o", help="Model file to write (.npz).")],
         *,
         detector: Annotated[
-            Trainable, typer.Option(help="tcn: the thesis network (needs slipkit[train]); psd: the threshold sweep.")
+            Trainable,
+            typer.Option(help="tcn: the thesis network (needs slipkit[train]); psd: the threshold sweep."),
         ] = Trainable.TCN,
         epochs: Annotated[int, typer.Option(help="Most epochs to train (tcn).")] = 60,
-        seed: Annotated[int, typer.Option(help="Seed of the initial weights, shuffling and augmentation.")] = 0,
+        seed: Annotated[
+            int, typer.Option(help="Seed of the initial weights, shuffling and augmentation.")
+        ] = 0,
         patience: Annotated[
             int, typer.Option(help="Stop after this many epochs without a lower validation loss (tcn).")
         ] = 8,
-        batch_size: Annotated[int, typer.Option("--batch-size", help="Windows per training step (tcn).")] = 128,
+        batch_size: Annotated[
+            int, typer.Option("--batch-size", help="Windows per training step (tcn).")
+        ] = 128,
         force: Annotated[bool, typer.Option("--force", help="Replace the model file if it exists.")] = False,
     ) -> None:
         """Train a detector on a dataset's train split (early stopping on val) and save its model file.

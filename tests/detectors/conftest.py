@@ -84,7 +84,9 @@ def small_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     for spec in ringing_specs(5):
         write_trial(trials, spec)
     out = tmp_path_factory.mktemp("small_dataset") / "ds"
-    config = ExportConfig(formats=(Format.NPY,), window=WindowConfig(length=50), split=(0.6, 0.2, 0.2), seed=1)
+    config = ExportConfig(
+        formats=(Format.NPY,), window=WindowConfig(length=50), split=(0.6, 0.2, 0.2), seed=1
+    )
     export_dataset([trials], out, config)
     return out
 

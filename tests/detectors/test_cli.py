@@ -22,8 +22,18 @@ def test_train_a_tcn_reload_it_and_beat_chance_on_the_test_split(small_dataset: 
     pytest.importorskip("jax")
     model = tmp_path / "tcn.npz"
     proc = slipkit(
-        "train", str(small_dataset), "-o", str(model), "--epochs", "3", "--seed", "5", "--batch-size", "32",
-        "--patience", "2",
+        "train",
+        str(small_dataset),
+        "-o",
+        str(model),
+        "--epochs",
+        "3",
+        "--seed",
+        "5",
+        "--batch-size",
+        "32",
+        "--patience",
+        "2",
     )
     assert proc.code == 0, proc
     assert "epoch   1: loss" in proc.err and "val loss" in proc.err

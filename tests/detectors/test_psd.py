@@ -50,7 +50,11 @@ def test_fit_separates_vibration_from_quiet_windows(tmp_path: Path) -> None:
     rng = np.random.default_rng(0)
     root = write_windows_dataset(
         tmp_path / "ds",
-        {"train": synthetic_windows(400, rng), "val": synthetic_windows(200, rng), "test": synthetic_windows(400, rng)},
+        {
+            "train": synthetic_windows(400, rng),
+            "val": synthetic_windows(200, rng),
+            "test": synthetic_windows(400, rng),
+        },
     )
     fit = fit_psd(open_split(root, "train"), RATE_HZ, PsdConfig())
     # The sway (<= 1 Hz) leaks into the lowest band; the fit must pick a band above it.
@@ -78,7 +82,8 @@ def test_psd_on_an_exported_dataset(vibration_dataset: Path, tmp_path: Path) -> 
     assert model.meta["card"]["dataset_sha256"] == result.card["dataset_sha256"]
     test = open_split(vibration_dataset, "test")
     probability = load_detector("psd", tmp_path / "psd.npz").predict(test.windows(slice(None)))
-    # Windows just after a slip starts or stops mix both kinds of samples: far from perfect, well above chance.
+    # Windows just after a slip starts or stops mix both kinds of samples: far from perfect,
+    # well above chance.
     assert f1_score(probability > 0.5, test.labels) > 0.7
 
 

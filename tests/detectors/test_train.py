@@ -16,7 +16,6 @@ from labeller.augment import flip_x, flip_y, rotate_180
 from tests.detectors.conftest import synthetic_windows, write_windows_dataset
 
 
-
 @pytest.fixture
 def train_tcn() -> ModuleType:
     return pytest.importorskip("detectors.train_tcn", reason="needs the train extra (JAX)")
@@ -77,7 +76,8 @@ def test_training_refuses_a_missing_extra_an_existing_output_and_bad_data(
     with pytest.raises(DatasetError, match="no such dataset directory"):
         train(tmp_path / "none", tmp_path / "n.npz", TrainConfig(detector="psd"))
     one_class = write_windows_dataset(
-        tmp_path / "one", {"train": (synthetic_windows(4, rng)[0], np.zeros(4, np.int8)), "val": synthetic_windows(4, rng)}
+        tmp_path / "one",
+        {"train": (synthetic_windows(4, rng)[0], np.zeros(4, np.int8)), "val": synthetic_windows(4, rng)},
     )
     with pytest.raises(DatasetError, match="one class only"):
         train(one_class, tmp_path / "o.npz", TrainConfig(detector="psd"))
