@@ -5,14 +5,15 @@ from __future__ import annotations
 from enum import StrEnum
 from pathlib import Path
 from types import TracebackType
-from typing import Annotated, Self
+from typing import TYPE_CHECKING, Annotated, Self
 
 import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from detectors.train import EpochStats, TrainConfig, TrainResult, train
+if TYPE_CHECKING:  # the command imports detectors (SciPy) only when it runs, not for `--help`
+    from detectors.train import EpochStats, TrainResult
 
 
 class Trainable(StrEnum):
@@ -125,8 +126,10 @@ def register(app: typer.Typer) -> None:
         """Train a detector on a dataset's train split (early stopping on val) and save its model file.
 
         The model file holds the weights or threshold, the input normalisation and a training card
-        (dataset hash, seed, epochs, curves); `--detector tcn|psd --model FILE` loads it.
+        (dataset hash, seed, epochs, curves); the commands that take `--detector tcn|psd` load it.
         """
+        from detectors.train import TrainConfig, train
+
         config = TrainConfig(
             detector=str(detector), epochs=epochs, seed=seed, patience=patience, batch_size=batch_size
         )

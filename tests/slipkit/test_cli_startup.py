@@ -74,6 +74,7 @@ def test_commands_load_only_their_own_libraries(tmp_path: Path) -> None:
         (["view", "--help"], 0, ()),
         (["info", str(tmp_path / "t.mcap")], 1, ("polars",)),
         (["label", str(missing)], 1, ("polars", "scipy")),
+        (["train", str(missing), "-o", str(tmp_path / "m.npz")], 1, ("scipy",)),
         (["--help"], 0, ("polars", "scipy")),  # `export` needs labeller's Balance for its options
     ]
     with ThreadPoolExecutor(max_workers=4) as pool:
