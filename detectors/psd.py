@@ -25,7 +25,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy import signal
 
-from detectors.base import F32, DetectorIdentity, DetectorInput
+from detectors.base import F32, N_CHANNELS, DetectorIdentity, DetectorInput
 from detectors.dataset import SplitWindows, TrainingData, dataset_sha256
 from detectors.errors import ModelFileError
 from detectors.modelfile import ModelFile, load_model, save_model
@@ -151,7 +151,7 @@ def train_psd(data: TrainingData, output: Path, config: PsdConfig) -> dict[str, 
         output,
         kind=KIND,
         window=train.window,
-        channels=range(6),
+        channels=range(N_CHANNELS),
         arrays={
             "threshold": np.float64(fit.threshold),
             "band_hz": np.asarray(band, dtype=np.float64),
@@ -185,7 +185,7 @@ class PsdDetector:
 
     @classmethod
     def load(cls, path: Path, *, window: int | None = None) -> PsdDetector:
-        return cls(load_model(path, KIND, window=window, channels=range(6)))
+        return cls(load_model(path, KIND, window=window, channels=range(N_CHANNELS)))
 
     @property
     def input(self) -> DetectorInput:
@@ -201,6 +201,8 @@ class PsdDetector:
 
     def band_power(self, windows: F32) -> F64:
         """(B, W, 6) -> (B,) the band power the threshold is compared with."""
+        if windows.ndim != 3 or windows.shape[1:] != (self._input.window, N_CHANNELS):
+            raise ValueError(f"expected windows (B, {self._input.window}, {N_CHANNELS}), got {windows.shape}")
         power: F64 = band_powers(windows, self._input.rate_hz, (self._band_low,), self._segment)[0]
         return power
 

@@ -10,7 +10,7 @@ NumPy layout directly from arrays, for tests that need exact control of the wind
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +34,7 @@ def vibration(n: int, rng: np.random.Generator, amplitude: float) -> npt.NDArray
     return out
 
 
-def _ringing(seed: int, amplitude: float):  # type: ignore[no-untyped-def]
+def _ringing(seed: int, amplitude: float) -> Callable[[Fields], None]:
     def edit(fields: Fields) -> None:
         speed = np.asarray(fields["tcp_speed"], dtype=np.float64)
         slipping = (np.hypot(speed[:, 0], speed[:, 1]) > 1e-6) | (np.abs(speed[:, 5]) > 1e-6)

@@ -18,7 +18,8 @@ from tests.detectors.conftest import synthetic_windows, write_windows_dataset
 
 @pytest.fixture
 def train_tcn() -> ModuleType:
-    return pytest.importorskip("detectors.train_tcn", reason="needs the train extra (JAX)")
+    module: ModuleType = pytest.importorskip("detectors.train_tcn", reason="needs the train extra (JAX)")
+    return module
 
 
 def test_augmentation_draws_the_layouts_symmetries_per_window(train_tcn: ModuleType) -> None:
@@ -26,10 +27,10 @@ def test_augmentation_draws_the_layouts_symmetries_per_window(train_tcn: ModuleT
     windows = rng.standard_normal((200, 10, 6)).astype(np.float32)
     out = train_tcn.augment(windows, rng)
     velocity = np.zeros((10, 3))
-    images = [lambda w: w] + [lambda w, f=f: f(w, velocity)[0] for f in (flip_x, flip_y, rotate_180)]
     seen = set()
     for window, augmented in zip(windows, out, strict=True):
-        matches = [k for k, f in enumerate(images) if np.array_equal(f(window), augmented)]
+        images = [window] + [f(window, velocity)[0] for f in (flip_x, flip_y, rotate_180)]
+        matches = [k for k, image in enumerate(images) if np.array_equal(image, augmented)]
         assert len(matches) == 1  # exactly one of identity, x-flip, y-flip, rotation
         seen.add(matches[0])
     assert seen == {0, 1, 2, 3}
