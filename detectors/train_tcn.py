@@ -77,7 +77,7 @@ def _source(split: SplitWindows) -> npt.NDArray[Any]:
 
 
 class _Model:
-    """The jitted training step and evaluation of one network shape and normalisation."""
+    """The jitted training step (loss, gradients, Adam) of one network shape and normalisation."""
 
     def __init__(self, shape: TcnShape, mean: F32, std: F32, learning_rate: float) -> None:
         self.shape = shape
