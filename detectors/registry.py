@@ -56,7 +56,13 @@ def _attribute(spec: str) -> Callable[[Path | None], object]:
 
 
 def _check(spec: str, detector: object) -> Detector:
-    if not isinstance(detector, Detector):
+    try:
+        conforms = isinstance(detector, Detector)  # reads the properties: a plug-in's may raise
+    except Exception as exc:
+        raise DetectorSpecError(
+            f"--detector {spec!r}: reading its protocol failed: {type(exc).__name__}: {exc}"
+        ) from exc
+    if not conforms:
         raise DetectorSpecError(
             f"--detector {spec!r}: returned {type(detector).__name__!r}, not a detector "
             "(needs .input, .identity and .predict(windows))"

@@ -46,6 +46,11 @@ PLUGIN = textwrap.dedent(
         type(d).input = property(lambda self: DetectorInput(window=0))
         return d
 
+    class Raising(Mean):
+        @property
+        def identity(self):
+            raise KeyError("no identity")
+
     NUMBER = 3
     """
 )
@@ -100,6 +105,7 @@ def test_a_plugin_loads_from_module_attribute(plugin: str, tmp_path: Path) -> No
         ("slipplug:not_a_detector", "returned 'object', not a detector"),
         ("slipplug:broken", "creating it failed: RuntimeError: the plug-in's own failure"),
         ("slipplug:bad_input", "is not windows of >= 1 sample"),
+        ("slipplug:Raising", "reading its protocol failed: KeyError"),
     ],
 )
 def test_bad_specs_are_one_clear_error(plugin: str, spec: str, match: str) -> None:
