@@ -11,6 +11,7 @@ import importlib
 import logging
 from collections.abc import Callable
 from pathlib import Path
+from typing import cast
 
 from detectors.base import N_CHANNELS, Detector
 from detectors.errors import DetectorError, DetectorSpecError, ModelFileError
@@ -67,9 +68,10 @@ def _check(spec: str, detector: object) -> Detector:
             f"--detector {spec!r}: returned {type(detector).__name__!r}, not a detector "
             "(needs .input, .identity and .predict(windows))"
         )
+    checked = cast(Detector, detector)
     try:
-        window = int(detector.input.window)
-        channels = tuple(detector.input.channels)
+        window = int(checked.input.window)
+        channels = tuple(checked.input.channels)
     except Exception as exc:  # a broken property of a plug-in
         raise DetectorSpecError(
             f"--detector {spec!r}: its .input is unusable: {type(exc).__name__}: {exc}"
@@ -79,7 +81,7 @@ def _check(spec: str, detector: object) -> Detector:
             f"--detector {spec!r}: its input (window {window}, channels {list(channels)}) is not "
             f"windows of >= 1 sample over channels 0..{N_CHANNELS - 1}"
         )
-    return detector
+    return checked
 
 
 def load_detector(spec: str, model: Path | None, *, window: int | None = None) -> Detector:

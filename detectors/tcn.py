@@ -31,7 +31,7 @@ KIND = "tcn"
 Weights = dict[str, npt.NDArray[np.float32]]
 Conv = Callable[[F32, F32, F32, int], F32]  # (x, w, b, dilation) -> y
 LAYER_NORM_EPS = 1e-5
-INFERENCE_CHUNK = 1024  # windows per forward pass: bounded memory for any batch
+INFERENCE_CHUNK = 256  # windows per forward pass: bounded memory (~8 MB of taps) for any batch
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -206,10 +206,12 @@ class TcnDetector:
             raise ValueError(
                 f"expected windows (B, {self.shape.window}, {self.shape.channels}), got {x.shape}"
             )
-        parts = [
-            slip_probability(
-                logits(self.weights, self.shape, (x[s : s + INFERENCE_CHUNK] - self.mean) * self.inv_std)
-            )
-            for s in range(0, x.shape[0], INFERENCE_CHUNK)
-        ]
-        return np.concatenate(parts) if parts else np.zeros(0, np.float32)
+        if x.shape[0] <= INFERENCE_CHUNK:  # a live batch of one: no slicing, no concatenation
+            return self._probability(x)
+        return np.concatenate(
+            [self._probability(x[s : s + INFERENCE_CHUNK]) for s in range(0, x.shape[0], INFERENCE_CHUNK)]
+        )
+
+    def _probability(self, x: F32) -> F32:
+        normalised: F32 = (x - self.mean) * self.inv_std
+        return slip_probability(logits(self.weights, self.shape, normalised))
