@@ -10,7 +10,9 @@ field is 1 + 2 * 4 * (1 + 2 + 4 + 8) = 121 samples, the whole 100-sample window.
 Causal convolution convention (shared with the JAX training code, `detectors.tcn_jax`):
 y[t] = b + sum_j x[t - (kernel - 1 - j) * d] @ w[j], with x = 0 before the window, w of shape
 (kernel, in, out). NumPy computes it as one matmul over `kernel` shifted copies of the input.
-Inputs are normalised per channel by the training split's mean and standard deviation.
+Inputs are normalised per channel (`Normalisation`): optionally each window's own per-channel mean
+is removed first (the load level follows the normal force, not slip), then the training split's
+per-channel mean is subtracted and its standard deviation divided out.
 """
 
 from __future__ import annotations
@@ -56,6 +58,29 @@ class TcnShape:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TcnShape:
         return cls(**{**data, "dilations": tuple(data["dilations"])})
+
+
+@dataclass(frozen=True)
+class Normalisation:
+    """The model's input normalisation: ((x - window mean if centre) - mean) / std, per channel."""
+
+    mean: F32  # (channels,) over the (centred) training windows
+    std: F32  # (channels,) > 0
+    centre: bool  # remove each window's per-channel mean first
+
+    def apply(self, x: F32) -> F32:
+        if self.centre:
+            x = x - x.mean(axis=1, keepdims=True)
+        out: F32 = (x - self.mean.reshape(1, 1, -1)) * (1.0 / self.std).reshape(1, 1, -1)
+        return out.astype(np.float32, copy=False)
+
+    def to_meta(self) -> dict[str, Any]:
+        return {
+            "centre": "window" if self.centre else "none",
+            "mean": self.mean.tolist(),
+            "std": self.std.tolist(),
+            "from": "train split, per channel",
+        }
 
 
 def weight_shapes(shape: TcnShape) -> dict[str, tuple[int, ...]]:
@@ -170,13 +195,15 @@ class TcnDetector:
             if array.shape != dims:
                 raise ModelFileError(f"{model.path}: array {name!r} has shape {array.shape}, expected {dims}")
             self.weights[name] = np.ascontiguousarray(array, dtype=np.float32)
-        self.mean = np.asarray(model.array("input.mean"), np.float32).reshape(1, 1, -1)
+        mean = np.asarray(model.array("input.mean"), np.float32)
         std = np.asarray(model.array("input.std"), np.float32)
-        if self.mean.size != self.shape.channels or std.shape != (self.shape.channels,) or np.any(std <= 0):
-            raise ModelFileError(
-                f"{model.path}: the input normalisation needs {self.shape.channels} stds > 0"
-            )
-        self.inv_std = (1.0 / std).reshape(1, 1, -1)
+        n = self.shape.channels
+        if mean.shape != (n,) or std.shape != (n,) or not np.all(std > 0):
+            raise ModelFileError(f"{model.path}: the input normalisation needs {n} means and {n} stds > 0")
+        centre = model.meta["normalisation"].get("centre", "none")
+        if centre not in ("window", "none"):
+            raise ModelFileError(f"{model.path}: unknown input centring {centre!r} (window or none)")
+        self.normalisation = Normalisation(mean=mean, std=std, centre=centre == "window")
         self._input = DetectorInput(window=model.window, channels=model.channels)
         self._identity = DetectorIdentity(
             name=KIND,
@@ -213,5 +240,4 @@ class TcnDetector:
         )
 
     def _probability(self, x: F32) -> F32:
-        normalised: F32 = (x - self.mean) * self.inv_std
-        return slip_probability(logits(self.weights, self.shape, normalised))
+        return slip_probability(logits(self.weights, self.shape, self.normalisation.apply(x)))

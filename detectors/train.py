@@ -35,6 +35,9 @@ class TrainConfig:
     batch_size: int = 128
     learning_rate: float = 1e-3
     augment: bool = True  # x-flip, y-flip and 180-degree rotation of the 2x3 layout
+    # Remove each window's per-channel mean before normalising: the load level follows the normal
+    # force, not slip, and a model that keys on it fails at forces it was not trained at.
+    centre: bool = True
 
     def __post_init__(self) -> None:
         if self.detector not in DETECTORS:

@@ -2,7 +2,8 @@
 
 Recipe (the thesis's where it is stated): the export's class-balanced windows, the loss weighted
 by inverse class frequency as well (so an unbalanced export still trains balanced); per-channel
-input normalisation from the training split; every training window mirrored at random by one of
+input normalisation from the training split, each window first centred on its own mean unless
+`centre` is off (`detectors.tcn.Normalisation`); every training window mirrored at random by one of
 identity, x-flip, y-flip or 180-degree rotation of the 2x3 layout (`labeller.augment`, raw counts
 first, then normalised like real input: what a mirrored fingertip would read); Adam; shuffled
 mini-batches; early stopping on the validation loss with `patience`, keeping the best epoch's
@@ -26,7 +27,7 @@ from detectors.base import N_CHANNELS
 from detectors.dataset import SplitWindows, TrainingData, dataset_sha256
 from detectors.errors import TrainingError
 from detectors.modelfile import save_model
-from detectors.tcn import KIND, TcnShape, Weights, init_weights, parameter_count
+from detectors.tcn import KIND, Normalisation, TcnShape, Weights, init_weights, parameter_count
 from detectors.tcn_jax import Params, logits
 from detectors.train import EpochHook, EpochStats, TrainConfig
 from labeller.augment import CHANNEL_MAPS
@@ -40,19 +41,24 @@ IN_MEMORY_BYTES = 512 << 20  # a split up to this size is read into memory once,
 STATS_CHUNK = 8192
 
 
-def input_normalisation(split: SplitWindows) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-    """Per-channel mean and standard deviation over every sample of the split's windows."""
+def input_normalisation(split: SplitWindows, *, centre: bool) -> Normalisation:
+    """Per-channel mean and standard deviation over every sample of the split's windows (each
+    window centred on its own mean first when `centre`)."""
     total = np.zeros(N_CHANNELS)
     squares = np.zeros(N_CHANNELS)
     count = 0
     for start in range(0, len(split), STATS_CHUNK):
-        x = split.windows(slice(start, start + STATS_CHUNK)).astype(np.float64).reshape(-1, N_CHANNELS)
-        total += x.sum(axis=0)
-        squares += (x * x).sum(axis=0)
-        count += x.shape[0]
+        x = split.windows(slice(start, start + STATS_CHUNK)).astype(np.float64)
+        if centre:
+            x -= x.mean(axis=1, keepdims=True)
+        flat = x.reshape(-1, N_CHANNELS)
+        total += flat.sum(axis=0)
+        squares += (flat * flat).sum(axis=0)
+        count += flat.shape[0]
     mean = total / max(count, 1)
     std = np.sqrt(np.maximum(squares / max(count, 1) - mean * mean, 0.0))
-    return mean, np.where(std > 1e-6, std, 1.0)  # a dead (constant) channel passes unscaled
+    std = np.where(std > 1e-6, std, 1.0)  # a dead (constant) channel passes unscaled
+    return Normalisation(mean=mean.astype(np.float32), std=std.astype(np.float32), centre=centre)
 
 
 def class_weights(labels: npt.NDArray[np.integer]) -> F32:
@@ -79,14 +85,17 @@ def _source(split: SplitWindows) -> npt.NDArray[Any]:
 class _Model:
     """The jitted training step (loss, gradients, Adam) of one network shape and normalisation."""
 
-    def __init__(self, shape: TcnShape, mean: F32, std: F32, learning_rate: float) -> None:
+    def __init__(self, shape: TcnShape, norm: Normalisation, learning_rate: float) -> None:
         self.shape = shape
-        self.mean = jnp.asarray(mean.reshape(1, 1, -1))
-        self.inv_std = jnp.asarray(1.0 / std.reshape(1, 1, -1))
+        self.centre = norm.centre
+        self.mean = jnp.asarray(norm.mean.reshape(1, 1, -1))
+        self.inv_std = jnp.asarray(1.0 / norm.std.reshape(1, 1, -1))
         self.optimiser = optax.adam(learning_rate)
         self.step = jax.jit(self._step)
 
     def _loss(self, params: Params, x: jax.Array, y: jax.Array, w: jax.Array) -> tuple[jax.Array, jax.Array]:
+        if self.centre:  # as Normalisation.apply
+            x = x - jnp.mean(x, axis=1, keepdims=True)
         out = logits(params, self.shape, (x - self.mean) * self.inv_std)
         nll = -jnp.take_along_axis(jax.nn.log_softmax(out), y[:, None], axis=1)[:, 0]
         return jnp.sum(nll * w[y]) / jnp.sum(w[y]), jnp.sum(jnp.argmax(out, axis=1) == y)
@@ -105,17 +114,16 @@ def evaluate(
     source: npt.NDArray[Any],
     labels: npt.NDArray[np.int32],
     *,
-    norm: tuple[F32, F32],
+    norm: Normalisation,
     w: F32,
 ) -> tuple[float, float]:
     """(class-weighted mean loss, accuracy) over a whole split, by the NumPy inference the saved
     model will run with (no second compilation, and early stopping judges the deployed code)."""
-    mean, std = norm[0].reshape(1, 1, -1), norm[1].reshape(1, 1, -1)
     loss = weight = correct = 0.0
     for start in range(0, labels.shape[0], EVAL_BATCH):
-        x = (np.asarray(source[start : start + EVAL_BATCH], np.float32) - mean) / std
+        x = norm.apply(np.asarray(source[start : start + EVAL_BATCH], np.float32))
         y = labels[start : start + EVAL_BATCH]
-        out = tcn.logits(weights, shape, x.astype(np.float32)).astype(np.float64)
+        out = tcn.logits(weights, shape, x).astype(np.float64)
         shifted = out - out.max(axis=1, keepdims=True)
         nll = np.log(np.exp(shifted).sum(axis=1)) - shifted[np.arange(y.size), y]
         loss += float(np.sum(nll * w[y]))
@@ -132,8 +140,8 @@ def train_tcn(
     dataset, train, val = data.dataset, data.train, data.val
     rng = np.random.default_rng(config.seed)
     shape = TcnShape(window=train.window)
-    mean, std = input_normalisation(train)
-    model = _Model(shape, mean.astype(np.float32), std.astype(np.float32), config.learning_rate)
+    norm = input_normalisation(train, centre=config.centre)
+    model = _Model(shape, norm, config.learning_rate)
     init = init_weights(shape, rng)
     params: Params = {k: jnp.asarray(v) for k, v in init.items()}
     state = model.optimiser.init(params)
@@ -141,7 +149,6 @@ def train_tcn(
     train_y = np.asarray(train.labels, np.int32)
     val_y = np.asarray(val.labels, np.int32)
     w_train, w_val = jnp.asarray(class_weights(train_y)), class_weights(val_y)
-    norm = (mean.astype(np.float32), std.astype(np.float32))
     batch = min(config.batch_size, len(train))
     steps = len(train) // batch  # the last partial batch is dropped: one compiled shape
     curves: dict[str, list[float]] = {
@@ -207,6 +214,7 @@ def train_tcn(
         "learning_rate": config.learning_rate,
         "optimiser": "adam",
         "augmentation": list(AUGMENTATIONS) if config.augment else [],
+        "centre_windows": config.centre,
         "class_weights": [float(v) for v in class_weights(train_y)],
         "train_windows": len(train),
         "val_windows": len(val),
@@ -220,8 +228,8 @@ def train_tcn(
         kind=KIND,
         window=shape.window,
         channels=range(N_CHANNELS),
-        arrays={**best, "input.mean": mean.astype(np.float32), "input.std": std.astype(np.float32)},
-        normalisation={"mean": mean.tolist(), "std": std.tolist(), "from": "train split, per channel"},
+        arrays={**best, "input.mean": norm.mean, "input.std": norm.std},
+        normalisation=norm.to_meta(),
         card=card,
         extra={"architecture": shape.to_dict()},
     )

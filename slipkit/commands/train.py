@@ -121,6 +121,14 @@ def register(app: typer.Typer) -> None:
         batch_size: Annotated[
             int, typer.Option("--batch-size", help="Windows per training step (tcn).")
         ] = 128,
+        centre: Annotated[
+            bool,
+            typer.Option(
+                "--centre/--no-centre",
+                help="Remove each window's per-channel mean before normalising (tcn): the load level "
+                "follows the normal force, not slip.",
+            ),
+        ] = True,
         force: Annotated[bool, typer.Option("--force", help="Replace the model file if it exists.")] = False,
     ) -> None:
         """Train a detector on a dataset's train split (early stopping on val) and save its model file.
@@ -131,7 +139,12 @@ def register(app: typer.Typer) -> None:
         from detectors.train import TrainConfig, train
 
         config = TrainConfig(
-            detector=str(detector), epochs=epochs, seed=seed, patience=patience, batch_size=batch_size
+            detector=str(detector),
+            epochs=epochs,
+            seed=seed,
+            patience=patience,
+            batch_size=batch_size,
+            centre=centre,
         )
         status = Console(stderr=True, highlight=False)
         if detector is Trainable.TCN:

@@ -35,14 +35,16 @@ def _random_weights(shape: TcnShape, seed: int) -> Weights:
     return weights
 
 
-def _save(path: Path, shape: TcnShape, weights: Weights, mean: np.ndarray, std: np.ndarray) -> Path:
+def _save(
+    path: Path, shape: TcnShape, weights: Weights, mean: np.ndarray, std: np.ndarray, *, centre: str = "none"
+) -> Path:
     save_model(
         path,
         kind="tcn",
         window=shape.window,
         channels=range(6),
         arrays={**weights, "input.mean": mean.astype(np.float32), "input.std": std.astype(np.float32)},
-        normalisation={"mean": mean.tolist(), "std": std.tolist()},
+        normalisation={"mean": mean.tolist(), "std": std.tolist(), "centre": centre},
         card={},
         extra={"architecture": shape.to_dict()},
     )
@@ -125,6 +127,10 @@ def test_the_detector_normalises_and_answers_the_softmax(tmp_path: Path) -> None
     np.testing.assert_allclose(got, exp[:, 1] / exp.sum(axis=1), rtol=1e-5)
     with pytest.raises(ValueError, match=r"expected windows \(B, 100, 6\)"):
         detector.predict(raw[:, :50])
+    centred = load_detector("tcn", _save(tmp_path / "c.npz", shape, weights, mean * 0, std, centre="window"))
+    own_mean = raw - raw.mean(axis=1, keepdims=True)
+    expected = slip_probability(logits(weights, shape, (own_mean / std).astype(np.float32)))
+    np.testing.assert_allclose(centred.predict(raw), expected, rtol=1e-5, atol=1e-6)
 
 
 def test_a_tcn_model_with_a_wrong_array_or_normalisation_is_refused(tmp_path: Path) -> None:
@@ -136,4 +142,9 @@ def test_a_tcn_model_with_a_wrong_array_or_normalisation_is_refused(tmp_path: Pa
         load_detector("tcn", path)
     path = _save(tmp_path / "std.npz", shape, _random_weights(shape, 8), np.zeros(6), np.zeros(6))
     with pytest.raises(ModelFileError, match="stds > 0"):
+        load_detector("tcn", path)
+    path = _save(
+        tmp_path / "c.npz", shape, _random_weights(shape, 8), np.zeros(6), np.ones(6), centre="trial"
+    )
+    with pytest.raises(ModelFileError, match="unknown input centring 'trial'"):
         load_detector("tcn", path)

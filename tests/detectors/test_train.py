@@ -51,12 +51,22 @@ def test_input_normalisation_is_the_train_splits_per_channel_mean_and_std(
     windows, labels = synthetic_windows(30, rng)
     windows[:, :, 4] = 7.0  # a dead channel: passes unscaled
     root = write_windows_dataset(tmp_path / "ds", {"train": (windows, labels)})
-    mean, std = train_tcn.input_normalisation(open_split(root, "train"))
-    flat = windows.reshape(-1, 6).astype(np.float64)
-    np.testing.assert_allclose(mean, flat.mean(axis=0), rtol=1e-9)
-    expected = flat.std(axis=0)
-    expected[4] = 1.0
-    np.testing.assert_allclose(std, expected, rtol=1e-6)
+    split = open_split(root, "train")
+    for centre in (False, True):
+        x = windows.astype(np.float64)
+        if centre:
+            x = x - x.mean(axis=1, keepdims=True)
+        flat = x.reshape(-1, 6)
+        norm = train_tcn.input_normalisation(split, centre=centre)
+        np.testing.assert_allclose(norm.mean, flat.mean(axis=0), rtol=1e-5, atol=1e-3)
+        expected = flat.std(axis=0)
+        expected[4] = 1.0
+        np.testing.assert_allclose(norm.std, expected, rtol=1e-5)
+        applied = norm.apply(windows).reshape(-1, 6)  # standardised: mean 0, std 1 per live channel
+        np.testing.assert_allclose(applied.mean(axis=0), 0.0, atol=1e-3)
+        np.testing.assert_allclose(applied.std(axis=0)[[0, 1, 2, 3, 5]], 1.0, rtol=1e-4)
+    shifted = norm.apply(windows + np.float32(250.0))  # a centred model ignores the load level
+    np.testing.assert_allclose(shifted, norm.apply(windows), atol=1e-3)
 
 
 def test_training_refuses_a_missing_extra_an_existing_output_and_bad_data(
