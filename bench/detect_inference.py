@@ -61,16 +61,19 @@ def _write_models(folder: Path, shape: TcnShape) -> tuple[Path, Path]:
     return tcn_path, psd_path
 
 
-def _per_call(detector: Detector, window: np.ndarray, calls: int) -> list[float]:
+def _per_call(detector: Detector, window: np.ndarray, calls: int) -> tuple[list[float], list[float]]:
+    """Wall and thread-CPU seconds of each call: on a shared machine the wall p99 is mostly the
+    time the process waited for a core, the CPU p99 what the call itself costs."""
     predict = detector.predict
     for _ in range(min(50, calls)):
         predict(window)
-    times = []
+    wall, cpu = [], []
     for _ in range(calls):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         predict(window)
-        times.append(time.perf_counter() - start)
-    return times
+        cpu.append(time.thread_time() - start_cpu)
+        wall.append(time.perf_counter() - start)
+    return wall, cpu
 
 
 def _definition_conv(x: np.ndarray, w: np.ndarray, b: np.ndarray, dilation: int) -> np.ndarray:
@@ -101,8 +104,8 @@ def main() -> None:
         tcn_path, psd_path = _write_models(Path(tmp), shape)
         tcn_detector = tcn.TcnDetector.load(tcn_path, window=shape.window)
         psd_detector = load_detector("psd", psd_path, window=shape.window)
-    tcn_times = _per_call(tcn_detector, one, args.calls)
-    psd_times = _per_call(psd_detector, one, args.calls)
+    tcn_times, tcn_cpu = _per_call(tcn_detector, one, args.calls)
+    psd_times, psd_cpu = _per_call(psd_detector, one, args.calls)
     tcn_batch = median_time(lambda: tcn_detector.predict(batch), args.repeats) / BATCH
     psd_batch = median_time(lambda: psd_detector.predict(batch), args.repeats) / BATCH
 
@@ -121,9 +124,11 @@ def main() -> None:
             "load_average_1min": round(os.getloadavg()[0], 2),  # p99 on a shared machine is its queue
             "tcn_batch1_p50_ms": percentile(tcn_times, 50) * ms,
             "tcn_batch1_p99_ms": percentile(tcn_times, 99) * ms,
+            "tcn_batch1_cpu_p99_ms": percentile(tcn_cpu, 99) * ms,
             f"tcn_batch{BATCH}_per_window_ms": tcn_batch * ms,
             "psd_batch1_p50_ms": percentile(psd_times, 50) * ms,
             "psd_batch1_p99_ms": percentile(psd_times, 99) * ms,
+            "psd_batch1_cpu_p99_ms": percentile(psd_cpu, 99) * ms,
             f"psd_batch{BATCH}_per_window_ms": psd_batch * ms,
             "tcn_network_batch1_p50_ms": percentile(fast, 50) * ms,
             "baseline_network_by_definition_batch1_p50_ms": percentile(slow, 50) * ms,
