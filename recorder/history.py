@@ -177,7 +177,7 @@ class RobotHistory:
         # A sample received after t proves every sample received before t is already here.
         latest = self.latest_receive_ns
         wait = may_wait & (t_ns >= latest) if latest is not None else may_wait
-        k = int(np.argmax(wait)) if wait.any() else int(t_ns.size)
+        k = int(np.argmax(wait)) if np.count_nonzero(wait) else int(t_ns.size)
         t = t_ns[:k]
         # the newest sample (in sample-time order) taken and received at or before each frame
         m = int(w.times.size)
@@ -226,7 +226,7 @@ def interpolated(
     the last sample taken at or before the first frame, or earlier)."""
     n, m = int(t_ns.size), int(w.times.size)
     if m == 0:
-        k = int(np.argmax(may_wait)) if may_wait.any() else n
+        k = int(np.argmax(may_wait)) if np.count_nonzero(may_wait) else n
         return _rows(t_ns[:k])
     after = np.searchsorted(w.times, t_ns, side="right")  # index of the first sample after t
     if known_at_ns is None:
@@ -243,14 +243,15 @@ def interpolated(
     exact = has_a & (ta == t_ns)
     between = exact | (has_a & has_b & (tb - ta <= config.max_bracket_ns))
     wait = may_wait & ~(between | has_b)  # no bracket, and the later sample may still come
-    if wait.any():
+    if np.count_nonzero(wait):  # count_nonzero, not any(): a few times cheaper on a few rows
         k = int(np.argmax(wait))
         t_ns, ia, ib, ta, tb = t_ns[:k], ia[:k], ib[:k], ta[:k], tb[:k]
         has_a, exact, between = has_a[:k], exact[:k], between[:k]
     state = w.state[ia]
     mix = between & ~exact  # then ta < t < tb: a fraction strictly inside (0, 1)
-    if mix.any():
-        j = slice(None) if mix.all() else mix
+    mixed = np.count_nonzero(mix)
+    if mixed:
+        j = slice(None) if mixed == mix.size else mix
         a, b = state[j], w.state[ib[j]]
         u = (t_ns[j] - ta[j]) / (tb[j] - ta[j])
         values = a + (b - a) * u[:, None]
@@ -275,7 +276,7 @@ def _attributed(
 ) -> RobotRows:
     """The rows, from the states and ages of the samples attributed (none where not `has_a`)."""
     skew = np.where(bracketed, 0, age)
-    if not has_a.all():
+    if np.count_nonzero(has_a) < has_a.size:
         state[~has_a] = math.nan
         valid, seq, age, skew = (
             valid & has_a,

@@ -504,6 +504,11 @@ class RecordingSession:
                 loop.finish()
         except BaseException as exc:
             self._error = exc
+        if self._sink is not None and not self._abort.is_set():
+            try:  # after a failed tick, what waits in the sink still goes into the file
+                self._sink.flush()
+            except BaseException as exc:
+                self._error = self._error or exc
         timing = self._timing_report(loop)
         complete = False
         try:

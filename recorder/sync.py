@@ -75,6 +75,35 @@ class SyncBatch:
     def __len__(self) -> int:
         return int(self.seq.size)
 
+    @staticmethod
+    def joined(batches: Sequence[SyncBatch]) -> SyncBatch:
+        """Consecutive batches of one loop as one (the batch itself when there is one)."""
+        if len(batches) == 1:
+            return batches[0]
+        cat = np.concatenate
+        robots = [b.robot for b in batches]
+        robot = RobotRows(
+            valid=cat([r.valid for r in robots]),
+            seq=cat([r.seq for r in robots]),
+            age_ns=cat([r.age_ns for r in robots]),
+            skew_ns=cat([r.skew_ns for r in robots]),
+            bracketed=cat([r.bracketed for r in robots]),
+            tcp_pose=cat([r.tcp_pose for r in robots]),
+            tcp_speed=cat([r.tcp_speed for r in robots]),
+            tcp_force=cat([r.tcp_force for r in robots]),
+        )
+        return SyncBatch(
+            seq=cat([b.seq for b in batches]),
+            takktile_seq=cat([b.takktile_seq for b in batches]),
+            stamp_ns=cat([b.stamp_ns for b in batches]),
+            mode=batches[0].mode,
+            robot=robot,
+            pressure_kpa=cat([b.pressure_kpa for b in batches]),
+            pressure_zeroed_kpa=cat([b.pressure_zeroed_kpa for b in batches]),
+            pressure_zeroed_counts=cat([b.pressure_zeroed_counts for b in batches]),
+            temperature_c=cat([b.temperature_c for b in batches]),
+        )
+
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class DiagnosticEntry:
@@ -87,8 +116,9 @@ class DiagnosticEntry:
 
 
 class SyncSink(Protocol):
-    """Where the loop's output goes (the session writes it to the trial file); each is called
-    once per tick with what the tick has (never with nothing)."""
+    """Where the loop's output goes (the session writes it to the trial file); each `on_*` is
+    called once per tick with what the tick has (never with nothing), then `end_tick` (always;
+    `final` on the loop's last tick, after which nothing more comes)."""
 
     def on_robots(self, samples: Sequence[Stamped[RobotSample]]) -> None: ...
 
@@ -99,6 +129,8 @@ class SyncSink(Protocol):
     def on_diagnostics(self, stamp_ns: int, entries: Sequence[DiagnosticEntry]) -> None: ...
 
     def on_wrenches(self, samples: Sequence[Stamped[WrenchSample]]) -> None: ...
+
+    def end_tick(self, now_ns: int, *, final: bool = False) -> None: ...
 
 
 @dataclass
@@ -224,12 +256,15 @@ class SyncLoop:
         if late:
             self.counters.late_ticks += 1
         self._diagnostics(t3)
+        t4 = clock.now_ns()
+        self.sink.end_tick(t4, final=final)
         end = clock.now_ns()
         stages = {
             "robot": t1 - wake_ns,
             "frames": t2 - t1,
             "sync": t3 - t2,
-            "diagnostics": end - t3,
+            "diagnostics": t4 - t3,
+            "write": end - t4,
         }
         self.timing.tick(
             deadline_ns=deadline_ns,

@@ -8,14 +8,19 @@
 * `/ft/wrench`: every wrist-sensor reading, raw (when the force source is the FT300);
 * `/diagnostics`: DiagnosticArray of the loop's entries.
 
-The high-rate messages go through `recorder.encode`'s batch encoders (byte-identical, several
-times faster), one call per topic and tick: a live tick writes one or two rows of each.
+The high-rate messages go through `recorder.encode`'s batch encoders, one call per topic and
+*write batch*: the sink keeps what the ticks hand it for `batch_ns` of loop time (50 ms, five live
+ticks) and encodes and writes it together, because a live tick has one or two rows and numpy's
+cost per call, not per row, would dominate (docs/trial-format.md, Durability, counts the wait).
+A replay's ticks are longer than a batch: each is written as it comes. Sync batches still reach
+`on_sync_batch` subscribers at once.
 """
 
 from __future__ import annotations
 
 import threading
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -31,21 +36,80 @@ from schemas.writer import TrialWriter
 
 SYNC_MODE_CODES = {"interpolate": 0, "last": 1}
 FT_FRAME_ID = "ft300_sensor"
+#: How long a live sample waits in the sink before it is encoded and written (loop time).
+WRITE_BATCH_NS = 50_000_000
+
+
+@dataclass
+class _Waiting:
+    """What the ticks handed over since the last write, per stream."""
+
+    robots: list[Stamped[RobotSample]] = field(default_factory=list)
+    frames: list[Stamped[FrameLike]] = field(default_factory=list)
+    compensated: list[Compensated] = field(default_factory=list)
+    batches: list[SyncBatch] = field(default_factory=list)
+    wrenches: list[Stamped[WrenchSample]] = field(default_factory=list)
+
+    def __bool__(self) -> bool:
+        return bool(self.robots or self.frames or self.batches or self.wrenches)
 
 
 class TrialSink:
     """Encodes the loop's output and writes it with a `TrialWriter`, one call per topic and tick."""
 
     def __init__(
-        self, writer: TrialWriter, *, on_sync_batch: Callable[[SyncBatch], None] | None = None
+        self,
+        writer: TrialWriter,
+        *,
+        on_sync_batch: Callable[[SyncBatch], None] | None = None,
+        batch_ns: int = WRITE_BATCH_NS,
     ) -> None:
         self.writer = writer
         self._on_sync_batch = on_sync_batch
+        self.batch_ns = batch_ns
+        self._waiting = _Waiting()
+        self._since_ns: int | None = None  # the end of the first tick whose data waits
         self._lock = threading.Lock()
         self.counts = {topics.ROBOT_STATE: 0, topics.TAKKTILE_RAW: 0, topics.TAKKTILE_PRESSURE: 0,
                        topics.SYNC_SAMPLE: 0, topics.DIAGNOSTICS: 0, topics.FT_WRENCH: 0}  # fmt: skip
 
     def on_robots(self, samples: Sequence[Stamped[RobotSample]]) -> None:
+        self._waiting.robots.extend(samples)
+
+    def on_frames(self, frames: Sequence[Stamped[FrameLike]], compensated: Sequence[Compensated]) -> None:
+        self._waiting.frames.extend(frames)
+        self._waiting.compensated.extend(compensated)
+
+    def on_sync_batch(self, batch: SyncBatch) -> None:
+        self._waiting.batches.append(batch)
+        if self._on_sync_batch is not None:
+            self._on_sync_batch(batch)
+
+    def on_wrenches(self, samples: Sequence[Stamped[WrenchSample]]) -> None:
+        self._waiting.wrenches.extend(samples)
+
+    def end_tick(self, now_ns: int, *, final: bool = False) -> None:
+        """Write what waits once it has waited a batch's time (everything when `final`)."""
+        if not self._waiting:
+            return
+        if self._since_ns is None:
+            self._since_ns = now_ns
+        if final or now_ns - self._since_ns >= self.batch_ns:
+            self.flush()
+
+    def flush(self) -> None:
+        """Encode and write everything that waits, one writer call per topic."""
+        waiting, self._waiting, self._since_ns = self._waiting, _Waiting(), None
+        if waiting.robots:
+            self._write_robots(waiting.robots)
+        if waiting.frames:
+            self._write_frames(waiting.frames, waiting.compensated)
+        if waiting.batches:
+            self._write_sync(waiting.batches)
+        if waiting.wrenches:
+            self._write_wrenches(waiting.wrenches)
+
+    def _write_robots(self, samples: Sequence[Stamped[RobotSample]]) -> None:
         values = [s.value for s in samples]
         ints = np.array([(s.seq, s.value.receive_ns, s.value.sample_ns) for s in samples], dtype=np.int64)
         receive_ns = ints[:, 1]
@@ -59,14 +123,14 @@ class TrialSink:
         )
         self._write(topics.ROBOT_STATE, encode.ROBOT_STATE, rows, receive_ns)
 
-    def on_frames(self, frames: Sequence[Stamped[FrameLike]], compensated: Sequence[Compensated]) -> None:
+    def _write_frames(self, frames: Sequence[Stamped[FrameLike]], compensated: Sequence[Compensated]) -> None:
         widths = [
             (len(c.pressure_kpa), len(f.value.pressure_adc)) for f, c in zip(frames, compensated, strict=True)
         ]
         if len(set(widths)) > 1:  # frames of different layouts: one batch per layout
             for width in sorted(set(widths)):
                 same = [i for i, w in enumerate(widths) if w == width]
-                self.on_frames([frames[i] for i in same], [compensated[i] for i in same])
+                self._write_frames([frames[i] for i in same], [compensated[i] for i in same])
             return
         ints = np.array([(f.seq, f.receive_ns, f.value.sample_ns) for f in frames], dtype=np.int64)
         seq, receive = ints[:, 0], ints[:, 1]
@@ -96,7 +160,8 @@ class TrialSink:
         )
         self._write(topics.TAKKTILE_PRESSURE, encode.TAKKTILE_PRESSURE, rows, receive)
 
-    def on_sync_batch(self, batch: SyncBatch) -> None:
+    def _write_sync(self, batches: Sequence[SyncBatch]) -> None:
+        batch = SyncBatch.joined(batches)
         r = batch.robot
         rows = encode.sync_sample_rows(
             wall_ns=batch.stamp_ns + self._wall_offset_ns(),
@@ -119,10 +184,8 @@ class TrialSink:
             ),
         )
         self._write(topics.SYNC_SAMPLE, encode.SYNC_SAMPLE, rows, batch.stamp_ns)
-        if self._on_sync_batch is not None:
-            self._on_sync_batch(batch)
 
-    def on_wrenches(self, samples: Sequence[Stamped[WrenchSample]]) -> None:
+    def _write_wrenches(self, samples: Sequence[Stamped[WrenchSample]]) -> None:
         """Wrist-sensor readings, raw, each stamped with its receive time."""
         n = len(samples)
         receive = np.fromiter((item.receive_ns for item in samples), dtype=np.int64, count=n)

@@ -284,7 +284,7 @@ def _closest(r: F64, angle: F64, near: F64) -> F64:
     """`closest_rotvec_rows` of rotation vectors whose angles are known."""
     # alt = r·c with c = 1 − 2π/|r| lies on r's line: it is the closer one iff |r|(|r| − π) > r·near
     use_alt = (angle >= _SMALL_ANGLE) & (angle * (angle - math.pi) > np.einsum("ij,ij->i", r, near))
-    if not use_alt.any():
+    if not np.count_nonzero(use_alt):
         return r
     c = 1.0 - np.divide(2.0 * math.pi, angle, out=np.zeros_like(angle), where=use_alt)
     out: F64 = r * c[:, None]
@@ -307,7 +307,7 @@ def interpolate_rotvec_rows(r0: F64, r1: F64, u: F64) -> F64:
     r, angle = _rotvecs(k0 * w0 + k1 * w1, k0[:, None] * xyz0 + k1[:, None] * xyz1)
     out = _closest(r, angle, r0)
     at_start = u <= 0.0
-    if at_start.any():
+    if np.count_nonzero(at_start):
         out = np.where(at_start[:, None], r0, out)
     return out
 

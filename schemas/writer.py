@@ -51,10 +51,11 @@ class WriterConfig:
     """How a trial file is written."""
 
     # A killed recorder loses what is not flushed: up to one interval, plus what waits upstream
-    # (one sync-loop tick, at most `SyncConfig.max_wait_ns` for a robot bracket: ~50 ms) and any
-    # scheduling delay on a loaded machine. 0.2 s keeps the worst case well inside the 0.5 s
-    # promise (docs/trial-format.md, measured by bench/durability.py); the price, against 0.5 s:
-    # ~9 % larger files (smaller zstd chunks) and ~0.05 % of a core more write CPU.
+    # (one sync-loop tick, at most `SyncConfig.max_wait_ns` for a robot bracket, the trial sink's
+    # 50 ms write batch: ~100 ms) and any scheduling delay on a loaded machine. 0.2 s keeps the
+    # worst case well inside the 0.5 s promise (docs/trial-format.md, measured by
+    # bench/durability.py); the price, against 0.5 s: ~9 % larger files (smaller zstd chunks)
+    # and ~0.05 % of a core more write CPU.
     flush_interval_s: float = 0.2
     chunk_size: int = 1024 * 1024
     compression: str = "zstd"  # "zstd", "lz4" or "none"

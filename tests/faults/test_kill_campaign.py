@@ -47,7 +47,6 @@ FLUSH_INTERVAL_NS = 500_000_000
 # ... plus the frames still in flight when it died: a sync sample waits up to 40 ms for the robot
 # sample after its frame, and is written when drained (the same margin as tests/slipkit).
 IN_FLIGHT_NS = 150_000_000
-RATE_HZ = 100.0
 START_TIMEOUT_S = 60.0
 
 
@@ -169,6 +168,7 @@ def check_partial(c: Campaign, killed_ns: int, recovered_dir: Path) -> Path | No
     with TrialReader(report.output) as reader:
         assert reader.trial.trial_id == stem(partial)
         sync = reader.frame(topics.SYNC_SAMPLE) if report.per_topic.get(topics.SYNC_SAMPLE) else None
+        raw = reader.frame(topics.TAKKTILE_RAW) if report.per_topic.get(topics.TAKKTILE_RAW) else None
     if sync is None or len(sync) == 0:  # nothing flushed yet: the trial must have just begun
         started_ns = c.partial_seen_ns.get(partial.name, killed_ns)
         assert killed_ns - started_ns <= FLUSH_INTERVAL_NS + IN_FLIGHT_NS, (
@@ -182,8 +182,11 @@ def check_partial(c: Campaign, killed_ns: int, recovered_dir: Path) -> Path | No
     assert 0 < lost_ns <= FLUSH_INTERVAL_NS + IN_FLIGHT_NS, (
         f"{partial.name}: the last recovered sample is {lost_ns / 1e9:.3f} s older than the kill"
     )
-    expected = (stamps[-1] - stamps[0]) / 1e9 * RATE_HZ + 1
-    assert len(sync) >= 0.98 * expected, f"{len(sync)} samples recovered over {expected:.0f} sample periods"
+    # Nothing is missing before the loss either: every frame recovered up to the last sample has
+    # its sync sample (a starved emulator may send fewer frames than the rate; those are not lost).
+    assert raw is not None
+    frames = raw.filter(raw["seq"] <= sync["takktile_seq"].max())["seq"].to_list()
+    assert sync["takktile_seq"].to_list() == frames, "a recovered frame has no recovered sync sample"
     return partial
 
 

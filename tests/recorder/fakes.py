@@ -173,6 +173,8 @@ class ListSink:
         self.batches: list[SyncBatch] = []
         self.diagnostics: list[tuple[int, list[object]]] = []
         self.wrenches: list[Stamped[WrenchSample]] = []
+        self.ticks_ended = 0
+        self.finished = False
 
     def on_wrenches(self, samples: Sequence[Stamped[WrenchSample]]) -> None:
         assert samples, "a sink is never called with nothing"
@@ -193,3 +195,7 @@ class ListSink:
 
     def on_diagnostics(self, stamp_ns: int, entries: object) -> None:
         self.diagnostics.append((stamp_ns, list(entries)))  # type: ignore[call-overload]
+
+    def end_tick(self, now_ns: int, *, final: bool = False) -> None:
+        self.ticks_ended += 1
+        self.finished = self.finished or final
