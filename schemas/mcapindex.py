@@ -9,6 +9,7 @@ gathering the message records through a strided view yields all payloads of a ch
 from __future__ import annotations
 
 import struct
+import threading
 import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -76,11 +77,17 @@ class VariableLength(Exception):
 OnDamage = Callable[[ChunkDamagedError], None]
 
 
-def _decompress(compression: str, data: bytes, size: int) -> bytes:
+_local = threading.local()  # one zstd decompressor per thread: making one costs more than a chunk
+
+
+def _decompress(compression: str, data: bytes | memoryview, size: int) -> bytes:
     if compression == "zstd":
-        return bytes(zstandard.ZstdDecompressor().decompress(data, max_output_size=size))
+        decompressor = getattr(_local, "zstd", None)
+        if decompressor is None:
+            decompressor = _local.zstd = zstandard.ZstdDecompressor()
+        return bytes(decompressor.decompress(data, max_output_size=size))
     if compression == "":
-        return data
+        return bytes(data)
     if compression == "lz4":
         import lz4.frame  # type: ignore[import-not-found,import-untyped,unused-ignore]
 
@@ -88,7 +95,9 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
     raise IndexReadError(f"unsupported chunk compression {compression!r}")
 
 
-def decode_chunk(offset: int, compression: str, data: bytes, uncompressed_size: int, crc: int) -> bytes:
+def decode_chunk(
+    offset: int, compression: str, data: bytes | memoryview, uncompressed_size: int, crc: int
+) -> bytes:
     """The records of a chunk, decompressed and checked against its CRC (0: none recorded)."""
     try:
         records = _decompress(compression, data, uncompressed_size)
@@ -125,7 +134,7 @@ def _chunk_payload(buf: memoryview, offset: int, verify_crc: bool, where: int) -
     pos += 8
     if pos + records_len > len(buf):
         raise IndexReadError(f"the chunk at offset {where} runs past the end of the file")
-    data = bytes(buf[pos : pos + records_len])
+    data = buf[pos : pos + records_len]  # decompressed straight from the file's buffer
     return decode_chunk(where, compression, data, uncompressed_size, crc if verify_crc else 0)
 
 
@@ -166,6 +175,12 @@ def _message_index(buf: memoryview, offset: int) -> npt.NDArray[np.uint64]:
     return pairs.reshape(-1, 2)
 
 
+#: Chunks are gathered in groups of about this many decompressed bytes: a live trial closes a chunk
+#: every 0.2 s (~20 messages of a channel), so numpy's cost per call, paid per group rather than
+#: per chunk, stays small, while memory stays bounded for hour-long trials.
+GATHER_GROUP_BYTES = 32 * 1024 * 1024
+
+
 def channel_bytes(
     buf: memoryview, chunk_indexes: Sequence[Any], channel_id: int, on_damage: OnDamage | None = None
 ) -> ChannelBytes:
@@ -174,9 +189,9 @@ def channel_bytes(
     Every chunk read is checked against its CRC; a damaged one is passed to `on_damage` and left
     out (without `on_damage` the ChunkDamagedError is raised).
     """
-    times: list[npt.NDArray[np.int64]] = []
+    group = _Gather()
+    times: list[npt.NDArray[np.uint64]] = []
     rows: list[npt.NDArray[np.uint8]] = []
-    length: int | None = None
     for index in sorted(chunk_indexes, key=lambda c: c.chunk_start_offset):
         index_offset = index.message_index_offsets.get(channel_id)
         if index_offset is None:
@@ -191,25 +206,55 @@ def channel_bytes(
                 raise
             on_damage(exc)
             continue
-        chunk = np.frombuffer(payload, dtype=np.uint8)
-        offsets = pairs[:, 1].astype(np.int64)
-        if offsets.max() + MESSAGE_DATA_OFFSET > len(chunk) or np.any(chunk[offsets] != MESSAGE_OPCODE):
-            raise IndexReadError("message index points outside its chunk")
-        record_lengths = (
-            np.lib.stride_tricks.sliding_window_view(chunk, 8)[offsets + 1].copy().view("<u8").ravel()
-        )
-        data_lengths = record_lengths - MESSAGE_FIXED_CONTENT
-        if np.any(data_lengths != data_lengths[0]) or (length is not None and data_lengths[0] != length):
-            raise VariableLength
-        length = int(data_lengths[0])
-        if offsets.max() + MESSAGE_DATA_OFFSET + length > len(chunk):
-            raise IndexReadError("message runs past its chunk")
-        windows = np.lib.stride_tricks.sliding_window_view(chunk, max(length, 1))
-        rows.append(windows[offsets + MESSAGE_DATA_OFFSET][:, :length])
-        times.append(pairs[:, 0].astype(np.int64))
+        group.add(payload, pairs[:, 1])
+        times.append(pairs[:, 0])
+        if group.size >= GATHER_GROUP_BYTES:
+            rows.append(group.rows())
+            group = _Gather(group.length)
+    if group.size:
+        rows.append(group.rows())
     if not rows:
         return ChannelBytes(np.empty(0, np.int64), np.empty((0, 0), np.uint8))
-    return ChannelBytes(np.concatenate(times), np.concatenate(rows))
+    return ChannelBytes(np.concatenate(times).astype(np.int64), np.concatenate(rows))
+
+
+class _Gather:
+    """Decompressed chunks and their messages' offsets, gathered into rows together."""
+
+    def __init__(self, length: int | None = None) -> None:
+        self.length = length  # the channel's message length, once known
+        self.size = 0
+        self._payloads: list[bytes] = []
+        self._offsets: list[npt.NDArray[np.uint64]] = []
+        self._bases: list[int] = []  # where each chunk starts in the joined payloads
+
+    def add(self, payload: bytes, offsets: npt.NDArray[np.uint64]) -> None:
+        self._bases.append(self.size)
+        self._payloads.append(payload)
+        self._offsets.append(offsets)
+        self.size += len(payload)
+
+    def rows(self) -> npt.NDArray[np.uint8]:
+        """The (n, length) message payloads. Raises VariableLength or IndexReadError."""
+        chunk = np.frombuffer(b"".join(self._payloads), dtype=np.uint8)
+        counts = [len(o) for o in self._offsets]
+        local = np.concatenate(self._offsets).astype(np.int64)
+        bases = np.repeat(np.array(self._bases, dtype=np.int64), counts)
+        ends = np.repeat(np.array([*self._bases[1:], self.size], dtype=np.int64), counts)
+        offsets = local + bases
+        if np.any(offsets + MESSAGE_DATA_OFFSET > ends) or np.any(chunk[offsets] != MESSAGE_OPCODE):
+            raise IndexReadError("message index points outside its chunk")
+        record_lengths = np.lib.stride_tricks.sliding_window_view(chunk, 8)[offsets + 1].view("<u8").ravel()
+        data_lengths = record_lengths - MESSAGE_FIXED_CONTENT
+        length = int(data_lengths[0])
+        if np.any(data_lengths != length) or (self.length is not None and length != self.length):
+            raise VariableLength
+        self.length = length
+        if np.any(offsets + MESSAGE_DATA_OFFSET + length > ends):
+            raise IndexReadError("message runs past its chunk")
+        windows = np.lib.stride_tricks.sliding_window_view(chunk, max(length, 1))
+        out: npt.NDArray[np.uint8] = windows[offsets + MESSAGE_DATA_OFFSET][:, :length]
+        return out
 
 
 def message_index_count(buf: memoryview, offset: int) -> int:
