@@ -37,6 +37,7 @@ from rosbags.typesys import (
 from rosbags.typesys.store import Typestore
 
 from recorder.bagimport.errors import BagReadError, UnknownTypeError
+from recorder.bagimport.ros1bulk import BulkUnsupported, TopicMessages, read_topics
 from schemas.closing import ClosesOnExit
 
 log = logging.getLogger(__name__)
@@ -210,6 +211,19 @@ class BagFile(ClosesOnExit):
                 ) from exc
             count += 1
             yield item[0].topic, int(item[1]), item[2]
+
+    def bulk_messages(self, topics: Collection[str]) -> dict[str, TopicMessages]:
+        """The messages of `topics` as arrays, per topic in `messages`' order (ROS 1 bags only).
+        Raises BulkUnsupported when the bag must be read message by message instead."""
+        reader = self._require_open()
+        if not isinstance(reader, Reader1):
+            raise BulkUnsupported("a ROS 2 bag")
+        try:
+            return read_topics(self.path, reader, self._connections, topics)
+        except BulkUnsupported:
+            raise
+        except _READ_ERRORS as exc:  # damaged: the message-by-message path says where
+            raise BulkUnsupported(_reason(exc)) from exc
 
     # -- internals -------------------------------------------------------------------------
     def _require_open(self) -> Reader1 | Reader2:

@@ -29,6 +29,7 @@ from recorder.bagimport.fields import (
 )
 from recorder.bagimport.mapping import STREAMS, Stream, StreamMap
 from recorder.bagimport.reader import BagFile
+from recorder.bagimport.ros1bulk import BulkUnsupported, TopicMessages
 from schemas.layout import FixedLayout, NotFixedLayout
 
 log = logging.getLogger(__name__)
@@ -176,8 +177,38 @@ def _read_bag(bag: BagFile, collectors: dict[Stream, _Collector], progress: Prog
     maps = {s: field_map(bag, s, c.topic) for s, c in collectors.items() if c.topic in present}
     if not maps:
         return
-    blobs: dict[str, list[bytes]] = {collectors[s].topic: [] for s in maps}
-    times: dict[str, list[int]] = {topic: [] for topic in blobs}
+    messages = _topic_messages(bag, {collectors[s].topic for s in maps}, progress)
+    layouts: dict[str, npt.NDArray[np.void] | None] = {}
+    for stream, fm in maps.items():
+        c = collectors[stream]
+        topic = c.topic
+        if topic not in layouts:
+            layouts[topic] = _vectorised(bag, present[topic].msgtype, messages[topic].rows)
+        receive = messages[topic].times_ns
+        records = layouts[topic]
+        chunk = _bulk_chunk(records, fm, receive) if records is not None else None
+        if chunk is not None:
+            c.vectorised += int(receive.size)
+        else:
+            chunk = _message_chunk(bag, fm, c, messages[topic].blobs(), receive)
+        if isinstance(fm, TactileFieldMap):
+            c.integer = fm.integer
+        c.chunks.append(chunk)
+
+
+def _topic_messages(bag: BagFile, topics: set[str], progress: Progress | None) -> dict[str, TopicMessages]:
+    """Every message of `topics`: a chunk at a time from a ROS 1 bag that allows it, otherwise
+    one message at a time."""
+    try:
+        bulk = bag.bulk_messages(topics)
+    except BulkUnsupported as exc:
+        log.debug("%s: reading message by message (%s)", bag.path, exc)
+    else:
+        if progress is not None:
+            progress(sum(len(m) for m in bulk.values()))
+        return bulk
+    blobs: dict[str, list[bytes]] = {topic: [] for topic in topics}
+    times: dict[str, list[int]] = {topic: [] for topic in topics}
     count = 0
     for topic, t, raw in bag.messages(blobs):
         blobs[topic].append(raw)
@@ -187,29 +218,17 @@ def _read_bag(bag: BagFile, collectors: dict[Stream, _Collector], progress: Prog
             progress(PROGRESS_EVERY)
     if progress is not None:
         progress(count % PROGRESS_EVERY)
-    layouts: dict[str, npt.NDArray[np.void] | None] = {}
-    for stream, fm in maps.items():
-        c = collectors[stream]
-        topic = c.topic
-        if topic not in layouts:
-            layouts[topic] = _vectorised(bag, present[topic].msgtype, blobs[topic])
-        receive = np.asarray(times[topic], dtype=np.int64)
-        records = layouts[topic]
-        chunk = _bulk_chunk(records, fm, receive) if records is not None else None
-        if chunk is not None:
-            c.vectorised += int(receive.size)
-        else:
-            chunk = _message_chunk(bag, fm, c, blobs[topic], receive)
-        if isinstance(fm, TactileFieldMap):
-            c.integer = fm.integer
-        c.chunks.append(chunk)
+    return {topic: TopicMessages(np.asarray(times[topic], dtype=np.int64), blobs[topic]) for topic in topics}
 
 
-def _vectorised(bag: BagFile, msgtype: str, blobs: list[bytes]) -> npt.NDArray[np.void] | None:
-    if not blobs:
+def _vectorised(
+    bag: BagFile, msgtype: str, blobs: npt.NDArray[np.uint8] | list[bytes]
+) -> npt.NDArray[np.void] | None:
+    if len(blobs) == 0:
         return None
     try:
-        layout = FixedLayout.of(msgtype, blobs[0], bag.typestore, ros1=bag.kind == "ros1")
+        first = blobs[0].tobytes() if isinstance(blobs, np.ndarray) else blobs[0]
+        layout = FixedLayout.of(msgtype, first, bag.typestore, ros1=bag.kind == "ros1")
         return layout.records(blobs)
     except NotFixedLayout as exc:
         log.debug("%s %s: decoding message by message (%s)", bag.path, msgtype, exc)

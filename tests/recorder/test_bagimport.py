@@ -12,6 +12,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from recorder.bagimport import BagFile, ImportOptions, import_bags, resolve_streams
 from recorder.bagimport import series as series_module
+from recorder.bagimport.ros1bulk import BulkUnsupported
 from recorder.bagimport.rotations import rotvec_to_matrix
 from recorder.bagimport.series import read_series
 from schemas import topics
@@ -254,6 +255,43 @@ def test_vectorised_and_per_message_decoding_agree(
         np.testing.assert_array_equal(s.receive_ns, slow[stream].receive_ns)
         np.testing.assert_allclose(s.values, slow[stream].values, rtol=0, atol=1e-15)
         assert s.from_header == slow[stream].from_header == len(s)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_a_ros1_bag_read_by_chunks_gives_rosbags_messages(tmp_path: Path, variant: Variant) -> None:
+    """The chunk-at-a-time reader yields exactly the payloads and times rosbags' own reader does,
+    topic by topic in its order."""
+    rec = recording(0.7)
+    bag = build(tmp_path, "ros1", rec, BagSpec(variant=variant, wrench_topic="/wrench"))
+    with BagFile(bag) as opened:
+        wanted = set(opened.topics)
+        bulk = opened.bulk_messages(wanted)
+        expected: dict[str, list[tuple[int, bytes]]] = {t: [] for t in wanted}
+        for topic, t, raw in opened.messages(wanted):
+            expected[topic].append((t, raw))
+    assert set(bulk) == wanted
+    for topic, messages in bulk.items():
+        assert list(zip(messages.times_ns.tolist(), messages.blobs(), strict=True)) == expected[topic], topic
+    assert any(isinstance(m.rows, np.ndarray) and m.rows.ndim == 2 for m in bulk.values())
+
+
+def test_a_ros1_bag_the_chunk_reader_cannot_read_is_read_message_by_message(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    rec = recording(0.5)
+    bag = build(tmp_path, "ros1", rec, BagSpec(variant="header"))
+    with BagFile(bag) as opened:
+        streams = resolve_streams({n: i.msgtype for n, i in opened.topics.items()})
+        fast = read_series([opened], streams)
+
+        def unsupported(*_: object) -> dict[str, object]:
+            raise BulkUnsupported("as if the bag held a connection record at an indexed offset")
+
+        monkeypatch.setattr(BagFile, "bulk_messages", unsupported)
+        slow = read_series([opened], streams)
+    for stream, s in fast.items():
+        np.testing.assert_array_equal(s.receive_ns, slow[stream].receive_ns)
+        np.testing.assert_array_equal(s.values, slow[stream].values)
 
 
 def test_fixed_layout_refuses_messages_that_differ_in_layout() -> None:
