@@ -26,6 +26,7 @@ SYNC_SAMPLE = "slipkit_msgs/msg/SyncSample"
 TAKKTILE_RAW = "slipkit_msgs/msg/TakkTileRaw"
 TAKKTILE_PRESSURE = "slipkit_msgs/msg/TakkTilePressure"
 FT_WRENCH = "slipkit_msgs/msg/FtWrench"
+DETECTOR_OUTPUT = "slipkit_msgs/msg/DetectorOutput"
 #: SyncSample's seven 6-vectors, in the order `sync_sample_rows` takes them
 SYNC_ARRAYS = (
     "pressure_kpa",
@@ -135,6 +136,27 @@ def takktile_pressure_rows(
     n = _same_shape("pressure, zeroed pressure and temperature", *arrays.values())
     layout = _layout(TAKKTILE_PRESSURE, frame_id, tuple(arrays), n)
     return layout.encode({"header.stamp": wall_ns, "seq": seq, **arrays}, len(seq))
+
+
+def detector_output_rows(
+    *,
+    wall_ns: npt.NDArray[np.int64],
+    sync_seq: npt.NDArray[np.int64],
+    probability: npt.NDArray[np.float32],
+    slip: npt.NDArray[np.bool_],
+    inference_ns: npt.NDArray[np.int64],
+    frame_id: str = "",
+) -> Rows:
+    """slipkit_msgs/msg/DetectorOutput of many windows."""
+    return _encode(
+        DETECTOR_OUTPUT,
+        frame_id,
+        wall_ns,
+        sync_seq=sync_seq,
+        probability=probability,
+        slip=slip,
+        inference_ns=inference_ns,
+    )
 
 
 def sync_sample_rows(

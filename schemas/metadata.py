@@ -368,6 +368,31 @@ class ContactInfo(MetadataRecord):
 # -- end of issue 14 --------------------------------------------------------------------------------
 
 
+@dataclass(frozen=True, kw_only=True)
+class DetectorInfo(MetadataRecord):
+    """The slip detector that ran live beside the recording (`slipkit record --detector`): whose
+    answers `/detector/output` holds, on which windows, and under which detection rule."""
+
+    record_name: ClassVar[str] = "detector"
+    name: str  # "psd", "tcn", or a plug-in's `module:attribute`
+    model_path: str = ""  # "" for a detector without a model file
+    model_sha256: str = ""
+    details: dict[str, str] = field(default_factory=dict)  # the detector's own (threshold, parameters)
+    window: int = 0  # samples per window; the first output is at the window-th sample
+    channels: tuple[int, ...] = ()  # the /sync/sample pressure_zeroed_counts channels it reads
+    rate_hz: float = 0.0  # the sample rate its model expects
+    rule: str = ""  # how `slip` follows from the probabilities, in words
+    runner: str = ""  # where predict ran (a child process: it never holds up the recording loop)
+
+    def __post_init__(self) -> None:
+        if not self.name:
+            raise MetadataError("detector.name must not be empty")
+        if self.window < 0:
+            raise MetadataError(f"detector.window must be >= 0, got {self.window}")
+        _finite("detector.rate_hz", self.rate_hz)
+
+
 METADATA_TYPES: dict[str, type[MetadataRecord]] = {
-    cls.record_name: cls for cls in (TrialInfo, RigInfo, Calibration, SoftwareInfo, TimingReport, ContactInfo)
+    cls.record_name: cls
+    for cls in (TrialInfo, RigInfo, Calibration, SoftwareInfo, TimingReport, ContactInfo, DetectorInfo)
 }

@@ -42,6 +42,7 @@ from schemas.mcapindex import (
 from schemas.metadata import (
     Calibration,
     ContactInfo,
+    DetectorInfo,
     MetadataRecord,
     RigInfo,
     SoftwareInfo,
@@ -203,6 +204,11 @@ class TrialReader(ClosesOnExit):
     def contact(self) -> ContactInfo | None:
         """How the trial's contact is decided (None: a trial from before issue 14)."""
         return self.record(ContactInfo)
+
+    @property
+    def detector(self) -> DetectorInfo | None:
+        """The detector that ran live beside the recording (None: none did)."""
+        return self._informational(DetectorInfo)
 
     @property
     def software(self) -> SoftwareInfo | None:

@@ -12,6 +12,7 @@ ROBOT_STATE: Final = "/robot/state"
 SYNC_SAMPLE: Final = "/sync/sample"
 MANEUVER_STATE: Final = "/maneuver/state"
 FT_WRENCH: Final = "/ft/wrench"
+DETECTOR_OUTPUT: Final = "/detector/output"
 DIAGNOSTICS: Final = "/diagnostics"
 
 #: The type each slipkit topic carries. The writer refuses any other type on these topics.
@@ -22,5 +23,6 @@ TOPIC_TYPES: Final[dict[str, str]] = {
     SYNC_SAMPLE: v.SYNC_SAMPLE_TYPE,
     MANEUVER_STATE: v.MANEUVER_STATE_TYPE,
     FT_WRENCH: v.FT_WRENCH_TYPE,
+    DETECTOR_OUTPUT: v.DETECTOR_OUTPUT_TYPE,
     DIAGNOSTICS: v.DIAGNOSTIC_ARRAY_TYPE,
 }

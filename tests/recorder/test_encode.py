@@ -79,6 +79,13 @@ def sync_sample() -> Case:
     }  # fmt: skip
 
 
+def detector_output() -> Case:
+    kwargs = {"wall_ns": wall(), "sync_seq": ints(0), "probability": rng.random(K).astype(np.float32),
+              "slip": rng.random(K) < 0.5, "inference_ns": ints(0)}  # fmt: skip
+    fields = ("sync_seq", "probability", "slip", "inference_ns")
+    return encode.detector_output_rows, encode.DETECTOR_OUTPUT, kwargs, lambda a: {k: a[k] for k in fields}
+
+
 def takktile_raw(n: int) -> Case:
     padc, tadc = rng.integers(0, 1024, (2, K, n))
     kwargs = {"wall_ns": wall(), "seq": ints(0), "receive_ns": ints(), "sample_ns": ints(),
@@ -103,6 +110,7 @@ CASES = {
     "robot_state": robot_state,
     "ft_wrench": ft_wrench,
     "sync_sample": sync_sample,
+    "detector_output": detector_output,
     **{f"takktile_raw_{n}": lambda n=n: takktile_raw(n) for n in (0, 1, 6, 7, 18)},
     **{f"takktile_pressure_{n}": lambda n=n: takktile_pressure(n) for n in (0, 1, 6, 7)},
 }

@@ -79,6 +79,13 @@ def sample_messages(writer: TrialWriter, i: int) -> dict[str, Any]:
             receive_ns=stamp,
             wrench=-vec,
         ),
+        "/detector/output": message_class("slipkit_msgs/msg/DetectorOutput")(
+            header=header,
+            sync_seq=i,
+            probability=0.125 * (i % 9),
+            slip=i % 3 == 0,
+            inference_ns=1000 + i,
+        ),
         "/diagnostics": message_class("diagnostic_msgs/msg/DiagnosticArray")(
             header=header,
             status=[

@@ -1,0 +1,475 @@
+"""Live detection: any `Detector` beside a recording, in a child process it can never stall.
+
+    with LiveDetector(detector) as live:       # starts the child, waits until it is ready
+        config = RecorderConfig(..., detector=live)   # the recorder feeds it every tick
+        ...
+    # or by hand (a replay):  live.begin(); live.offer(batch); rows = live.drain()
+
+It is the recorder's side consumer (`recorder.sidecar.SideConsumer`, matched structurally: the
+detectors never import the recorder). `offer` copies the tick's zeroed counts into a ring of
+samples in shared memory and writes 8 bytes to a non-blocking pipe to wake the child: no lock is
+shared with the child, nothing is pickled, and a full pipe (a child that stopped reading) is
+simply not written, so the loop can never wait on the detector. The child predicts on every
+window it has not answered yet, up to `max_batch` at once; when it lags further than that it
+answers the newest windows and reports the skipped ones as dropped. Answers come back on a second
+pipe, read without waiting by `drain`, which applies the detection rule (`detectors.rule`).
+
+A detector that raises, returns nonsense, hangs (no answer within `stall_s`) or whose process
+dies (SIGKILL) only ends the detection: the runner marks itself dead with the reason (`failure`),
+logs it once, ends the child, and takes no more windows; the recording goes on. `close` ends the
+child within a deadline whatever it is doing.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing as mp
+import multiprocessing.connection as mpc
+import os
+import signal
+import struct
+import time
+import traceback
+from dataclasses import dataclass
+from types import TracebackType
+from typing import Any, Protocol, Self
+
+import numpy as np
+import numpy.typing as npt
+
+from detectors.base import Detector
+from detectors.errors import DetectorError
+from detectors.rule import RULE_TEXT, ConsecutiveRule
+from schemas.detection import DetectorOutputRows
+from schemas.metadata import DetectorInfo
+
+log = logging.getLogger(__name__)
+
+RUNNER = "child process"
+# Messages from the child: a 24-byte header (kind, count, value) then the payload.
+_HEAD = struct.Struct("<qqq")
+_READY, _ANSWERS, _ERROR = 1, 2, 3
+# Header slots shared with the child: samples written, first sample of the current trial.
+_WRITTEN, _START = 0, 1
+
+
+class SampleBatch(Protocol):
+    """What `offer` reads of a tick's sync samples (a `recorder.sync.SyncBatch` fits)."""
+
+    @property
+    def seq(self) -> npt.NDArray[np.int64]: ...
+    @property
+    def stamp_ns(self) -> npt.NDArray[np.int64]: ...
+    @property
+    def pressure_zeroed_counts(self) -> npt.NDArray[np.float64]: ...
+
+
+@dataclass(frozen=True, kw_only=True)
+class LiveConfig:
+    """How the child is fed and watched."""
+
+    max_batch: int = 64  # windows per predict call; a lagging child drops the older ones
+    ring_samples: int = 0  # samples kept in shared memory; 0: max(4096, 8 windows)
+    start_timeout_s: float = 30.0  # for the child to start, load the detector and predict once
+    stall_s: float = 2.0  # a window unanswered for this long: the detector hangs, and is ended
+    close_timeout_s: float = 1.0  # for the child to exit by itself before it is terminated
+    start_method: str = "spawn"  # never fork: the recorder has threads running
+
+    def __post_init__(self) -> None:
+        if self.max_batch < 1:
+            raise DetectorError(f"max_batch must be >= 1, got {self.max_batch}")
+        for name in ("start_timeout_s", "stall_s", "close_timeout_s"):
+            if not getattr(self, name) > 0:
+                raise DetectorError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.start_method not in ("spawn", "forkserver"):
+            raise DetectorError(f"start_method must be spawn or forkserver, got {self.start_method!r}")
+
+
+class LiveDetector:
+    """Runs a detector's `predict` in a child process on the windows of a live sample stream."""
+
+    def __init__(self, detector: Detector, config: LiveConfig | None = None) -> None:
+        self.detector = detector
+        self.config = config or LiveConfig()
+        spec = detector.input
+        self.window = int(spec.window)
+        self.channels = np.asarray(spec.channels, dtype=np.intp)
+        if (
+            self.window < 1
+            or self.channels.size < 1
+            or (self.channels < 0).any()
+            or (self.channels > 5).any()
+        ):
+            raise DetectorError(f"{detector.identity.name}: unusable input {spec}")
+        self.ring = max(self.config.ring_samples or 4096, 8 * self.window, 2 * self.config.max_batch)
+        self._rule = ConsecutiveRule()
+        self._process: Any = None
+        self._wake: mpc.Connection | None = None
+        self._answers: mpc.Connection | None = None
+        self._samples: npt.NDArray[np.float32] = np.zeros((0, self.channels.size), np.float32)
+        self._header: npt.NDArray[np.int64] = np.zeros(2, np.int64)
+        self._seq = np.zeros(self.ring, dtype=np.int64)
+        self._stamp = np.zeros(self.ring, dtype=np.int64)
+        self._written = 0  # samples written into the ring, ever
+        self._start = 0  # the current trial's first sample
+        self._oldest_wait: float | None = None  # when the oldest unanswered window was offered
+        self.failure: str | None = None
+        self.offered = 0  # windows of this trial offered to the child
+        self.answered = 0
+        self.dropped = 0  # skipped by a lagging child, or overwritten before it read them
+        self.invalid = 0  # windows with non-finite counts (a dead barometer): not predicted
+        self.late = 0  # answers that came after their trial ended
+        self.inference_ns: list[int] = []  # per predict call, this trial
+
+    # -- lifecycle ----------------------------------------------------------------------------
+    def start(self) -> Self:
+        """Start the child and wait until it has loaded the detector and answered a first window;
+        DetectorError (and nothing left running) if it does not."""
+        if self._process is not None:
+            raise DetectorError("this live detector was already started")
+        spawn = self.config.start_method == "spawn"
+        ctx = mp.get_context("spawn") if spawn else mp.get_context("forkserver")
+        samples = ctx.RawArray("f", self.ring * self.channels.size)
+        header = ctx.RawArray("q", 2)
+        wake_reader, wake_writer = ctx.Pipe(duplex=False)
+        answer_reader, answer_writer = ctx.Pipe(duplex=False)
+        setup = {"samples": samples, "header": header, "wake": wake_reader, "answers": answer_writer,
+                 "window": self.window, "max_batch": self.config.max_batch}  # fmt: skip
+        process = ctx.Process(
+            target=_serve, args=(self.detector,), kwargs=setup, name="slipkit-detector", daemon=True
+        )
+        try:
+            process.start()
+        except Exception as exc:  # e.g. a detector that cannot be pickled
+            raise DetectorError(f"cannot start the detector process: {exc}") from exc
+        finally:
+            wake_reader.close()  # the child's ends: a dead child then reads as EOF
+            answer_writer.close()
+        self._process, self._wake, self._answers = process, wake_writer, answer_reader
+        self._samples = np.frombuffer(samples, dtype=np.float32).reshape(self.ring, self.channels.size)
+        self._header = np.frombuffer(header, dtype=np.int64)
+        try:
+            self._wait_ready()
+        except BaseException:
+            self.close()
+            raise
+        os.set_blocking(wake_writer.fileno(), False)
+        return self
+
+    def _wait_ready(self) -> None:
+        assert self._answers is not None
+        name = self.detector.identity.name
+        deadline = time.monotonic() + self.config.start_timeout_s
+        while time.monotonic() < deadline:
+            if self._answers.poll(0.05):
+                try:
+                    kind, _, _, payload = _read(self._answers)
+                except (EOFError, OSError):
+                    break
+                if kind == _READY:
+                    return
+                raise DetectorError(f"detector {name} failed to start: {payload.decode(errors='replace')}")
+            if not self._process.is_alive():
+                break
+        self._process.join(0.5)  # one that just failed needs a moment to exit
+        if self._process.is_alive():
+            raise DetectorError(f"detector {name} did not start within {self.config.start_timeout_s:g} s")
+        raise DetectorError(f"detector {name}'s process ended while starting ({_exit_text(self._process)})")
+
+    def close(self) -> None:
+        """End the child: it exits when its wake-up pipe closes; one that does not within
+        `close_timeout_s` (a hung predict) is terminated, then killed."""
+        process, self._process = self._process, None
+        for conn in (self._wake, self._answers):
+            if conn is not None:
+                conn.close()
+        self._wake = self._answers = None
+        if process is None:
+            return
+        process.join(self.config.close_timeout_s)
+        if process.is_alive():
+            process.terminate()
+            process.join(self.config.close_timeout_s)
+        if process.is_alive():
+            process.kill()
+            process.join(self.config.close_timeout_s)
+
+    def __enter__(self) -> Self:
+        return self.start()
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+    @property
+    def alive(self) -> bool:
+        return self._process is not None and self.failure is None
+
+    @property
+    def pid(self) -> int | None:
+        """The child's process id (None before start and after close)."""
+        return None if self._process is None else int(self._process.pid)
+
+    # -- the recorder's side consumer -----------------------------------------------------------
+    def record(self) -> DetectorInfo:
+        """The trial's `detector` metadata record."""
+        identity = self.detector.identity
+        spec = self.detector.input
+        return DetectorInfo(
+            name=identity.name,
+            model_path=identity.model_path,
+            model_sha256=identity.model_sha256,
+            details=dict(identity.details),
+            window=self.window,
+            channels=tuple(int(c) for c in self.channels),
+            rate_hz=float(spec.rate_hz),
+            rule=RULE_TEXT,
+            runner=RUNNER,
+        )
+
+    def begin(self) -> None:
+        """A new trial: no window spans two trials, the rule and the counters start afresh."""
+        self._start = self._written
+        self._header[_START] = self._start
+        self._rule.reset()
+        self._oldest_wait = None
+        self.offered = self.answered = self.dropped = self.invalid = self.late = 0
+        self.inference_ns = []
+
+    def offer(self, batch: SampleBatch) -> None:
+        """Hand the tick's samples to the child; never waits, never raises."""
+        if not self.alive:
+            return
+        k = len(batch.seq)
+        if k == 0:
+            return
+        counts = batch.pressure_zeroed_counts[:, self.channels]
+        at = (self._written + np.arange(k)) % self.ring
+        self._samples[at] = counts
+        self._seq[at] = batch.seq
+        self._stamp[at] = batch.stamp_ns
+        before = self._written - self._start
+        self._written += k
+        self._header[_WRITTEN] = self._written  # after the samples: the child reads it first
+        windows = max(0, self._written - self._start - max(before, self.window - 1))
+        if windows == 0:
+            return
+        self.offered += windows
+        if self._oldest_wait is None:
+            self._oldest_wait = time.monotonic()
+        assert self._wake is not None
+        try:
+            self._wake.send_bytes(struct.pack("<q", self._written))
+        except BlockingIOError:  # the child has not read its wake-ups: it has plenty already
+            pass
+        except OSError as exc:  # its end is gone: the child died (drain says how)
+            log.debug("detector wake-up failed: %s", exc)
+
+    def drain(self, timeout_s: float = 0.0) -> DetectorOutputRows | None:
+        """The answers that arrived, in order, with the detection rule applied (None: none).
+
+        With `timeout_s`, wait that long at most for every window offered so far (the end of a
+        trial). Marks the runner dead when the child failed, died or stalls.
+        """
+        if self._answers is None or self.failure is not None:
+            return None
+        parts: list[DetectorOutputRows] = []
+        deadline = time.monotonic() + timeout_s
+        while True:
+            self._read_answers(parts)
+            if self.failure is not None or self.pending == 0:
+                break
+            wait = deadline - time.monotonic()
+            if wait <= 0:
+                break
+            assert self._answers is not None
+            self._answers.poll(min(wait, 0.05))
+        self._check_stall()
+        return DetectorOutputRows.concatenate(parts) if parts else None
+
+    @property
+    def pending(self) -> int:
+        """Windows offered and not yet answered, dropped or skipped."""
+        return max(0, self.offered - self.answered - self.dropped - self.invalid)
+
+    def counters(self) -> dict[str, int]:
+        """This trial's counts, for its diagnostics."""
+        ns = np.asarray(self.inference_ns or [0], dtype=np.int64)
+        return {
+            "offered": self.offered,
+            "answered": self.answered,
+            "dropped": self.dropped,
+            "invalid": self.invalid,
+            "unanswered": self.pending,
+            "predict_calls": len(self.inference_ns),
+            "predict_p50_us": int(np.percentile(ns, 50) // 1000),
+            "predict_p99_us": int(np.percentile(ns, 99) // 1000),
+        }
+
+    # -- answers --------------------------------------------------------------------------------
+    def _read_answers(self, parts: list[DetectorOutputRows]) -> None:
+        conn = self._answers
+        assert conn is not None
+        progressed = False
+        try:
+            while conn.poll(0):
+                kind, count, value, payload = _read(conn)
+                if kind == _ERROR:
+                    self._die(payload.decode(errors="replace"))
+                    return
+                if kind == _ANSWERS:
+                    progressed = True
+                    rows = self._rows(count, value, payload)
+                    if rows is not None:
+                        parts.append(rows)
+        except (EOFError, OSError):
+            self._die(f"the detector process ended ({_exit_text(self._process)})")
+        if progressed:  # the stall clock restarts at every answer
+            self._oldest_wait = time.monotonic() if self.pending > 0 else None
+
+    def _rows(self, dropped: int, predict_ns: int, payload: bytes) -> DetectorOutputRows | None:
+        """One answer message: window ends, probabilities (NaN: not predicted), and how many
+        older windows the child dropped before them."""
+        n = len(payload) // 12
+        ends = np.frombuffer(payload, dtype=np.int64, count=n)
+        probability = np.frombuffer(payload, dtype=np.float32, count=n, offset=8 * n).copy()
+        current = ends >= self._start + self.window - 1  # answers from before `begin` are late
+        if ends.size == 0 or current[-1]:
+            self.dropped += dropped
+        self.late += int(np.count_nonzero(~current))
+        ends, probability = ends[current], probability[current]
+        if predict_ns:
+            self.inference_ns.append(predict_ns)
+        invalid = np.isnan(probability)
+        self.invalid += int(np.count_nonzero(invalid))
+        # An answer whose sample left the ring has no seq to name it by (a child a ring behind).
+        usable = ~invalid & (ends >= self._written - self.ring)
+        self.dropped += int(np.count_nonzero(~invalid & ~usable))
+        ends, probability = ends[usable], probability[usable]
+        if ends.size == 0:
+            return None
+        self.answered += int(ends.size)
+        at = ends % self.ring
+        return DetectorOutputRows(
+            sync_seq=self._seq[at].copy(),
+            stamp_ns=self._stamp[at].copy(),
+            probability=probability,
+            slip=self._rule.apply(probability),
+            inference_ns=np.full(ends.size, predict_ns, dtype=np.int64),
+        )
+
+    def _check_stall(self) -> None:
+        waited = self._oldest_wait
+        stalled = waited is not None and time.monotonic() - waited > self.config.stall_s
+        if self.failure is None and self.pending > 0 and stalled:
+            self._die(f"the detector gave no answer for {self.config.stall_s:g} s (predict hangs)")
+
+    def _die(self, reason: str) -> None:
+        """Stop detecting: say why once, end the child (the recording goes on)."""
+        if self.failure is not None:
+            return
+        self.failure = reason
+        name = self.detector.identity.name
+        log.error("live detector %s stopped: %s; the recording goes on without it", name, reason)
+        process = self._process
+        if process is not None and process.is_alive():
+            process.kill()  # a hung or failing child is not worth waiting for
+
+
+def _read(conn: mpc.Connection) -> tuple[int, int, int, bytes]:
+    data = conn.recv_bytes()
+    kind, count, value = _HEAD.unpack_from(data)
+    return kind, count, value, data[_HEAD.size :]
+
+
+def _exit_text(process: Any) -> str:
+    if process is None:
+        return "closed"
+    process.join(0.2)  # a child that just died needs a moment to be reaped
+    code = process.exitcode
+    if code is None:
+        return "still running"
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit status {code}"
+
+
+# -- the child ------------------------------------------------------------------------------------
+def _serve(
+    detector: Detector,
+    *,
+    samples: Any,
+    header: Any,
+    wake: mpc.Connection,
+    answers: mpc.Connection,
+    window: int,
+    max_batch: int,
+) -> None:
+    """The child's loop: wait for samples, predict the unanswered windows, send the answers."""
+    # Ctrl-C at the terminal reaches the whole process group; the parent decides when we end.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    channels = len(detector.input.channels)
+    ring_flat = np.frombuffer(samples, dtype=np.float32)
+    ring = ring_flat.reshape(-1, channels)
+    size = ring.shape[0]
+    shared = np.frombuffer(header, dtype=np.int64)
+    offsets = np.arange(-window + 1, 1, dtype=np.int64)
+    try:
+        _check(detector.predict(np.zeros((1, window, channels), np.float32)), 1)  # loads lazily, first
+    except Exception as exc:
+        answers.send_bytes(_HEAD.pack(_ERROR, 0, 0) + _describe(exc).encode())
+        return
+    answers.send_bytes(_HEAD.pack(_READY, 0, 0))
+    done = -1  # the last window end answered (or dropped)
+    while True:
+        written, start = int(shared[_WRITTEN]), int(shared[_START])
+        first = max(done + 1, start + window - 1)
+        if first >= written:  # nothing new: sleep until the parent writes (EOF: it closed us)
+            try:
+                wake.recv_bytes()
+                while wake.poll(0):
+                    wake.recv_bytes()
+            except (EOFError, OSError):
+                return
+            continue
+        ends = np.arange(first, written, dtype=np.int64)
+        dropped = max(0, ends.size - max_batch)
+        ends = ends[dropped:]  # lagging: answer the newest windows
+        windows = ring[(ends[:, None] + offsets) % size]  # a copy
+        overwritten = ends - window + 1 < int(shared[_WRITTEN]) - size  # written over meanwhile
+        dropped += int(np.count_nonzero(overwritten))
+        ends, windows = ends[~overwritten], windows[~overwritten]
+        done = int(written - 1)
+        probability = np.full(ends.size, np.nan, dtype=np.float32)
+        valid = np.isfinite(windows).all(axis=(1, 2))
+        t0 = time.perf_counter_ns()
+        try:
+            if valid.any():
+                probability[valid] = _check(detector.predict(windows[valid]), int(valid.sum()))
+        except Exception as exc:
+            answers.send_bytes(_HEAD.pack(_ERROR, 0, 0) + _describe(exc).encode())
+            return
+        elapsed = time.perf_counter_ns() - t0 if valid.any() else 0
+        payload = ends.tobytes() + probability.tobytes()
+        answers.send_bytes(_HEAD.pack(_ANSWERS, dropped, elapsed) + payload)
+
+
+def _check(probability: Any, n: int) -> npt.NDArray[np.float32]:
+    """predict's answer as (n,) float32 in [0, 1], or an error saying what it returned."""
+    out = np.asarray(probability, dtype=np.float32)
+    if out.shape != (n,):
+        raise DetectorError(f"predict returned shape {out.shape} for {n} windows, not ({n},)")
+    if not (np.isfinite(out).all() and (out >= 0).all() and (out <= 1).all()):
+        raise DetectorError("predict returned values outside [0, 1]")
+    return out
+
+
+def _describe(exc: BaseException) -> str:
+    where = traceback.extract_tb(exc.__traceback__)[-1:] if exc.__traceback__ else []
+    at = f" (at {where[0].filename}:{where[0].lineno})" if where else ""
+    return f"predict raised {type(exc).__name__}: {exc}{at}"
