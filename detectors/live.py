@@ -386,7 +386,8 @@ def _read(conn: mpc.Connection) -> tuple[int, int, int, bytes]:
 def _exit_text(process: Any) -> str:
     if process is None:
         return "closed"
-    process.join(0.2)  # a child that just died needs a moment to be reaped
+    # Its pipe closes a moment before it can be reaped: wait that moment (once, at most 5 ms).
+    process.join(0.005)
     code = process.exitcode
     if code is None:
         return "still running"

@@ -9,6 +9,7 @@ The library API behind `slipkit record` and `slipkit run`::
     session.write_maneuver_state(phase=PHASE_SLIDE, commanded_twist=twist, ...)
     session.write("/my/topic", msg)       # any other stream, thread-safe
     live = session.subscribe()            # bounded queue of SyncBatch for a live view
+    answers = session.subscribe_detector()  # bounded queue of the live detector's DetectorOutputRows
     print(session.status())               # snapshot for a live display
     result = session.stop()               # finish: the renamed .mcap and its TimingReport
 
@@ -16,6 +17,12 @@ A wrist force/torque sensor (`wrench=`, an `recorder.ft_stream.FtStream` or a fa
 `force_source` "ft300") is a third device: recorded raw on `/ft/wrench`, its wrench in
 `/sync/sample` (`recorder.force`). A stream given open (the campaign took its tare) is used as it
 is; the session closes it at the end either way.
+
+A live detector (`RecorderConfig.detector`, a `recorder.sidecar.SideConsumer` such as
+`detectors.live.LiveDetector`) sees every tick's samples and its answers are written on
+`/detector/output` in the tick that receives them; it can fail, hang or die without costing the
+trial a sample (its end is a /diagnostics entry). The session does not own it: a campaign hands
+the same one to every trial, and whoever made it closes it.
 
 Devices are passed as objects or zero-argument factories (`recorder.sources` protocols). Threads:
 one reader per device, one loop thread that also finishes the file; `stop()` only asks and
@@ -52,13 +59,15 @@ from recorder.history import NAN6
 from recorder.replaygrid import ReplayLoop
 from recorder.rigfile import RigConfig
 from recorder.runtime import RealtimeSettings
+from recorder.sidecar import SideConsumer, SideFeed
 from recorder.sources import FrameLike, ReplaySource, RobotSample, Source, TakkTileDevice, TakkTileInfo
 from recorder.sync import SyncBatch, SyncConfig, SyncLoop
 from recorder.trialsink import TrialSink
 from recorder.ur import RobotGapDetector
 from schemas import topics
+from schemas.detection import DetectorOutputRows
 from schemas.errors import TrialError
-from schemas.metadata import ContactInfo, RigInfo, SoftwareInfo, TimingReport, TrialInfo
+from schemas.metadata import ContactInfo, MetadataRecord, RigInfo, SoftwareInfo, TimingReport, TrialInfo
 from schemas.types import message_class, schema_text
 from schemas.version import slipkit_version
 from schemas.vocabulary import MANEUVER_STATE_TYPE
@@ -84,6 +93,8 @@ class RecorderConfig:
     configuration: Mapping[str, Any] = field(default_factory=dict)  # stored in `software`
     contact: ContactInfo | None = None  # how the trial's contact is decided (the `contact` record)
     git_revision: str = ""  # of the software recording (the CLI knows it)
+    detector: SideConsumer | None = None  # a live detector beside the loop (recorder.sidecar)
+    detector_finish_s: float = 0.5  # at the end, time for its answers to the last windows
     # Process-wide while recording, then restored (see recorder.runtime): a finer GIL switch
     # interval than CPython's 5 ms, and the collector kept off the objects that existed at start.
     switch_interval_s: float | None = 0.0005
@@ -98,6 +109,8 @@ class RecorderConfig:
             )
         if self.settle_s is not None and self.settle_s < 0:
             raise RecorderConfigError(f"settle_s must be >= 0, got {self.settle_s}")
+        if not 0 <= self.detector_finish_s <= 10:
+            raise RecorderConfigError(f"detector_finish_s must be within 0..10, got {self.detector_finish_s}")
 
     @property
     def path(self) -> Path:
@@ -198,6 +211,7 @@ class RecordingSession:
         self._maneuver_lock = threading.Lock()
         self._rates = _RateMeter()
         self._subscribers: list[queue.Queue[SyncBatch]] = []
+        self._detector_subscribers: list[queue.Queue[DetectorOutputRows]] = []
         self.subscriber_drops = 0
         self._realtime = RealtimeSettings(
             switch_interval_s=config.switch_interval_s, freeze_gc=config.freeze_gc
@@ -336,14 +350,18 @@ class RecordingSession:
         unit = self.config.rig.unit
         self.unit = default_unit(info.alive_map) if unit is None else unit
         channels = unit_channels(info.alive_map, self.unit)
+        detector = self.config.detector
         if self._writer is None:
+            records: list[MetadataRecord] = [r for r in (self.config.contact,) if r is not None]
+            if detector is not None:
+                records.append(detector.record())
             self._writer = TrialWriter(
                 self.config.path,
                 trial=self.config.trial,
                 rig=self._rig_info or self._build_rig_info(info),
                 calibration=self.takktile.calibration(),
                 software=self._software or self._build_software(),
-                records=(self.config.contact,) if self.config.contact is not None else (),
+                records=records,
                 config=self.config.writer,
             )
         self._writer.open()
@@ -354,9 +372,16 @@ class RecordingSession:
             topics.SYNC_SAMPLE,
             topics.DIAGNOSTICS,
             *((topics.FT_WRENCH,) if self.wrench is not None else ()),
+            *((topics.DETECTOR_OUTPUT,) if detector is not None else ()),
         ):
             self._writer.register_topic(topic, topics.TOPIC_TYPES[topic])  # no first-write stall
-        self._sink = TrialSink(self._writer, on_sync_batch=self._remember)
+        side = None
+        if detector is not None:
+            detector.begin()
+            side = SideFeed(detector)
+        self._sink = TrialSink(
+            self._writer, on_sync_batch=self._remember, side=side, on_detector_output=self._remember_detector
+        )
         self._loop = (SyncLoop if replay is None else replay)(
             takktile=self._tk,
             robot=self._rb,
@@ -442,6 +467,20 @@ class RecordingSession:
             except queue.Full:  # a slow consumer loses samples; the loop never waits
                 self.subscriber_drops += len(batch)
 
+    def _remember_detector(self, rows: DetectorOutputRows) -> None:
+        for q in self._detector_subscribers:
+            try:
+                q.put_nowait(rows)
+            except queue.Full:  # like the sample subscribers: the loop never waits
+                self.subscriber_drops += len(rows)
+
+    def subscribe_detector(self, maxsize: int = 512) -> queue.Queue[DetectorOutputRows]:
+        """A bounded queue receiving the live detector's answers as they are written (one
+        `DetectorOutputRows` per tick that had any); full, it drops them like `subscribe`."""
+        q: queue.Queue[DetectorOutputRows] = queue.Queue(maxsize=maxsize)
+        self._detector_subscribers.append(q)
+        return q
+
     def subscribe(self, maxsize: int = 512) -> queue.Queue[SyncBatch]:
         """A bounded queue receiving every sync sample, one `SyncBatch` per tick (for a live view
         on its own thread; `maxsize` counts batches).
@@ -502,6 +541,8 @@ class RecordingSession:
         try:
             if self._error is None and not self._abort.is_set():
                 loop.finish()
+                if self._sink is not None:
+                    self._sink.finish_side(self.config.detector_finish_s, self.clock.now_ns())
         except BaseException as exc:
             self._error = exc
         timing = self._timing_report(loop)

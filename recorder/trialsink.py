@@ -6,7 +6,10 @@
 * `/takktile/pressure`: every frame (NaN kPa and °C where they are unknown);
 * `/sync/sample`: one per frame, stamped with the frame's receive time;
 * `/ft/wrench`: every wrist-sensor reading, raw (when the force source is the FT300);
-* `/diagnostics`: DiagnosticArray of the loop's entries.
+* `/detector/output`: a live detector's answers (`recorder.sidecar`), written in the tick they are
+  drained: header stamp = the window's last sample's, log time = the newest sample offered then
+  (log time minus header stamp is how late the answer came, on the samples' clock);
+* `/diagnostics`: DiagnosticArray of the loop's entries (and the detector's end).
 
 The high-rate messages go through `recorder.encode`'s batch encoders (byte-identical, several
 times faster), one call per topic and tick: a live tick writes one or two rows of each.
@@ -22,10 +25,12 @@ import numpy.typing as npt
 
 from recorder import encode
 from recorder.handlers import Stamped
+from recorder.sidecar import SideFeed
 from recorder.sources import Compensated, FrameLike, RobotSample
 from recorder.sync import DiagnosticEntry, SyncBatch
 from recorder.wrench import WrenchSample
 from schemas import topics
+from schemas.detection import DetectorOutputRows
 from schemas.types import message_class
 from schemas.writer import TrialWriter
 
@@ -37,13 +42,22 @@ class TrialSink:
     """Encodes the loop's output and writes it with a `TrialWriter`, one call per topic and tick."""
 
     def __init__(
-        self, writer: TrialWriter, *, on_sync_batch: Callable[[SyncBatch], None] | None = None
+        self,
+        writer: TrialWriter,
+        *,
+        on_sync_batch: Callable[[SyncBatch], None] | None = None,
+        side: SideFeed | None = None,
+        on_detector_output: Callable[[DetectorOutputRows], None] | None = None,
     ) -> None:
         self.writer = writer
         self._on_sync_batch = on_sync_batch
+        self._side = side
+        self._on_detector_output = on_detector_output
         self._lock = threading.Lock()
         self.counts = {topics.ROBOT_STATE: 0, topics.TAKKTILE_RAW: 0, topics.TAKKTILE_PRESSURE: 0,
                        topics.SYNC_SAMPLE: 0, topics.DIAGNOSTICS: 0, topics.FT_WRENCH: 0}  # fmt: skip
+        if side is not None:
+            self.counts[topics.DETECTOR_OUTPUT] = 0
 
     def on_robots(self, samples: Sequence[Stamped[RobotSample]]) -> None:
         values = [s.value for s in samples]
@@ -121,6 +135,33 @@ class TrialSink:
         self._write(topics.SYNC_SAMPLE, encode.SYNC_SAMPLE, rows, batch.stamp_ns)
         if self._on_sync_batch is not None:
             self._on_sync_batch(batch)
+        if self._side is not None:
+            self._detector_output(*self._side.tick(batch))
+
+    def finish_side(self, timeout_s: float, now_ns: int) -> None:
+        """The trial ends: the side consumer's last answers and its summary (`timeout_s` at most);
+        `now_ns` stamps them when no sample was ever offered."""
+        if self._side is not None:
+            self._side.last_stamp_ns = self._side.last_stamp_ns or now_ns
+            self._detector_output(*self._side.finish(timeout_s))
+
+    def _detector_output(self, rows: DetectorOutputRows | None, entries: Sequence[DiagnosticEntry]) -> None:
+        assert self._side is not None
+        stamp = self._side.last_stamp_ns
+        if rows is not None and len(rows):
+            encoded = encode.detector_output_rows(
+                wall_ns=rows.stamp_ns + self._wall_offset_ns(),
+                sync_seq=rows.sync_seq,
+                probability=rows.probability,
+                slip=rows.slip,
+                inference_ns=rows.inference_ns,
+            )
+            log_ns = np.full(len(rows), stamp, dtype=np.int64)
+            self._write(topics.DETECTOR_OUTPUT, encode.DETECTOR_OUTPUT, encoded, log_ns)
+            if self._on_detector_output is not None:
+                self._on_detector_output(rows)
+        if entries:
+            self.on_diagnostics(stamp, entries)
 
     def on_wrenches(self, samples: Sequence[Stamped[WrenchSample]]) -> None:
         """Wrist-sensor readings, raw, each stamped with its receive time."""
