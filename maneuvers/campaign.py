@@ -48,6 +48,7 @@ from maneuvers.zeroing import NOTE_NOT_ZEROED, ForceZero, contact_record
 from recorder.ft_stream import FtStream
 from recorder.rigfile import RigConfig
 from recorder.session import RecorderConfig, RecordingResult, RecordingSession
+from recorder.sidecar import SideConsumer
 from recorder.sources import RobotSample, Source, TakkTileDevice
 from recorder.sync import DiagnosticEntry
 from recorder.trialsink import diagnostic_array
@@ -97,6 +98,7 @@ class CampaignConfig:
     source: str = "recorded"  # TrialInfo.source: "recorded" or "simulated"
     recorder_rig: RigConfig = field(default_factory=RigConfig)
     git_revision: str = ""
+    detector: SideConsumer | None = None  # a live detector beside every trial (its owner closes it)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -434,6 +436,7 @@ class CampaignRunner:
             git_revision=self.config.git_revision,
             configuration={"command": "run", "plan": self.plan.source, "trial": _trial_config(trial)},
             contact=contact,
+            detector=self.config.detector,
         )
         return RecordingSession(
             config, takktile=endpoints.open_takktile, robot=endpoints.open_robot, wrench=sensor

@@ -126,6 +126,7 @@ def _known_errors() -> tuple[type[BaseException], ...]:
         ("labeller.errors", "LabellerError"),
         ("viewer.errors", "ViewerError"),
         ("sim.errors", "SimError"),
+        ("detectors.errors", "DetectorError"),
     ):
         base = getattr(sys.modules.get(module_name), attr, None)
         if isinstance(base, type) and issubclass(base, BaseException):

@@ -17,11 +17,13 @@ from rich.live import Live
 
 from schemas.metadata import ContactInfo, TrialInfo
 from schemas.vocabulary import SURFACES, standard_radius_m
+from slipkit.detection import DETECTOR_HELP, MODEL_HELP, detector_summary, live_detector
 from slipkit.errors import CliError
 from slipkit.interrupts import INTERRUPTS, Interrupted
 from slipkit.outdir import output_directory
 
 if TYPE_CHECKING:  # imported where used: `slipkit --help` and the other commands skip them
+    from detectors.live import LiveDetector
     from recorder.rigfile import RigConfig
     from recorder.session import RecordingResult, RecordingSession
 
@@ -170,6 +172,10 @@ def register(app: typer.Typer) -> None:
                 "--sync", help="Robot state per frame: interpolate (default) or last (last sample received)."
             ),
         ] = None,
+        detector: Annotated[
+            str | None, typer.Option("--detector", metavar="SPEC", help=DETECTOR_HELP)
+        ] = None,
+        model: Annotated[Path | None, typer.Option("--model", metavar="FILE", help=MODEL_HELP)] = None,
     ) -> None:
         """Record one trial: every TakkTile frame, every RTDE sample and a 100 Hz /sync/sample stream.
 
@@ -212,13 +218,14 @@ def register(app: typer.Typer) -> None:
                 INTERRUPTS.taken_over(first=signals.first, second=signals.second),
                 contextlib.ExitStack() as stack,
             ):
-                if sim:
-                    rig = rig.with_overrides(**_start_sim(stack, surface, duration))
-                if not rig.robot_url:
+                if not sim and not rig.robot_url:
                     raise CliError(
                         "no robot: pass --robot ur://HOST, set [robot] url in the --rig file, or use --sim"
                     )
-                result = _record(rig, out_dir, info, duration, sim=sim, signals=signals)
+                live = stack.enter_context(live_detector(detector, model))  # checked before the rig
+                if sim:
+                    rig = rig.with_overrides(**_start_sim(stack, surface, duration))
+                result = _record(rig, out_dir, info, duration, sim=sim, signals=signals, live=live)
         except Interrupted as exc:  # while the rig or the devices were starting
             raise exc.with_message(f"{exc.message} while starting; nothing was recorded") from exc
         if result is None:
@@ -230,6 +237,8 @@ def register(app: typer.Typer) -> None:
         typer.echo(f"recorded {result.path}")
         typer.echo(f"  contact: {CONTACT.note}")
         for line in format_report(result.timing, rig.rate_hz):
+            typer.echo(f"  {line}")
+        for line in detector_summary(live):
             typer.echo(f"  {line}")
 
 
@@ -253,7 +262,14 @@ def _start_sim(stack: contextlib.ExitStack, surface: str, duration: float | None
 
 
 def _record(
-    rig: RigConfig, out_dir: Path, info: TrialInfo, duration: float | None, *, sim: bool, signals: _Signals
+    rig: RigConfig,
+    out_dir: Path,
+    info: TrialInfo,
+    duration: float | None,
+    *,
+    sim: bool,
+    signals: _Signals,
+    live: LiveDetector | None,
 ) -> RecordingResult | None:
     from recorder.session import RecorderConfig, RecordingSession
     from slipkit.devices import open_ft300, open_robot, open_takktile
@@ -266,6 +282,7 @@ def _record(
         git_revision=git_revision(),
         configuration={"command": "record", "sim": sim, "duration_s": duration},
         contact=CONTACT,
+        detector=live,
     )
     session = RecordingSession(
         config,

@@ -16,6 +16,8 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from schemas.vocabulary import standard_radius_m
+from slipkit.detection import DETECTOR_HELP, MODEL_HELP, live_detector
+from slipkit.detection import load as load_detector_options
 from slipkit.errors import CliError
 from slipkit.interrupts import INTERRUPTS, Interrupted
 from slipkit.outdir import output_directory
@@ -245,6 +247,10 @@ def register(app: typer.Typer) -> None:
                 "[rig.safety] keys override it. The merged rig is stored in each trial.",
             ),
         ] = None,
+        detector: Annotated[
+            str | None, typer.Option("--detector", metavar="SPEC", help=DETECTOR_HELP)
+        ] = None,
+        model: Annotated[Path | None, typer.Option("--model", metavar="FILE", help=MODEL_HELP)] = None,
     ) -> None:
         """Run a campaign plan: surfaces x maneuvers x speeds x forces x repeats, one trial file each.
 
@@ -255,8 +261,7 @@ def register(app: typer.Typer) -> None:
         fix the cause and rerun with --resume. Ctrl-C, SIGTERM and SIGHUP stop the arm and set the
         trial aside (exit status 130, 143, 129); a second one stops waiting for its file to finish.
         """
-        from maneuvers.campaign import ABORTED_DIR, CampaignConfig, CampaignRunner, check_outputs
-        from maneuvers.errors import TrialAbortedError
+        from maneuvers.campaign import CampaignConfig, CampaignRunner, check_outputs
         from maneuvers.plan import load_plan
         from maneuvers.planrig import recorder_rig
         from recorder.rigfile import read_rig
@@ -270,40 +275,52 @@ def register(app: typer.Typer) -> None:
         out_dir = out if out is not None else plan.output_dir
         output_directory(out_dir, "--out" if out is not None else "plan.output.directory", create=False)
         if dry_run:
+            load_detector_options(detector, model)  # checked, not started
             _dry_run(plan, out_dir, resume=resume, sim=sim)
             return
         todo = check_outputs(plan, out_dir, resume=resume)
-        config = CampaignConfig(
-            out_dir=out_dir,
-            resume=resume,
-            source="simulated" if sim else "recorded",
-            recorder_rig=recorder_rig(plan, rig_file.config if rig_file is not None else None),
-            git_revision=git_revision(),
-        )
         rigs = _sim_rigs(plan) if sim else _real_rigs(plan, ask=not yes)
-        runner = CampaignRunner(plan, config, rigs)
-        try:
-            reports = _run(runner, todo)
-        except Interrupted as exc:
-            raise exc.with_message(_interrupted_line(exc, runner, out_dir)) from exc
-        except Exception as exc:
-            if runner.reports and runner.reports[-1].error:  # the trial it ended, set aside
-                raise TrialAbortedError(_failed_line(runner)) from exc  # names where it is now
-            raise
-        aborted = [r for r in reports if r.status == "aborted"]
-        if aborted:
-            first = aborted[0]
-            kept = (
-                f"It is kept in {out_dir / ABORTED_DIR}"
-                if first.path is not None
-                else "It ended before its recording began: nothing of it was recorded"
+        with contextlib.ExitStack() as stack:
+            live = stack.enter_context(live_detector(detector, model))  # one for the whole campaign
+            config = CampaignConfig(
+                out_dir=out_dir,
+                resume=resume,
+                source="simulated" if sim else "recorded",
+                recorder_rig=recorder_rig(plan, rig_file.config if rig_file is not None else None),
+                git_revision=git_revision(),
+                detector=live,
             )
-            raise TrialAbortedError(
-                f"trial {first.trial.name} ended early: {first.message} {kept}; "
-                f"{_recorded(runner)} of {len(plan.trials)} trials are recorded. "
-                "Fix the cause, then rerun with --resume."
-            )
-        _err.print(f"done: {_recorded(runner)} of {len(plan.trials)} trials in {out_dir}")
+            runner = CampaignRunner(plan, config, rigs)
+            _campaign(runner, plan, todo, out_dir)
+
+
+def _campaign(runner: CampaignRunner, plan: Plan, todo: list[TrialSpec], out_dir: Path) -> None:
+    """Run the trials to do and say how the campaign ended."""
+    from maneuvers.campaign import ABORTED_DIR
+    from maneuvers.errors import TrialAbortedError
+
+    try:
+        reports = _run(runner, todo)
+    except Interrupted as exc:
+        raise exc.with_message(_interrupted_line(exc, runner, out_dir)) from exc
+    except Exception as exc:
+        if runner.reports and runner.reports[-1].error:  # the trial it ended, set aside
+            raise TrialAbortedError(_failed_line(runner)) from exc  # names where it is now
+        raise
+    aborted = [r for r in reports if r.status == "aborted"]
+    if aborted:
+        first = aborted[0]
+        kept = (
+            f"It is kept in {out_dir / ABORTED_DIR}"
+            if first.path is not None
+            else "It ended before its recording began: nothing of it was recorded"
+        )
+        raise TrialAbortedError(
+            f"trial {first.trial.name} ended early: {first.message} {kept}; "
+            f"{_recorded(runner)} of {len(plan.trials)} trials are recorded. "
+            "Fix the cause, then rerun with --resume."
+        )
+    _err.print(f"done: {_recorded(runner)} of {len(plan.trials)} trials in {out_dir}")
 
 
 def _recorded(runner: CampaignRunner) -> int:
