@@ -1,7 +1,8 @@
 """Viewer layouts: one for the recordings slipkit logs, one for trial MCAP files opened raw.
 
 `trial_blueprint` arranges what `log_trial` and the live view send: the plots in a column (pressures,
-then speed and ω, normal force, the slip series and the state lanes), the taxel image beside them
+then speed and ω, normal force, the slip series, a live detector's answers beside the label when the
+trial has them, and the state lanes), the taxel image beside them
 above the 3D path and the metadata. `raw_trial_blueprint` plots a trial's MCAP topics as Rerun's
 MCAP importer exposes them (one struct component per message) by mapping struct fields onto
 `Scalars` with component mappings.
@@ -28,6 +29,17 @@ SHIPPED_BLUEPRINT: Final = Path(__file__).with_name("slipkit_trial.rbl")
 MCAP_LOG_TIME: Final = "message_log_time"
 SYNC_COMPONENT: Final = "slipkit_msgs.msg.SyncSample:message"
 STATE_COMPONENT: Final = "slipkit_msgs.msg.ManeuverState:message"
+
+
+_UNIT_AXIS: Final = rrb.ScalarAxis(range=(-0.1, 1.1), zoom_lock=True)
+DETECTOR_VIEW: Final = "Detector: slip probability, detected slip, true label"
+
+
+def _detector_lane() -> rrb.TimeSeriesView:
+    """The detector's answers with the label drawn over them, so a miss or a late answer shows."""
+    return _series(
+        DETECTOR_VIEW, ent.DETECTOR, contents=[f"{ent.DETECTOR}/**", ent.SLIP_SERIES], axis_y=_UNIT_AXIS
+    )
 
 
 def _series(name: str, origin: str, **kwargs: object) -> rrb.TimeSeriesView:
@@ -62,12 +74,14 @@ def trial_blueprint(
     trail_s: float = 1.0,
     live: bool = False,
     look_at_m: tuple[float, float, float] | None = None,
+    detector: bool = False,
 ) -> rrb.Blueprint:
     """The layout of a logged trial (or live view): related series grouped, taxels beside the plots.
 
     The 3D view shows the TCP positions of the last `trail_s` seconds before the time cursor (the
     whole path is also drawn, statically, by the offline logger). A live layout follows the
-    newest data. `look_at_m` aims the 3D camera (base frame) from above and to the side.
+    newest data. `look_at_m` aims the 3D camera (base frame) from above and to the side. With
+    `detector`, a lane plots the detector's probability and detected slip over the true label.
     """
     pressure: list[rrb.View] = [_series("Pressure, zeroed [kPa]", ent.PRESSURE_KPA)]
     if raw_counts:
@@ -79,9 +93,10 @@ def trial_blueprint(
             _series("ω about the sensor normal [rad/s]", "/omega"),
         ),
         _series("Normal force [N]", ent.FORCE),
-        _series("Slip label", ent.SLIP_SERIES, axis_y=rrb.ScalarAxis(range=(-0.1, 1.1), zoom_lock=True)),
+        _series("Slip label", ent.SLIP_SERIES, axis_y=_UNIT_AXIS),
+        *([_detector_lane()] if detector else []),
         rrb.StateTimelineView(name="Slip state / maneuver phase", origin=ent.STATE),
-        row_shares=[3.0] * len(pressure) + [2.0, 2.0, 1.2, 1.6],
+        row_shares=[3.0] * len(pressure) + [2.0, 2.0, 1.2] + ([1.6] if detector else []) + [1.6],
     )
     side = rrb.Vertical(
         rrb.TensorView(

@@ -27,6 +27,10 @@ FORCE_TARGET: Final = "/force/target"
 FORCE_CONTROLLER: Final = "/force/controller"
 
 SLIP_SERIES: Final = "/slip/label"
+#: A live detector's answers (/detector/output), plotted beside the label.
+DETECTOR: Final = "/detector"
+DETECTOR_PROBABILITY: Final = "/detector/probability"
+DETECTOR_SLIP: Final = "/detector/slip"
 STATE: Final = "/state"
 SLIP_STATE: Final = "/state/slip"
 PHASE_STATE: Final = "/state/phase"

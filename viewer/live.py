@@ -5,6 +5,7 @@
     view.wait_ready(2.0)         # optional: let the sink open before the loop starts
     view.offer(sync_sample)      # from the 100 Hz loop: a non-blocking append, ~4 µs
     view.offer_state(maneuver_state)
+    view.offer_detector(rows)    # a live detector's answers (config.detector: the blueprint's lane)
     view.stop()                  # bounded wait; the worker is a daemon thread
 
 `offer` appends the message to a bounded queue (a deque: no lock, no thread woken) and returns; a
@@ -38,19 +39,27 @@ import rerun.blueprint as rrb
 
 from labeller.config import LabelConfig
 from labeller.label import label_samples
+from schemas.detection import DetectorOutputRows
 from schemas.metadata import TrialInfo
 from viewer import entities as ent
 from viewer.blueprint import APPLICATION_ID, trial_blueprint
 from viewer.document import trial_markdown
 from viewer.errors import ViewerError
 from viewer.process import grpc_url, port_open, spawn_viewer
-from viewer.series import LaneState, StreamOptions, log_maneuver_rows, log_styles, log_sync_rows
+from viewer.series import (
+    LaneState,
+    StreamOptions,
+    log_detector_rows,
+    log_maneuver_rows,
+    log_styles,
+    log_sync_rows,
+)
 from viewer.surfaces import SurfaceGeometry, surface_archetype, surface_geometry
 
 log = logging.getLogger(__name__)
 
 SINKS: Final = ("connect", "spawn", "save")
-_SYNC, _STATE = 0, 1
+_SYNC, _STATE, _DETECTOR = 0, 1, 2
 _VECTORS: Final = ("pressure_kpa", "pressure_zeroed_kpa", "pressure_zeroed_counts", "tcp_pose", "tcp_speed",
                    "tcp_force")  # fmt: skip
 
@@ -146,6 +155,7 @@ class LiveViewConfig:
     connect_timeout_s: float = 0.5
     trail_s: float = 30.0
     wall_offset_ns: int | None = None  # wall - monotonic ns (TrialWriter.anchor); None: measured at start
+    detector: bool = False  # a live detector's answers come too (`offer_detector`): show its lane
 
     def __post_init__(self) -> None:
         if self.sink not in SINKS:
@@ -224,6 +234,11 @@ class LiveView:
     def offer_state(self, state: ManeuverStateLike, wall_ns: int | None = None) -> bool:
         """Queue one /maneuver/state message (or executor CycleRecord) without blocking, like `offer`."""
         return self._put(_STATE, state, wall_ns)
+
+    def offer_detector(self, rows: DetectorOutputRows) -> bool:
+        """Queue a live detector's answers (one tick's rows) without blocking, like `offer`; they
+        are plotted at their samples' host time (stamp_ns + the wall-clock offset)."""
+        return self._put(_DETECTOR, rows, None)
 
     def _put(self, kind: int, message: object, wall_ns: int | None) -> bool:
         if len(self._queue) >= self.config.queue_size:
@@ -339,8 +354,9 @@ class LiveView:
 
     def _blueprint(self) -> rrb.Blueprint:
         top = self._surface.top_m if self._surface is not None else None
+        cfg = self.config
         return trial_blueprint(
-            raw_counts=self.config.raw_counts, trail_s=self.config.trail_s, live=True, look_at_m=top
+            raw_counts=cfg.raw_counts, trail_s=cfg.trail_s, live=True, look_at_m=top, detector=cfg.detector
         )
 
     def _new_recording(self) -> rr.RecordingStream:
@@ -352,7 +368,8 @@ class LiveView:
     def _attach(self, rec: rr.RecordingStream) -> None:
         """Static styles and the metadata, then the recording is live."""
         cfg = self.config
-        log_styles(rec, StreamOptions(raw_counts=cfg.raw_counts, label=cfg.label), maneuver=True)
+        streams = StreamOptions(raw_counts=cfg.raw_counts, label=cfg.label)
+        log_styles(rec, streams, maneuver=True, detector=cfg.detector)
         rec.log(ent.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True, strict=True)
         if cfg.trial is not None and self._surface is not None:
             rec.log(ent.SURFACE, surface_archetype(self._surface), static=True, strict=True)
@@ -405,6 +422,16 @@ class LiveView:
             host = frame.get_column("log_time_ns").to_numpy()
             sample = np.full(frame.height, self._last_sample, dtype=np.int64)
             log_maneuver_rows(rec, frame, self._lanes, host_time_ns=host, sample=sample)
+        answers = [m for kind, m, _ in batch if kind == _DETECTOR]
+        if answers:
+            rows = DetectorOutputRows.concatenate(answers)
+            log_detector_rows(
+                rec,
+                rows.probability.astype(np.float64),
+                rows.slip.astype(np.float64),
+                host_time_ns=rows.stamp_ns + self._wall_offset_ns,
+                sample=rows.sync_seq,
+            )
 
     def _close(self) -> None:
         rec, self._rec = self._rec, None

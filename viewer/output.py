@@ -71,7 +71,8 @@ def blueprint_for(options: LogOptions, data: TrialData | None = None) -> rrb.Blu
     """The layout the recordings of `options` open with (the 3D camera aimed at `data`'s path)."""
     if options.raw:
         return raw_trial_blueprint()
-    return trial_blueprint(raw_counts=options.raw_counts, look_at_m=path_centre(data))
+    detector = data is not None and data.has_detector
+    return trial_blueprint(raw_counts=options.raw_counts, look_at_m=path_centre(data), detector=detector)
 
 
 def path_centre(data: TrialData | None) -> tuple[float, float, float] | None:

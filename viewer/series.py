@@ -3,7 +3,8 @@
 `log_sync_rows` takes a /sync/sample frame already passed through `labeller.label_samples` (so the
 fingertip-frame speed, ω and the slip label have exactly one implementation) and sends each stream
 with one `send_columns` call; `log_maneuver_rows` does the same for /maneuver/state.
-`log_styles` sends the static series names, colours and state-lane styles once per recording.
+`log_detector_rows` sends a live detector's answers (/detector/output). `log_styles` sends the static
+series names, colours and state-lane styles once per recording.
 """
 
 from __future__ import annotations
@@ -88,7 +89,9 @@ def _static(rec: rr.RecordingStream, entity: str, archetype: rr.AsComponents) ->
     rec.log(entity, archetype, static=True, strict=True)
 
 
-def log_styles(rec: rr.RecordingStream, options: StreamOptions, *, maneuver: bool) -> None:
+def log_styles(
+    rec: rr.RecordingStream, options: StreamOptions, *, maneuver: bool, detector: bool = False
+) -> None:
     """Static names, colours and state styles of every stream."""
     taxels = [f"taxel {i}" for i in range(6)]
     _static(rec, ent.PRESSURE_KPA, rr.SeriesLines(names=taxels, colors=_TAXEL_COLORS))
@@ -110,6 +113,27 @@ def log_styles(rec: rr.RecordingStream, options: StreamOptions, *, maneuver: boo
         phase_colors = [_PHASE_COLORS.get(n, 0x607D8BFF) for n in names]
         _static(rec, ent.PHASE_STATE, rr.StateConfiguration(values=names, colors=phase_colors))
     _static(rec, ent.TCP, rr.Points3D.from_fields(radii=0.004))
+    if detector:
+        _static(
+            rec,
+            ent.DETECTOR_PROBABILITY,
+            rr.SeriesLines(names="detector: slip probability", colors=0x1E88E5FF),
+        )
+        slip = rr.SeriesLines(names="detector: slip (2 consecutive ≥ 0.5)", colors=0x212121FF, widths=2.0)
+        _static(rec, ent.DETECTOR_SLIP, slip)
+
+
+def log_detector_rows(
+    rec: rr.RecordingStream, probability: F64, slip: F64, *, host_time_ns: I64, sample: I64
+) -> dict[str, int]:
+    """A detector's answers on both timelines: `sample` is the /sync/sample each answers for."""
+    n = len(sample)
+    if n == 0:
+        return {}
+    times = time_columns(host_time_ns, sample)
+    rec.send_columns(ent.DETECTOR_PROBABILITY, times, scalar_columns(probability), strict=True)
+    rec.send_columns(ent.DETECTOR_SLIP, times, scalar_columns(slip), strict=True)
+    return {ent.DETECTOR_PROBABILITY: n, ent.DETECTOR_SLIP: n}
 
 
 def pressure_source(frame: pl.DataFrame) -> tuple[str, F64]:

@@ -1,9 +1,9 @@
 """Bulk logging of one trial into a `rerun.RecordingStream`: every stream with one `send_columns`.
 
 `read_trial` loads a trial file through `schemas.trial.TrialReader` (polars frames of /sync/sample
-and, when present, /maneuver/state); `log_trial` labels the samples with the labeller's pure
-functions and logs the series, state lanes, taxel images, the 3D TCP path over the surface and the
-metadata document. Nothing here loops over samples in Python.
+and, when present, /maneuver/state and /detector/output); `log_trial` labels the samples with the
+labeller's pure functions and logs the series, state lanes, a live detector's answers, taxel
+images, the 3D TCP path over the surface and the metadata document. Nothing here loops over samples in Python.
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ from labeller.frames import vector
 from labeller.label import label_samples
 from labeller.validity import live_channels
 from schemas.errors import TrialError
-from schemas.metadata import Calibration, RigInfo, SoftwareInfo, TimingReport, TrialInfo
-from schemas.topics import MANEUVER_STATE, SYNC_SAMPLE
+from schemas.metadata import Calibration, DetectorInfo, RigInfo, SoftwareInfo, TimingReport, TrialInfo
+from schemas.topics import DETECTOR_OUTPUT, MANEUVER_STATE, SYNC_SAMPLE
 from schemas.trial import TrialReader
 from viewer import entities as ent
 from viewer.columns import F64, I64
@@ -32,6 +32,7 @@ from viewer.errors import TrialInputError, ViewerError
 from viewer.series import (
     LaneState,
     StreamOptions,
+    log_detector_rows,
     log_maneuver_rows,
     log_styles,
     log_sync_rows,
@@ -73,6 +74,13 @@ class TrialData:
     software: SoftwareInfo | None = None
     timing: TimingReport | None = None
     path: Path | None = None
+    detector: pl.DataFrame | None = None  # /detector/output, when a detector ran live
+    detector_info: DetectorInfo | None = None
+
+    @property
+    def has_detector(self) -> bool:
+        """Whether there are answers to show (no lane for a trial without them)."""
+        return self.detector is not None and self.detector.height > 0
 
 
 @dataclass(frozen=True)
@@ -102,6 +110,7 @@ def read_trial(path: Path | str, *, frames: bool = True) -> TrialData:
                 topics = ", ".join(sorted(reader.channels)) or "none"
                 raise TrialInputError(f"{path}: no {SYNC_SAMPLE} stream to view (topics: {topics}).")
             maneuver = reader.frame(MANEUVER_STATE) if MANEUVER_STATE in reader.channels else None
+            detector = reader.frame(DETECTOR_OUTPUT) if DETECTOR_OUTPUT in reader.channels else None
             return TrialData(
                 trial=reader.trial,
                 sync=reader.frame(SYNC_SAMPLE),
@@ -111,6 +120,8 @@ def read_trial(path: Path | str, *, frames: bool = True) -> TrialData:
                 software=reader.software,
                 timing=reader.timing,
                 path=path,
+                detector=detector,
+                detector_info=reader.detector,
             )
     except TrialError as exc:
         raise TrialInputError(f"{str(exc).rstrip('.')}; slipkit view needs a trial file.") from exc
@@ -163,7 +174,7 @@ def log_trial(rec: rr.RecordingStream, data: TrialData, options: LogOptions | No
     options = options or LogOptions()
     labelled = label_frame(data, options.label)
     has_maneuver = data.maneuver is not None and data.maneuver.height > 0
-    log_styles(rec, options.streams, maneuver=has_maneuver)
+    log_styles(rec, options.streams, maneuver=has_maneuver, detector=data.has_detector)
     source, pressure = pressure_source(labelled)
     finite = pressure[np.isfinite(pressure)]
     if finite.size:  # one colour scale for the whole trial
@@ -180,11 +191,13 @@ def log_trial(rec: rr.RecordingStream, data: TrialData, options: LogOptions | No
         state_host = data.maneuver.get_column("log_time_ns").cast(pl.Int64).to_numpy()
         state_sample = maneuver_samples(data.sync, data.maneuver)
         rows |= log_maneuver_rows(rec, data.maneuver, lanes, host_time_ns=state_host, sample=state_sample)
+    if data.detector is not None and data.has_detector:
+        rows |= _log_detector(rec, data.detector)
     surface = _log_world(rec, data, labelled, options)
     notes = [f"slip rule: {options.label.to_dict()}"]
     if source == "counts":
         notes.append("no calibrated pressures in this trial: taxels show zeroed ADC counts")
-    records = (data.rig, data.calibration, data.software, data.timing)
+    records = (data.rig, data.calibration, data.software, data.timing, data.detector_info)
     rec.log(
         ent.TRIAL_DOCUMENT,
         rr.TextDocument(
@@ -196,6 +209,18 @@ def log_trial(rec: rr.RecordingStream, data: TrialData, options: LogOptions | No
     slip = int(labelled.get_column("slip").fill_null(False).sum())
     return LogSummary(
         rows=rows, samples=labelled.height, slip_samples=slip, surface=surface, pressure_source=source
+    )
+
+
+def _log_detector(rec: rr.RecordingStream, output: pl.DataFrame) -> dict[str, int]:
+    """/detector/output at the host time and index of the sample each answer is for (its header
+    stamp is that /sync/sample's)."""
+    return log_detector_rows(
+        rec,
+        output.get_column("probability").cast(pl.Float64).to_numpy(),
+        output.get_column("slip").cast(pl.Float64).to_numpy(),
+        host_time_ns=output.get_column("header_stamp_ns").cast(pl.Int64).to_numpy(),
+        sample=output.get_column("sync_seq").cast(pl.Int64).to_numpy(),
     )
 
 

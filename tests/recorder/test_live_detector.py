@@ -26,7 +26,12 @@ from sim.launcher import SimRig
 from slipkit.devices import open_robot, open_takktile
 from tests.conftest import SimRigPool
 from tests.detectors import plugins
+from tests.viewer.conftest import rows_by_entity
+from tests.viewer.test_detector_lane import view_names
 from tests.wait import wait_until
+from viewer import entities as ent
+from viewer import save_trial
+from viewer.blueprint import DETECTOR_VIEW
 
 pytestmark = pytest.mark.slow
 TRIAL_S = 2.0
@@ -170,3 +175,14 @@ def test_a_hanging_detector_costs_no_sample_and_the_recording_stops_on_time(
     died = [m for level, m, _ in trial.entries if level == 2]
     assert died and "no answer for 0.5 s" in died[0]
     assert trial.result.timing.duration_s < TRIAL_S + 3.0
+
+
+def test_the_recorded_trial_opens_in_the_viewer_with_the_detector_lane(
+    working: Trial, tmp_path: Path
+) -> None:
+    out = tmp_path / "live.rrd"
+    viewed = save_trial(working.result.path, out)
+    assert working.output is not None and viewed.summary is not None
+    assert viewed.summary.rows[ent.DETECTOR_PROBABILITY] == len(working.output)
+    assert rows_by_entity(out)[ent.DETECTOR_SLIP] == len(working.output)
+    assert DETECTOR_VIEW in view_names(out)
