@@ -22,6 +22,7 @@ child within a deadline whatever it is doing.
 
 from __future__ import annotations
 
+import collections
 import logging
 import multiprocessing as mp
 import multiprocessing.connection as mpc
@@ -46,6 +47,7 @@ from schemas.metadata import DetectorInfo
 log = logging.getLogger(__name__)
 
 RUNNER = "child process"
+PREDICT_TIMES = 4096
 # Messages from the child: a 24-byte header (kind, count, value) then the payload.
 _HEAD = struct.Struct("<qqq")
 _READY, _ANSWERS, _ERROR = 1, 2, 3
@@ -102,6 +104,7 @@ class LiveDetector:
         ):
             raise DetectorError(f"{detector.identity.name}: unusable input {spec}")
         self.ring = max(self.config.ring_samples or 4096, 8 * self.window, 2 * self.config.max_batch)
+        self._all_channels = self.channels.tolist() == list(range(6))
         self._rule = ConsecutiveRule()
         self._process: Any = None
         self._wake: mpc.Connection | None = None
@@ -119,7 +122,9 @@ class LiveDetector:
         self.dropped = 0  # skipped by a lagging child, or overwritten before it read them
         self.invalid = 0  # windows with non-finite counts (a dead barometer): not predicted
         self.late = 0  # answers that came after their trial ended
-        self.inference_ns: list[int] = []  # per predict call, this trial
+        self.predict_calls = 0
+        # predict's time per call, the last PREDICT_TIMES calls of this trial (the p50/p99 of counters)
+        self.inference_ns: collections.deque[int] = collections.deque(maxlen=PREDICT_TIMES)
 
     # -- lifecycle ----------------------------------------------------------------------------
     def start(self) -> Self:
@@ -229,13 +234,16 @@ class LiveDetector:
         )
 
     def begin(self) -> None:
-        """A new trial: no window spans two trials, the rule and the counters start afresh."""
+        """A new trial: no window spans two trials, the rule and the counters start afresh
+        (DetectorError if the child was never started or is closed; a dead one stays dead)."""
+        if self._process is None and self.failure is None:
+            raise DetectorError("start the live detector (start() or `with`) before recording with it")
         self._start = self._written
         self._header[_START] = self._start
         self._rule.reset()
         self._oldest_wait = None
-        self.offered = self.answered = self.dropped = self.invalid = self.late = 0
-        self.inference_ns = []
+        self.offered = self.answered = self.dropped = self.invalid = self.late = self.predict_calls = 0
+        self.inference_ns.clear()
 
     def offer(self, batch: SampleBatch) -> None:
         """Hand the tick's samples to the child; never waits, never raises."""
@@ -244,8 +252,14 @@ class LiveDetector:
         k = len(batch.seq)
         if k == 0:
             return
-        counts = batch.pressure_zeroed_counts[:, self.channels]
-        at = (self._written + np.arange(k)) % self.ring
+        counts = batch.pressure_zeroed_counts
+        if not self._all_channels:
+            counts = counts[:, self.channels]
+        first = self._written % self.ring
+        if first + k <= self.ring:  # slices, not an index array: this runs in the loop's tick
+            at: slice | npt.NDArray[np.int64] = slice(first, first + k)
+        else:
+            at = (self._written + np.arange(k)) % self.ring
         self._samples[at] = counts
         self._seq[at] = batch.seq
         self._stamp[at] = batch.stamp_ns
@@ -302,7 +316,7 @@ class LiveDetector:
             "dropped": self.dropped,
             "invalid": self.invalid,
             "unanswered": self.pending,
-            "predict_calls": len(self.inference_ns),
+            "predict_calls": self.predict_calls,
             "predict_p50_us": int(np.percentile(ns, 50) // 1000),
             "predict_p99_us": int(np.percentile(ns, 99) // 1000),
         }
@@ -329,28 +343,42 @@ class LiveDetector:
             self._oldest_wait = time.monotonic() if self.pending > 0 else None
 
     def _rows(self, dropped: int, predict_ns: int, payload: bytes) -> DetectorOutputRows | None:
-        """One answer message: window ends, probabilities (NaN: not predicted), and how many
-        older windows the child dropped before them."""
+        """One answer message: window ends (ascending), probabilities (NaN: not predicted), and
+        how many older windows the child dropped before them."""
         n = len(payload) // 12
         ends = np.frombuffer(payload, dtype=np.int64, count=n)
         probability = np.frombuffer(payload, dtype=np.float32, count=n, offset=8 * n).copy()
-        current = ends >= self._start + self.window - 1  # answers from before `begin` are late
-        if ends.size == 0 or current[-1]:
-            self.dropped += dropped
-        self.late += int(np.count_nonzero(~current))
-        ends, probability = ends[current], probability[current]
         if predict_ns:
             self.inference_ns.append(predict_ns)
-        invalid = np.isnan(probability)
-        self.invalid += int(np.count_nonzero(invalid))
-        # An answer whose sample left the ring has no seq to name it by (a child a ring behind).
-        usable = ~invalid & (ends >= self._written - self.ring)
-        self.dropped += int(np.count_nonzero(~invalid & ~usable))
-        ends, probability = ends[usable], probability[usable]
+            self.predict_calls += 1
+        first_current = self._start + self.window - 1  # answers from before `begin` are late
+        if n and ends[0] < first_current:
+            current = ends >= first_current
+            self.late += int(np.count_nonzero(~current))
+            ends, probability = ends[current], probability[current]
+        if ends.size == 0 and n:
+            return None  # all late; so are the windows it dropped
+        self.dropped += dropped
+        usable = None
+        if np.isnan(probability).any():  # windows with non-finite counts: not predicted
+            usable = ~np.isnan(probability)
+            self.invalid += int(ends.size - np.count_nonzero(usable))
+        oldest = self._written - self.ring  # an answer whose sample left the ring has no seq
+        if ends.size and ends[0] < oldest:
+            gone = ends < oldest
+            self.dropped += int(np.count_nonzero(gone if usable is None else gone & usable))
+            usable = ~gone if usable is None else usable & ~gone
+        if usable is not None:
+            ends, probability = ends[usable], probability[usable]
         if ends.size == 0:
             return None
         self.answered += int(ends.size)
-        at = ends % self.ring
+        first = int(ends[0]) % self.ring
+        at = (
+            slice(first, first + ends.size)
+            if first + ends.size <= self.ring and ends[-1] - ends[0] == ends.size - 1
+            else ends % self.ring
+        )
         return DetectorOutputRows(
             sync_seq=self._seq[at].copy(),
             stamp_ns=self._stamp[at].copy(),

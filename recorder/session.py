@@ -144,6 +144,9 @@ class SessionStatus:
     streams: dict[str, StreamStats]
     rates_hz: dict[str, float]  # over the last second or so: takktile, robot, sync
     last: SyncBatch | None  # the newest tick's /sync/samples (its last row is the newest)
+    detector: Mapping[str, int] | None = None  # the live detector's counts (None: no detector)
+    detector_failure: str | None = None  # why it stopped
+    detector_last: DetectorOutputRows | None = None  # its newest answers (the last row is the newest)
 
 
 class _RateMeter:
@@ -212,6 +215,7 @@ class RecordingSession:
         self._rates = _RateMeter()
         self._subscribers: list[queue.Queue[SyncBatch]] = []
         self._detector_subscribers: list[queue.Queue[DetectorOutputRows]] = []
+        self._last_detector: DetectorOutputRows | None = None
         self.subscriber_drops = 0
         self._realtime = RealtimeSettings(
             switch_interval_s=config.switch_interval_s, freeze_gc=config.freeze_gc
@@ -468,6 +472,7 @@ class RecordingSession:
                 self.subscriber_drops += len(batch)
 
     def _remember_detector(self, rows: DetectorOutputRows) -> None:
+        self._last_detector = rows
         for q in self._detector_subscribers:
             try:
                 q.put_nowait(rows)
@@ -714,7 +719,18 @@ class RecordingSession:
             streams=streams,
             rates_hz=self._rates.update(now, counts),
             last=self._last,
+            **self._detector_status(),
         )
+
+    def _detector_status(self) -> dict[str, Any]:
+        detector = self.config.detector
+        if detector is None:
+            return {}
+        return {
+            "detector": dict(detector.counters()),
+            "detector_failure": detector.failure,
+            "detector_last": self._last_detector,
+        }
 
     # -- replay ----------------------------------------------------------------------------
     def replay(self, progress: Callable[[int], None] | None = None) -> RecordingResult:

@@ -84,4 +84,26 @@ def render_status(status: SessionStatus, *, trial: str, hint: str = "") -> Rende
         ):
             bars.add_row(f"p{channel}", _bar(zeroed), f"{_fmt(kpa, '8.3f')} kPa", f"{_fmt(zeroed, '+.3f')}")
         parts.append(bars)
+    detector = _detector_line(status)
+    if detector is not None:
+        parts.append(detector)
     return Group(*parts)
+
+
+def _detector_line(status: SessionStatus) -> Text | None:
+    """The live detector's newest answer and its counts, or why it stopped."""
+    if status.detector is None:
+        return None
+    if status.detector_failure is not None:
+        return Text(f"detector stopped: {status.detector_failure}", style="bold red")
+    c = status.detector
+    counts = f"answered {c.get('answered', 0)}, dropped {c.get('dropped', 0)}"
+    last = status.detector_last
+    if last is None or len(last) == 0:
+        return Text(f"detector: no answer yet   {counts}", style="dim")
+    slip = bool(last.slip[-1])
+    return Text.assemble(
+        "detector: ",
+        ("SLIP  " if slip else "static", "bold red" if slip else "green"),
+        f"  p {float(last.probability[-1]):.2f}   {counts}",
+    )

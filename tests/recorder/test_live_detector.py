@@ -4,6 +4,7 @@ metadata; a detector that is killed, raises or hangs costs the recording no samp
 
 from __future__ import annotations
 
+import io
 import os
 import signal
 import time
@@ -13,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 import pytest
+from rich.console import Console
 
 from detectors.live import LiveConfig, LiveDetector
 from detectors.rule import ConsecutiveRule
@@ -24,6 +26,7 @@ from schemas.metadata import DetectorInfo, TrialInfo
 from schemas.trial import TrialReader
 from sim.launcher import SimRig
 from slipkit.devices import open_robot, open_takktile
+from slipkit.recordview import render_status
 from tests.conftest import SimRigPool
 from tests.detectors import plugins
 from tests.viewer.conftest import rows_by_entity
@@ -46,6 +49,7 @@ class Trial:
     detector: DetectorInfo | None
     entries: list[tuple[int, str, dict[str, str]]]  # the detector's /diagnostics: level, message, values
     live: LiveDetector
+    panel: str = ""  # the live panel near the trial's end
 
 
 def record(rig: SimRig, out: Path, live: LiveDetector, *, during: object = None) -> Trial:
@@ -63,6 +67,8 @@ def record(rig: SimRig, out: Path, live: LiveDetector, *, during: object = None)
             during(session)
         end = time.monotonic() + TRIAL_S
         wait_until(lambda: time.monotonic() >= end or session.failed, what="the trial's end", poll_s=0.05)
+        panel = io.StringIO()
+        Console(file=panel, width=120).print(render_status(session.status(), trial="live"))
     finally:
         result = session.stop(timeout_s=10.0)  # a hung detector must not hold the stop up
     with TrialReader(result.path) as reader:
@@ -74,7 +80,7 @@ def record(rig: SimRig, out: Path, live: LiveDetector, *, during: object = None)
             if s.name == DIAGNOSTIC_NAME
         ]
         return Trial(result, reader.frame(topics.SYNC_SAMPLE), reader.frame(topics.TAKKTILE_RAW), output,
-                     reader.detector, entries, live)  # fmt: skip
+                     reader.detector, entries, live, panel.getvalue())  # fmt: skip
 
 
 def assert_every_sample(trial: Trial) -> None:
@@ -137,6 +143,10 @@ def test_the_detector_is_named_in_the_trial_metadata(working: Trial) -> None:
     assert "2 consecutive outputs" in info.rule
 
 
+def test_the_live_panel_shows_the_detectors_answer(working: Trial) -> None:
+    assert "detector: " in working.panel and "answered" in working.panel
+
+
 def test_killing_the_detector_costs_the_recording_no_sample(sim_rig: SimRig, tmp_path: Path) -> None:
     with LiveDetector(plugins.TrendDetector()) as live:
         pid = live.pid
@@ -161,6 +171,7 @@ def test_a_detector_that_raises_costs_the_recording_no_sample(sim_rig: SimRig, t
     assert_every_sample(trial)
     died = [m for level, m, _ in trial.entries if level == 2]
     assert died and "RuntimeError: the model fell over" in died[0]
+    assert "detector stopped: predict raised RuntimeError" in trial.panel
 
 
 def test_a_hanging_detector_costs_no_sample_and_the_recording_stops_on_time(
