@@ -119,6 +119,7 @@ def main() -> None:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="slipkit-bench-live-") as tmp:
         folder = Path(tmp)
+        paced(folder / "warm-up.mcap", 1.0, None)  # first-use costs (layouts, imports) in neither run
         base_costs, base_late = paced(folder / "without.mcap", args.seconds, None)
         with LiveDetector(BusyDetector(args.window, args.predict_ms)) as live:
             costs, late = paced(folder / "with.mcap", args.seconds, live)

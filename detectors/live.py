@@ -7,12 +7,13 @@
 
 It is the recorder's side consumer (`recorder.sidecar.SideConsumer`, matched structurally: the
 detectors never import the recorder). `offer` copies the tick's zeroed counts into a ring of
-samples in shared memory and writes 8 bytes to a non-blocking pipe to wake the child: no lock is
-shared with the child, nothing is pickled, and a full pipe (a child that stopped reading) is
-simply not written, so the loop can never wait on the detector. The child predicts on every
-window it has not answered yet, up to `max_batch` at once; when it lags further than that it
-answers the newest windows and reports the skipped ones as dropped. Answers come back on a second
-pipe, read without waiting by `drain`, which applies the detection rule (`detectors.rule`).
+samples in shared memory and bumps a shared counter: no lock is shared with the child, nothing is
+pickled and no system call is made, so the loop can never wait on the detector (nor be switched
+out for it: the child looks at the counter on its own clock, every `poll_s`, rather than being
+woken by the loop). The child predicts on every window it has not answered yet, up to
+`max_batch` at once; when it lags further than that it answers the newest windows and reports the
+skipped ones as dropped. Answers come back on a pipe, read without waiting by `drain`, which
+applies the detection rule (`detectors.rule`). Closing the other pipe tells the child to exit.
 
 A detector that raises, returns nonsense, hangs (no answer within `stall_s`) or whose process
 dies (SIGKILL) only ends the detection: the runner marks itself dead with the reason (`failure`),
@@ -26,7 +27,7 @@ import collections
 import logging
 import multiprocessing as mp
 import multiprocessing.connection as mpc
-import os
+import select
 import signal
 import struct
 import time
@@ -75,12 +76,13 @@ class LiveConfig:
     start_timeout_s: float = 30.0  # for the child to start, load the detector and predict once
     stall_s: float = 2.0  # a window unanswered for this long: the detector hangs, and is ended
     close_timeout_s: float = 1.0  # for the child to exit by itself before it is terminated
+    poll_s: float = 0.005  # how often an idle child looks for new samples (adds half of it to latency)
     start_method: str = "spawn"  # never fork: the recorder has threads running
 
     def __post_init__(self) -> None:
         if self.max_batch < 1:
             raise DetectorError(f"max_batch must be >= 1, got {self.max_batch}")
-        for name in ("start_timeout_s", "stall_s", "close_timeout_s"):
+        for name in ("start_timeout_s", "stall_s", "close_timeout_s", "poll_s"):
             if not getattr(self, name) > 0:
                 raise DetectorError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.start_method not in ("spawn", "forkserver"):
@@ -109,6 +111,7 @@ class LiveDetector:
         self._process: Any = None
         self._wake: mpc.Connection | None = None
         self._answers: mpc.Connection | None = None
+        self._poller: select.poll | None = None
         self._samples: npt.NDArray[np.float32] = np.zeros((0, self.channels.size), np.float32)
         self._header: npt.NDArray[np.int64] = np.zeros(2, np.int64)
         self._seq = np.zeros(self.ring, dtype=np.int64)
@@ -139,7 +142,8 @@ class LiveDetector:
         wake_reader, wake_writer = ctx.Pipe(duplex=False)
         answer_reader, answer_writer = ctx.Pipe(duplex=False)
         setup = {"samples": samples, "header": header, "wake": wake_reader, "answers": answer_writer,
-                 "window": self.window, "max_batch": self.config.max_batch}  # fmt: skip
+                 "window": self.window, "max_batch": self.config.max_batch,
+                 "poll_s": self.config.poll_s}  # fmt: skip
         process = ctx.Process(
             target=_serve, args=(self.detector,), kwargs=setup, name="slipkit-detector", daemon=True
         )
@@ -151,6 +155,10 @@ class LiveDetector:
             wake_reader.close()  # the child's ends: a dead child then reads as EOF
             answer_writer.close()
         self._process, self._wake, self._answers = process, wake_writer, answer_reader
+        # One poll object for the tick's look at the answers (Connection.poll builds a selector
+        # per call, ~10 times the cost).
+        self._poller = select.poll()
+        self._poller.register(answer_reader.fileno(), select.POLLIN)
         self._samples = np.frombuffer(samples, dtype=np.float32).reshape(self.ring, self.channels.size)
         self._header = np.frombuffer(header, dtype=np.int64)
         try:
@@ -158,7 +166,6 @@ class LiveDetector:
         except BaseException:
             self.close()
             raise
-        os.set_blocking(wake_writer.fileno(), False)
         return self
 
     def _wait_ready(self) -> None:
@@ -182,13 +189,14 @@ class LiveDetector:
         raise DetectorError(f"detector {name}'s process ended while starting ({_exit_text(self._process)})")
 
     def close(self) -> None:
-        """End the child: it exits when its wake-up pipe closes; one that does not within
+        """End the child: it exits when its first pipe closes; one that does not within
         `close_timeout_s` (a hung predict) is terminated, then killed."""
         process, self._process = self._process, None
         for conn in (self._wake, self._answers):
             if conn is not None:
                 conn.close()
         self._wake = self._answers = None
+        self._poller = None
         if process is None:
             return
         process.join(self.config.close_timeout_s)
@@ -272,13 +280,6 @@ class LiveDetector:
         self.offered += windows
         if self._oldest_wait is None:
             self._oldest_wait = time.monotonic()
-        assert self._wake is not None
-        try:
-            self._wake.send_bytes(struct.pack("<q", self._written))
-        except BlockingIOError:  # the child has not read its wake-ups: it has plenty already
-            pass
-        except OSError as exc:  # its end is gone: the child died (drain says how)
-            log.debug("detector wake-up failed: %s", exc)
 
     def drain(self, timeout_s: float = 0.0) -> DetectorOutputRows | None:
         """The answers that arrived, in order, with the detection rule applied (None: none).
@@ -327,7 +328,7 @@ class LiveDetector:
         assert conn is not None
         progressed = False
         try:
-            while conn.poll(0):
+            while self._ready():
                 kind, count, value, payload = _read(conn)
                 if kind == _ERROR:
                     self._die(payload.decode(errors="replace"))
@@ -341,6 +342,11 @@ class LiveDetector:
             self._die(f"the detector process ended ({_exit_text(self._process)})")
         if progressed:  # the stall clock restarts at every answer
             self._oldest_wait = time.monotonic() if self.pending > 0 else None
+
+    def _ready(self) -> bool:
+        """An answer (or the end of the pipe) waits to be read."""
+        assert self._poller is not None
+        return bool(self._poller.poll(0))
 
     def _rows(self, dropped: int, predict_ns: int, payload: bytes) -> DetectorOutputRows | None:
         """One answer message: window ends (ascending), probabilities (NaN: not predicted), and
@@ -437,6 +443,7 @@ def _serve(
     answers: mpc.Connection,
     window: int,
     max_batch: int,
+    poll_s: float,
 ) -> None:
     """The child's loop: wait for samples, predict the unanswered windows, send the answers."""
     # Ctrl-C at the terminal reaches the whole process group; the parent decides when we end.
@@ -458,11 +465,10 @@ def _serve(
     while True:
         written, start = int(shared[_WRITTEN]), int(shared[_START])
         first = max(done + 1, start + window - 1)
-        if first >= written:  # nothing new: sleep until the parent writes (EOF: it closed us)
+        if first >= written:  # nothing new: look again in a moment, or end when the parent says so
             try:
-                wake.recv_bytes()
-                while wake.poll(0):
-                    wake.recv_bytes()
+                if wake.poll(poll_s):
+                    wake.recv_bytes()  # the parent only ever closes this pipe: EOF
             except (EOFError, OSError):
                 return
             continue

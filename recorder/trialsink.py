@@ -35,6 +35,7 @@ from schemas.types import message_class
 from schemas.writer import TrialWriter
 
 SYNC_MODE_CODES = {"interpolate": 0, "last": 1}
+_NO_ANSWERS = DetectorOutputRows.concatenate([])
 FT_FRAME_ID = "ft300_sensor"
 
 
@@ -58,6 +59,7 @@ class TrialSink:
                        topics.SYNC_SAMPLE: 0, topics.DIAGNOSTICS: 0, topics.FT_WRENCH: 0}  # fmt: skip
         if side is not None:
             self.counts[topics.DETECTOR_OUTPUT] = 0
+            self._encode_detector_output(_NO_ANSWERS)  # its layout now (~60 ms), not in a tick
 
     def on_robots(self, samples: Sequence[Stamped[RobotSample]]) -> None:
         values = [s.value for s in samples]
@@ -149,19 +151,22 @@ class TrialSink:
         assert self._side is not None
         stamp = self._side.last_stamp_ns
         if rows is not None and len(rows):
-            encoded = encode.detector_output_rows(
-                wall_ns=rows.stamp_ns + self._wall_offset_ns(),
-                sync_seq=rows.sync_seq,
-                probability=rows.probability,
-                slip=rows.slip,
-                inference_ns=rows.inference_ns,
-            )
+            encoded = self._encode_detector_output(rows)
             log_ns = np.full(len(rows), stamp, dtype=np.int64)
             self._write(topics.DETECTOR_OUTPUT, encode.DETECTOR_OUTPUT, encoded, log_ns)
             if self._on_detector_output is not None:
                 self._on_detector_output(rows)
         if entries:
             self.on_diagnostics(stamp, entries)
+
+    def _encode_detector_output(self, rows: DetectorOutputRows) -> encode.Rows:
+        return encode.detector_output_rows(
+            wall_ns=rows.stamp_ns + self._wall_offset_ns(),
+            sync_seq=rows.sync_seq,
+            probability=rows.probability,
+            slip=rows.slip,
+            inference_ns=rows.inference_ns,
+        )
 
     def on_wrenches(self, samples: Sequence[Stamped[WrenchSample]]) -> None:
         """Wrist-sensor readings, raw, each stamped with its receive time."""
