@@ -3,8 +3,10 @@
 A recorder-like loop on absolute 100 Hz deadlines hands one `/sync/sample` per tick to the
 recorder's own sink (`recorder.trialsink.TrialSink`, writing a real trial file), once with a live
 detector beside it (`detectors.live.LiveDetector` in its child process, fed by
-`recorder.sidecar.SideFeed`) and once without: the baseline, measured in the same run. It reports
-the sink's cost per tick with and without the detector (median, p99), their ratio, the loop's
+`recorder.sidecar.SideFeed` as `RecordingSession` does) and once without: the baseline, measured in
+the same run. It reports
+the sink's cost per tick with and without the detector (mean, median, p99; the sink writes every
+fifth tick, so the mean is the fair figure), their ratio, the loop's
 lateness, the share of windows answered, and how many ticks after its sample an answer was
 written (the trial's log time minus header stamp).
 
@@ -87,10 +89,21 @@ def paced(path: Path, seconds: float, live: LiveDetector | None) -> tuple[list[f
     late: list[float] = []
     with TrialWriter(path, trial=TrialInfo(trial_id=path.stem)) as writer:
         side = None
+
+        def feed(sync: SyncBatch) -> None:  # what RecordingSession does with each tick's batch
+            if side is None:
+                return
+            rows, entries = side.tick(sync)
+            if entries:
+                sink.on_diagnostics(side.last_stamp_ns, entries)
+            if rows is not None:
+                sink.add_detector_output(rows, side.last_stamp_ns)
+
+        sink = TrialSink(writer, on_sync_batch=feed)
         if live is not None:
             live.begin()
             side = SideFeed(live)
-        sink = TrialSink(writer, side=side)
+            sink.expect_detector_output()
         deadline = time.monotonic_ns() + PERIOD_NS
         for k in range(round(seconds * 1e9 / PERIOD_NS)):
             ahead_s = (deadline - time.monotonic_ns()) / 1e9 - 0.001
@@ -103,9 +116,14 @@ def paced(path: Path, seconds: float, live: LiveDetector | None) -> tuple[list[f
             sync = batch(k, now, rng)
             begin = time.perf_counter_ns()
             sink.on_sync_batch(sync)
+            sink.end_tick(time.monotonic_ns())
             costs.append(float(time.perf_counter_ns() - begin))
             deadline += PERIOD_NS
-        sink.finish_side(1.0, time.monotonic_ns())
+        if side is not None:
+            rows, _ = side.finish(1.0)
+            if rows is not None:
+                sink.add_detector_output(rows, side.last_stamp_ns)
+        sink.flush()
     return costs, late
 
 
@@ -127,11 +145,13 @@ def main() -> None:
         with TrialReader(folder / "with.mcap") as reader:
             out = reader.frame(topics.DETECTOR_OUTPUT)
     delay_ticks = (out["log_time_ns"].to_numpy() - out["header_stamp_ns"].to_numpy()) / PERIOD_NS
-    median_with, median_without = statistics.median(costs), statistics.median(base_costs)
+    mean_with, mean_without = statistics.mean(costs), statistics.mean(base_costs)
     figures: dict[str, float | int | str] = {
         "ticks per loop": len(costs),
-        "sink us/tick, without detector (median)": median_without / 1e3,
-        "sink us/tick, with detector (median)": median_with / 1e3,
+        "sink us/tick, without detector (mean)": mean_without / 1e3,
+        "sink us/tick, with detector (mean)": mean_with / 1e3,
+        "sink us/tick, without detector (median)": statistics.median(base_costs) / 1e3,
+        "sink us/tick, with detector (median)": statistics.median(costs) / 1e3,
         "sink us/tick, without detector (p99)": percentile(base_costs, 99) / 1e3,
         "sink us/tick, with detector (p99)": percentile(costs, 99) / 1e3,
         "tick lateness p99 ms, without": percentile(base_late, 99) / 1e6,
@@ -142,11 +162,13 @@ def main() -> None:
         "answer delay p50 [ticks]": float(np.percentile(delay_ticks, 50)),
         "answer delay p99 [ticks]": float(np.percentile(delay_ticks, 99)),
         "predict p99 [us] (child)": counters["predict_p99_us"],
+        "offer to answer p50 [ms]": counters["answer_delay_p50_us"] / 1e3,
+        "offer to answer p99 [ms]": counters["answer_delay_p99_us"] / 1e3,
     }
     report(
         "live detector",
         figures,
-        ratio=("sink cost with / without detector (median)", median_with / median_without),
+        ratio=("sink cost with / without detector (mean)", mean_with / mean_without),
     )
 
 

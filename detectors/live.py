@@ -49,8 +49,9 @@ log = logging.getLogger(__name__)
 
 RUNNER = "child process"
 PREDICT_TIMES = 4096
-# Messages from the child: a 24-byte header (kind, count, value) then the payload.
-_HEAD = struct.Struct("<qqq")
+# Messages from the child: a 32-byte header (kind, dropped, predict ns, monotonic ns when sent)
+# then the payload. The monotonic clock is the system's, the same in both processes.
+_HEAD = struct.Struct("<qqqq")
 _READY, _ANSWERS, _ERROR = 1, 2, 3
 # Header slots shared with the child: samples written, first sample of the current trial.
 _WRITTEN, _START = 0, 1
@@ -74,7 +75,9 @@ class LiveConfig:
     max_batch: int = 64  # windows per predict call; a lagging child drops the older ones
     ring_samples: int = 0  # samples kept in shared memory; 0: max(4096, 8 windows)
     start_timeout_s: float = 30.0  # for the child to start, load the detector and predict once
-    stall_s: float = 2.0  # a window unanswered for this long: the detector hangs, and is ended
+    # No answer for this long while windows wait: the detector hangs, and is ended. Generous: a
+    # loaded machine can starve the child for a second or two without anything being wrong.
+    stall_s: float = 5.0
     close_timeout_s: float = 1.0  # for the child to exit by itself before it is terminated
     poll_s: float = 0.005  # how often an idle child looks for new samples (adds half of it to latency)
     start_method: str = "spawn"  # never fork: the recorder has threads running
@@ -116,6 +119,7 @@ class LiveDetector:
         self._header: npt.NDArray[np.int64] = np.zeros(2, np.int64)
         self._seq = np.zeros(self.ring, dtype=np.int64)
         self._stamp = np.zeros(self.ring, dtype=np.int64)
+        self._offered_ns = np.zeros(self.ring, dtype=np.int64)  # when each sample was offered
         self._written = 0  # samples written into the ring, ever
         self._start = 0  # the current trial's first sample
         self._oldest_wait: float | None = None  # when the oldest unanswered window was offered
@@ -128,6 +132,8 @@ class LiveDetector:
         self.predict_calls = 0
         # predict's time per call, the last PREDICT_TIMES calls of this trial (the p50/p99 of counters)
         self.inference_ns: collections.deque[int] = collections.deque(maxlen=PREDICT_TIMES)
+        # offer to answer of each answer's newest window (queue, predict, the way back), likewise
+        self.delay_ns: collections.deque[int] = collections.deque(maxlen=PREDICT_TIMES)
 
     # -- lifecycle ----------------------------------------------------------------------------
     def start(self) -> Self:
@@ -175,7 +181,7 @@ class LiveDetector:
         while time.monotonic() < deadline:
             if self._answers.poll(0.05):
                 try:
-                    kind, _, _, payload = _read(self._answers)
+                    kind, _, _, _, payload = _read(self._answers)
                 except (EOFError, OSError):
                     break
                 if kind == _READY:
@@ -252,6 +258,7 @@ class LiveDetector:
         self._oldest_wait = None
         self.offered = self.answered = self.dropped = self.invalid = self.late = self.predict_calls = 0
         self.inference_ns.clear()
+        self.delay_ns.clear()
 
     def offer(self, batch: SampleBatch) -> None:
         """Hand the tick's samples to the child; never waits, never raises."""
@@ -271,6 +278,7 @@ class LiveDetector:
         self._samples[at] = counts
         self._seq[at] = batch.seq
         self._stamp[at] = batch.stamp_ns
+        self._offered_ns[at] = time.monotonic_ns()
         before = self._written - self._start
         self._written += k
         self._header[_WRITTEN] = self._written  # after the samples: the child reads it first
@@ -310,7 +318,8 @@ class LiveDetector:
 
     def counters(self) -> dict[str, int]:
         """This trial's counts, for its diagnostics."""
-        ns = np.asarray(self.inference_ns or [0], dtype=np.int64)
+        ns = np.asarray(list(self.inference_ns) or [0], dtype=np.int64)  # one copy: the loop appends
+        delay = np.asarray(list(self.delay_ns) or [0], dtype=np.int64)
         return {
             "offered": self.offered,
             "answered": self.answered,
@@ -320,6 +329,8 @@ class LiveDetector:
             "predict_calls": self.predict_calls,
             "predict_p50_us": int(np.percentile(ns, 50) // 1000),
             "predict_p99_us": int(np.percentile(ns, 99) // 1000),
+            "answer_delay_p50_us": int(np.percentile(delay, 50) // 1000),
+            "answer_delay_p99_us": int(np.percentile(delay, 99) // 1000),
         }
 
     # -- answers --------------------------------------------------------------------------------
@@ -329,13 +340,13 @@ class LiveDetector:
         progressed = False
         try:
             while self._ready():
-                kind, count, value, payload = _read(conn)
+                kind, count, value, sent_ns, payload = _read(conn)
                 if kind == _ERROR:
                     self._die(payload.decode(errors="replace"))
                     return
                 if kind == _ANSWERS:
                     progressed = True
-                    rows = self._rows(count, value, payload)
+                    rows = self._rows(count, value, sent_ns, payload)
                     if rows is not None:
                         parts.append(rows)
         except (EOFError, OSError):
@@ -348,7 +359,7 @@ class LiveDetector:
         assert self._poller is not None
         return bool(self._poller.poll(0))
 
-    def _rows(self, dropped: int, predict_ns: int, payload: bytes) -> DetectorOutputRows | None:
+    def _rows(self, dropped: int, predict_ns: int, sent_ns: int, payload: bytes) -> DetectorOutputRows | None:
         """One answer message: window ends (ascending), probabilities (NaN: not predicted), and
         how many older windows the child dropped before them."""
         n = len(payload) // 12
@@ -379,6 +390,7 @@ class LiveDetector:
         if ends.size == 0:
             return None
         self.answered += int(ends.size)
+        self.delay_ns.append(sent_ns - int(self._offered_ns[int(ends[-1]) % self.ring]))
         first = int(ends[0]) % self.ring
         at = (
             slice(first, first + ends.size)
@@ -411,10 +423,10 @@ class LiveDetector:
             process.kill()  # a hung or failing child is not worth waiting for
 
 
-def _read(conn: mpc.Connection) -> tuple[int, int, int, bytes]:
+def _read(conn: mpc.Connection) -> tuple[int, int, int, int, bytes]:
     data = conn.recv_bytes()
-    kind, count, value = _HEAD.unpack_from(data)
-    return kind, count, value, data[_HEAD.size :]
+    kind, count, value, sent_ns = _HEAD.unpack_from(data)
+    return kind, count, value, sent_ns, data[_HEAD.size :]
 
 
 def _exit_text(process: Any) -> str:
@@ -458,9 +470,9 @@ def _serve(
     try:
         _check(detector.predict(np.zeros((1, window, channels), np.float32)), 1)  # loads lazily, first
     except Exception as exc:
-        answers.send_bytes(_HEAD.pack(_ERROR, 0, 0) + _describe(exc).encode())
+        answers.send_bytes(_HEAD.pack(_ERROR, 0, 0, 0) + _describe(exc).encode())
         return
-    answers.send_bytes(_HEAD.pack(_READY, 0, 0))
+    answers.send_bytes(_HEAD.pack(_READY, 0, 0, 0))
     done = -1  # the last window end answered (or dropped)
     while True:
         written, start = int(shared[_WRITTEN]), int(shared[_START])
@@ -487,11 +499,11 @@ def _serve(
             if valid.any():
                 probability[valid] = _check(detector.predict(windows[valid]), int(valid.sum()))
         except Exception as exc:
-            answers.send_bytes(_HEAD.pack(_ERROR, 0, 0) + _describe(exc).encode())
+            answers.send_bytes(_HEAD.pack(_ERROR, 0, 0, 0) + _describe(exc).encode())
             return
         elapsed = time.perf_counter_ns() - t0 if valid.any() else 0
         payload = ends.tobytes() + probability.tobytes()
-        answers.send_bytes(_HEAD.pack(_ANSWERS, dropped, elapsed) + payload)
+        answers.send_bytes(_HEAD.pack(_ANSWERS, dropped, elapsed, time.monotonic_ns()) + payload)
 
 
 def _check(probability: Any, n: int) -> npt.NDArray[np.float32]:

@@ -61,7 +61,7 @@ from recorder.rigfile import RigConfig
 from recorder.runtime import RealtimeSettings
 from recorder.sidecar import SideConsumer, SideFeed
 from recorder.sources import FrameLike, ReplaySource, RobotSample, Source, TakkTileDevice, TakkTileInfo
-from recorder.sync import SyncBatch, SyncConfig, SyncLoop
+from recorder.sync import DiagnosticEntry, SyncBatch, SyncConfig, SyncLoop
 from recorder.trialsink import TrialSink
 from recorder.ur import RobotGapDetector
 from schemas import topics
@@ -216,6 +216,7 @@ class RecordingSession:
         self._subscribers: list[queue.Queue[SyncBatch]] = []
         self._detector_subscribers: list[queue.Queue[DetectorOutputRows]] = []
         self._last_detector: DetectorOutputRows | None = None
+        self._side: SideFeed | None = None  # feeds config.detector, on the loop's thread
         self.subscriber_drops = 0
         self._realtime = RealtimeSettings(
             switch_interval_s=config.switch_interval_s, freeze_gc=config.freeze_gc
@@ -379,13 +380,11 @@ class RecordingSession:
             *((topics.DETECTOR_OUTPUT,) if detector is not None else ()),
         ):
             self._writer.register_topic(topic, topics.TOPIC_TYPES[topic])  # no first-write stall
-        side = None
+        self._sink = TrialSink(self._writer, on_sync_batch=self._remember)
         if detector is not None:
             detector.begin()
-            side = SideFeed(detector)
-        self._sink = TrialSink(
-            self._writer, on_sync_batch=self._remember, side=side, on_detector_output=self._remember_detector
-        )
+            self._side = SideFeed(detector)
+            self._sink.expect_detector_output()
         self._loop = (SyncLoop if replay is None else replay)(
             takktile=self._tk,
             robot=self._rb,
@@ -470,8 +469,19 @@ class RecordingSession:
                 q.put_nowait(batch)
             except queue.Full:  # a slow consumer loses samples; the loop never waits
                 self.subscriber_drops += len(batch)
+        if self._side is not None:
+            self._detector_output(*self._side.tick(batch))
 
-    def _remember_detector(self, rows: DetectorOutputRows) -> None:
+    def _detector_output(self, rows: DetectorOutputRows | None, entries: Sequence[DiagnosticEntry]) -> None:
+        """A live detector's answers and news: into the trial (the loop's thread, its one writer)
+        and to the detector's subscribers."""
+        assert self._side is not None and self._sink is not None
+        stamp = self._side.last_stamp_ns
+        if entries:
+            self._sink.on_diagnostics(stamp, entries)
+        if rows is None or len(rows) == 0:
+            return
+        self._sink.add_detector_output(rows, stamp)
         self._last_detector = rows
         for q in self._detector_subscribers:
             try:
@@ -546,10 +556,16 @@ class RecordingSession:
         try:
             if self._error is None and not self._abort.is_set():
                 loop.finish()
-                if self._sink is not None:
-                    self._sink.finish_side(self.config.detector_finish_s, self.clock.now_ns())
+                if self._side is not None:  # its answers to the last windows, then its summary
+                    self._side.last_stamp_ns = self._side.last_stamp_ns or self.clock.now_ns()
+                    self._detector_output(*self._side.finish(self.config.detector_finish_s))
         except BaseException as exc:
             self._error = exc
+        if self._sink is not None and not self._abort.is_set():
+            try:  # after a failed tick, what waits in the sink still goes into the file
+                self._sink.flush()
+            except BaseException as exc:
+                self._error = self._error or exc
         timing = self._timing_report(loop)
         complete = False
         try:

@@ -53,21 +53,32 @@ class SideConsumer(Protocol):
         ...
 
 
-class SideFeed:
-    """Drives one side consumer from the sink: offer, drain, and the diagnostics of its end."""
+#: How often the answers are taken (samples' clock): as often as the trial sink writes, since
+#: they cannot reach the file sooner (`recorder.trialsink.WRITE_BATCH_NS`); offering is every tick.
+DRAIN_EVERY_NS = 50_000_000
 
-    def __init__(self, consumer: SideConsumer) -> None:
+
+class SideFeed:
+    """Drives one side consumer for the session: offer every tick, drain every `drain_every_ns`,
+    and the diagnostics of its end."""
+
+    def __init__(self, consumer: SideConsumer, *, drain_every_ns: int = DRAIN_EVERY_NS) -> None:
         self.consumer = consumer
+        self.drain_every_ns = drain_every_ns
         self._failure: str | None = None  # reported once, when first seen
+        self._drained_ns: int | None = None
         self.last_stamp_ns = 0  # the newest sample offered: the log time of what is drained
 
     def tick(self, batch: SyncBatch) -> tuple[DetectorOutputRows | None, list[DiagnosticEntry]]:
-        """Offer the tick's samples and take the answers that came back."""
+        """Offer the tick's samples and, when due, take the answers that came back."""
         if self._failure is not None:
             return None, []
         self.last_stamp_ns = int(batch.stamp_ns[-1])
         try:
             self.consumer.offer(batch)
+            if self._drained_ns is not None and self.last_stamp_ns - self._drained_ns < self.drain_every_ns:
+                return None, []
+            self._drained_ns = self.last_stamp_ns
             rows = self.consumer.drain()
         except Exception as exc:  # a broken consumer must not end the trial
             log.exception("the side consumer failed; the recording goes on without it")

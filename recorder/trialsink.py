@@ -6,26 +6,30 @@
 * `/takktile/pressure`: every frame (NaN kPa and °C where they are unknown);
 * `/sync/sample`: one per frame, stamped with the frame's receive time;
 * `/ft/wrench`: every wrist-sensor reading, raw (when the force source is the FT300);
-* `/detector/output`: a live detector's answers (`recorder.sidecar`), written in the tick they are
-  drained: header stamp = the window's last sample's, log time = the newest sample offered then
-  (log time minus header stamp is how late the answer came, on the samples' clock);
+* `/detector/output`: a live detector's answers (`add_detector_output`, `recorder.sidecar`), in the
+  write batch of the tick that received them: header stamp = the window's last sample's, log time
+  = the newest sample offered by then (log time minus header stamp is how late the answer came);
 * `/diagnostics`: DiagnosticArray of the loop's entries (and the detector's end).
 
-The high-rate messages go through `recorder.encode`'s batch encoders (byte-identical, several
-times faster), one call per topic and tick: a live tick writes one or two rows of each.
+The high-rate messages go through `recorder.encode`'s batch encoders, one call per topic and
+*write batch*: the sink keeps what the ticks hand it for `batch_ns` of loop time (50 ms, five live
+ticks) and encodes and writes it together, because a live tick has one or two rows and numpy's
+cost per call, not per row, would dominate (docs/trial-format.md, Durability, counts the wait).
+A replay's ticks are longer than a batch: each is written as it comes. Sync batches still reach
+`on_sync_batch` subscribers at once.
 """
 
 from __future__ import annotations
 
 import threading
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
 
 from recorder import encode
 from recorder.handlers import Stamped
-from recorder.sidecar import SideFeed
 from recorder.sources import Compensated, FrameLike, RobotSample
 from recorder.sync import DiagnosticEntry, SyncBatch
 from recorder.wrench import WrenchSample
@@ -35,8 +39,24 @@ from schemas.types import message_class
 from schemas.writer import TrialWriter
 
 SYNC_MODE_CODES = {"interpolate": 0, "last": 1}
-_NO_ANSWERS = DetectorOutputRows.concatenate([])
 FT_FRAME_ID = "ft300_sensor"
+#: How long a live sample waits in the sink before it is encoded and written (loop time).
+WRITE_BATCH_NS = 50_000_000
+
+
+@dataclass
+class _Waiting:
+    """What the ticks handed over since the last write, per stream."""
+
+    robots: list[Stamped[RobotSample]] = field(default_factory=list)
+    frames: list[Stamped[FrameLike]] = field(default_factory=list)
+    compensated: list[Compensated] = field(default_factory=list)
+    batches: list[SyncBatch] = field(default_factory=list)
+    wrenches: list[Stamped[WrenchSample]] = field(default_factory=list)
+    answers: list[tuple[DetectorOutputRows, int]] = field(default_factory=list)  # with their log time
+
+    def __bool__(self) -> bool:
+        return bool(self.robots or self.frames or self.batches or self.wrenches or self.answers)
 
 
 class TrialSink:
@@ -47,21 +67,79 @@ class TrialSink:
         writer: TrialWriter,
         *,
         on_sync_batch: Callable[[SyncBatch], None] | None = None,
-        side: SideFeed | None = None,
-        on_detector_output: Callable[[DetectorOutputRows], None] | None = None,
+        batch_ns: int = WRITE_BATCH_NS,
     ) -> None:
         self.writer = writer
         self._on_sync_batch = on_sync_batch
-        self._side = side
-        self._on_detector_output = on_detector_output
+        self.batch_ns = batch_ns
+        self._waiting = _Waiting()
+        self._since_ns: int | None = None  # the end of the first tick whose data waits
         self._lock = threading.Lock()
         self.counts = {topics.ROBOT_STATE: 0, topics.TAKKTILE_RAW: 0, topics.TAKKTILE_PRESSURE: 0,
                        topics.SYNC_SAMPLE: 0, topics.DIAGNOSTICS: 0, topics.FT_WRENCH: 0}  # fmt: skip
-        if side is not None:
-            self.counts[topics.DETECTOR_OUTPUT] = 0
-            self._encode_detector_output(_NO_ANSWERS)  # its layout now (~60 ms), not in a tick
 
     def on_robots(self, samples: Sequence[Stamped[RobotSample]]) -> None:
+        self._waiting.robots.extend(samples)
+
+    def on_frames(self, frames: Sequence[Stamped[FrameLike]], compensated: Sequence[Compensated]) -> None:
+        self._waiting.frames.extend(frames)
+        self._waiting.compensated.extend(compensated)
+
+    def on_sync_batch(self, batch: SyncBatch) -> None:
+        self._waiting.batches.append(batch)
+        if self._on_sync_batch is not None:
+            self._on_sync_batch(batch)
+
+    def on_wrenches(self, samples: Sequence[Stamped[WrenchSample]]) -> None:
+        self._waiting.wrenches.extend(samples)
+
+    def expect_detector_output(self) -> None:
+        """A live detector will answer: plan its message layout now (~60 ms), not in a tick."""
+        self.counts.setdefault(topics.DETECTOR_OUTPUT, 0)
+        self._encode_answers(DetectorOutputRows.concatenate([]))
+
+    def add_detector_output(self, rows: DetectorOutputRows, log_ns: int) -> None:
+        """A live detector's answers, written with the tick's batch; `log_ns` is their log time."""
+        self._waiting.answers.append((rows, log_ns))
+
+    def end_tick(self, now_ns: int, *, final: bool = False) -> None:
+        """Write what waits once it has waited a batch's time (everything when `final`)."""
+        if not self._waiting:
+            return
+        if self._since_ns is None:
+            self._since_ns = now_ns
+        if final or now_ns - self._since_ns >= self.batch_ns:
+            self.flush()
+
+    def flush(self) -> None:
+        """Encode and write everything that waits, one writer call per topic."""
+        waiting, self._waiting, self._since_ns = self._waiting, _Waiting(), None
+        if waiting.robots:
+            self._write_robots(waiting.robots)
+        if waiting.frames:
+            self._write_frames(waiting.frames, waiting.compensated)
+        if waiting.batches:
+            self._write_sync(waiting.batches)
+        if waiting.wrenches:
+            self._write_wrenches(waiting.wrenches)
+        if waiting.answers:
+            self._write_answers(waiting.answers)
+
+    def _write_answers(self, answers: Sequence[tuple[DetectorOutputRows, int]]) -> None:
+        rows = DetectorOutputRows.concatenate([r for r, _ in answers])
+        log_ns = np.concatenate([np.full(len(r), t, dtype=np.int64) for r, t in answers])
+        self._write(topics.DETECTOR_OUTPUT, encode.DETECTOR_OUTPUT, self._encode_answers(rows), log_ns)
+
+    def _encode_answers(self, rows: DetectorOutputRows) -> encode.Rows:
+        return encode.detector_output_rows(
+            wall_ns=rows.stamp_ns + self._wall_offset_ns(),
+            sync_seq=rows.sync_seq,
+            probability=rows.probability,
+            slip=rows.slip,
+            inference_ns=rows.inference_ns,
+        )
+
+    def _write_robots(self, samples: Sequence[Stamped[RobotSample]]) -> None:
         values = [s.value for s in samples]
         ints = np.array([(s.seq, s.value.receive_ns, s.value.sample_ns) for s in samples], dtype=np.int64)
         receive_ns = ints[:, 1]
@@ -75,14 +153,14 @@ class TrialSink:
         )
         self._write(topics.ROBOT_STATE, encode.ROBOT_STATE, rows, receive_ns)
 
-    def on_frames(self, frames: Sequence[Stamped[FrameLike]], compensated: Sequence[Compensated]) -> None:
+    def _write_frames(self, frames: Sequence[Stamped[FrameLike]], compensated: Sequence[Compensated]) -> None:
         widths = [
             (len(c.pressure_kpa), len(f.value.pressure_adc)) for f, c in zip(frames, compensated, strict=True)
         ]
         if len(set(widths)) > 1:  # frames of different layouts: one batch per layout
             for width in sorted(set(widths)):
                 same = [i for i, w in enumerate(widths) if w == width]
-                self.on_frames([frames[i] for i in same], [compensated[i] for i in same])
+                self._write_frames([frames[i] for i in same], [compensated[i] for i in same])
             return
         ints = np.array([(f.seq, f.receive_ns, f.value.sample_ns) for f in frames], dtype=np.int64)
         seq, receive = ints[:, 0], ints[:, 1]
@@ -112,7 +190,8 @@ class TrialSink:
         )
         self._write(topics.TAKKTILE_PRESSURE, encode.TAKKTILE_PRESSURE, rows, receive)
 
-    def on_sync_batch(self, batch: SyncBatch) -> None:
+    def _write_sync(self, batches: Sequence[SyncBatch]) -> None:
+        batch = SyncBatch.joined(batches)
         r = batch.robot
         rows = encode.sync_sample_rows(
             wall_ns=batch.stamp_ns + self._wall_offset_ns(),
@@ -135,40 +214,8 @@ class TrialSink:
             ),
         )
         self._write(topics.SYNC_SAMPLE, encode.SYNC_SAMPLE, rows, batch.stamp_ns)
-        if self._on_sync_batch is not None:
-            self._on_sync_batch(batch)
-        if self._side is not None:
-            self._detector_output(*self._side.tick(batch))
 
-    def finish_side(self, timeout_s: float, now_ns: int) -> None:
-        """The trial ends: the side consumer's last answers and its summary (`timeout_s` at most);
-        `now_ns` stamps them when no sample was ever offered."""
-        if self._side is not None:
-            self._side.last_stamp_ns = self._side.last_stamp_ns or now_ns
-            self._detector_output(*self._side.finish(timeout_s))
-
-    def _detector_output(self, rows: DetectorOutputRows | None, entries: Sequence[DiagnosticEntry]) -> None:
-        assert self._side is not None
-        stamp = self._side.last_stamp_ns
-        if rows is not None and len(rows):
-            encoded = self._encode_detector_output(rows)
-            log_ns = np.full(len(rows), stamp, dtype=np.int64)
-            self._write(topics.DETECTOR_OUTPUT, encode.DETECTOR_OUTPUT, encoded, log_ns)
-            if self._on_detector_output is not None:
-                self._on_detector_output(rows)
-        if entries:
-            self.on_diagnostics(stamp, entries)
-
-    def _encode_detector_output(self, rows: DetectorOutputRows) -> encode.Rows:
-        return encode.detector_output_rows(
-            wall_ns=rows.stamp_ns + self._wall_offset_ns(),
-            sync_seq=rows.sync_seq,
-            probability=rows.probability,
-            slip=rows.slip,
-            inference_ns=rows.inference_ns,
-        )
-
-    def on_wrenches(self, samples: Sequence[Stamped[WrenchSample]]) -> None:
+    def _write_wrenches(self, samples: Sequence[Stamped[WrenchSample]]) -> None:
         """Wrist-sensor readings, raw, each stamped with its receive time."""
         n = len(samples)
         receive = np.fromiter((item.receive_ns for item in samples), dtype=np.int64, count=n)
@@ -196,7 +243,7 @@ class TrialSink:
     ) -> None:
         self.writer.write_cdr_many(topic, typename, rows, stamps_ns)
         with self._lock:
-            self.counts[topic] += len(rows)
+            self.counts[topic] = self.counts.get(topic, 0) + len(rows)
 
 
 def diagnostic_array(writer: TrialWriter, stamp_ns: int, entries: Sequence[DiagnosticEntry]) -> object:

@@ -65,5 +65,6 @@ def detector_summary(live: LiveDetector | None) -> list[str]:
     c = live.counters()
     return [
         f"detector: {c['answered']} of {c['offered']} windows answered ({c['dropped']} dropped while it "
-        f"lagged, {c['unanswered']} unanswered at the end), predict p99 {c['predict_p99_us'] / 1000:.1f} ms"
+        f"lagged, {c['unanswered']} unanswered at the end), predict p99 {c['predict_p99_us'] / 1000:.1f} ms, "
+        f"answered {c['answer_delay_p50_us'] / 1000:.1f} ms after its sample (median)"
     ]
