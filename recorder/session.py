@@ -20,7 +20,7 @@ is; the session closes it at the end either way.
 
 A live detector (`RecorderConfig.detector`, a `recorder.sidecar.SideConsumer` such as
 `detectors.live.LiveDetector`) sees every tick's samples and its answers are written on
-`/detector/output` in the tick that receives them; it can fail, hang or die without costing the
+`/detector/output` with the tick's write batch (taken every 50 ms); it can fail, hang or die without costing the
 trial a sample (its end is a /diagnostics entry). The session does not own it: a campaign hands
 the same one to every trial, and whoever made it closes it.
 

@@ -1,11 +1,13 @@
 """Side consumers: work that sees every tick's samples beside the recording and can never hold
 the loop up (a live slip detector; `detectors.live.LiveDetector` is one).
 
-The recorder knows them only by this protocol. The sink hands each tick's `SyncBatch` to the
-consumer (`offer`, which must return at once), takes the answers that came back (`drain`) and
-writes them on `/detector/output` in the same tick, on the loop's thread: the trial keeps one
-writer. A consumer that fails says so (`failure`) and is left alone from then on; its end is one
-/diagnostics entry and never the trial's.
+The recorder knows them only by this protocol. The session hands each tick's `SyncBatch` to the
+consumer (`offer`, which must return at once), takes the answers that came back (`drain`, every
+50 ms) and gives them to the trial sink, which writes them on `/detector/output` with its next
+write batch, on the loop's thread: the trial keeps one writer. A consumer that fails says so
+(`failure`) and is left alone from then on; its end is one /diagnostics entry and never the
+trial's. A replay passes the same object through `RecorderConfig.detector`, or feeds it by hand
+(`offer` each batch, `drain` when it wants the answers).
 """
 
 from __future__ import annotations
