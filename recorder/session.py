@@ -19,9 +19,9 @@ A wrist force/torque sensor (`wrench=`, an `recorder.ft_stream.FtStream` or a fa
 is; the session closes it at the end either way.
 
 A live detector (`RecorderConfig.detector`, a `recorder.sidecar.SideConsumer` such as
-`detectors.live.LiveDetector`) sees every tick's samples and its answers are written on
-`/detector/output` with the tick's write batch (taken every 50 ms); it can fail, hang or die without costing the
-trial a sample (its end is a /diagnostics entry). The session does not own it: a campaign hands
+`detectors.live.LiveDetector`) sees every tick's samples; its answers are taken every 50 ms and
+written on `/detector/output` with the sink's write batch. It can fail, hang or die without
+costing the trial a sample (its end is a /diagnostics entry). The session does not own it: a campaign hands
 the same one to every trial, and whoever made it closes it.
 
 Devices are passed as objects or zero-argument factories (`recorder.sources` protocols). Threads:
