@@ -18,9 +18,11 @@ from rich.console import Console
 
 from detectors.live import LiveConfig, LiveDetector
 from detectors.rule import ConsecutiveRule
+from recorder.clock import VirtualClock
 from recorder.rigfile import RigConfig
 from recorder.session import RecorderConfig, RecordingResult, RecordingSession
 from recorder.sidecar import DIAGNOSTIC_NAME
+from recorder.trialreplay import recorded_sources
 from schemas import topics
 from schemas.metadata import DetectorInfo, TrialInfo
 from schemas.trial import TrialReader
@@ -197,3 +199,28 @@ def test_the_recorded_trial_opens_in_the_viewer_with_the_detector_lane(
     assert viewed.summary.rows[ent.DETECTOR_PROBABILITY] == len(working.output)
     assert rows_by_entity(out)[ent.DETECTOR_SLIP] == len(working.output)
     assert DETECTOR_VIEW in view_names(out)
+
+
+def test_a_replay_takes_the_same_detector_and_accounts_for_every_window(
+    working: Trial, tmp_path: Path
+) -> None:
+    """The seam a replay uses: the same LiveDetector in RecorderConfig, a session on a virtual clock
+    as fast as possible; the child cannot keep up, so windows are dropped, and every one is counted."""
+    takktile, robot = recorded_sources(working.result.path)
+    with LiveDetector(plugins.TrendDetector(), LiveConfig(max_batch=8)) as live:
+        config = RecorderConfig(out_dir=tmp_path, trial=TrialInfo(trial_id="again"), detector=live)
+        result = RecordingSession(config, takktile=takktile, robot=robot, clock=VirtualClock()).replay()
+        counts = live.counters()
+    with TrialReader(result.path) as reader:
+        sync = reader.frame(topics.SYNC_SAMPLE).sort("seq")
+        out = reader.frame(topics.DETECTOR_OUTPUT)
+    windows = len(sync) - (plugins.WINDOW - 1)
+    assert counts["offered"] == windows == len(working.sync) - (plugins.WINDOW - 1)
+    assert counts["answered"] == len(out) > 0
+    assert counts["answered"] + counts["dropped"] + counts["unanswered"] + counts["invalid"] == windows
+    seqs = out["sync_seq"].to_numpy().astype(np.int64)
+    c = np.stack([sync[f"pressure_zeroed_counts_{i}"].to_numpy() for i in range(6)], axis=1)
+    expected = plugins.trend_probability(
+        np.stack([c[s - plugins.WINDOW + 1 : s + 1] for s in seqs]).astype(np.float32)
+    )
+    np.testing.assert_allclose(out["probability"].to_numpy(), expected, rtol=1e-6)
