@@ -67,11 +67,15 @@ def outputs_for(trials: Sequence[Path], save: Path | None) -> list[Path]:
     return [save / default_output(t).name for t in trials]
 
 
-def blueprint_for(options: LogOptions, data: TrialData | None = None) -> rrb.Blueprint:
-    """The layout the recordings of `options` open with (the 3D camera aimed at `data`'s path)."""
+def blueprint_for(
+    options: LogOptions, data: TrialData | None = None, *, detector: bool | None = None
+) -> rrb.Blueprint:
+    """The layout the recordings of `options` open with (the 3D camera aimed at `data`'s path; the
+    detector lane when `detector`, by default when `data` has a detector's answers)."""
     if options.raw:
         return raw_trial_blueprint()
-    detector = data is not None and data.has_detector
+    if detector is None:
+        detector = data is not None and data.has_detector
     return trial_blueprint(raw_counts=options.raw_counts, look_at_m=path_centre(data), detector=detector)
 
 
@@ -152,9 +156,12 @@ def save_trial(trial_path: Path | str, output: Path | str, options: LogOptions |
 
 
 def stream_trials(
-    trials: Sequence[Path], connect: Callable[[rr.RecordingStream, int, TrialData], None], options: LogOptions
+    trials: Sequence[Path],
+    connect: Callable[[rr.RecordingStream, int, Sequence[TrialData]], None],
+    options: LogOptions,
 ) -> tuple[list[ViewedTrial], list[rr.RecordingStream]]:
-    """Log each trial into its own recording, attached to its sink by `connect(rec, index, data)`.
+    """Log each trial into its own recording, attached to its sink by `connect(rec, index, datas)`
+    (`datas[index]` is the trial's; all of them, for a layout they share).
 
     The recordings are returned too: a served recording keeps its server alive only while it lives.
     """
@@ -163,7 +170,7 @@ def stream_trials(
     recordings: list[rr.RecordingStream] = []
     for index, (path, data) in enumerate(zip(trials, datas, strict=True)):
         rec = new_recording(data, options)
-        connect(rec, index, data)
+        connect(rec, index, datas)
         summary = _log(rec, data, options)
         recordings.append(rec)
         viewed.append(ViewedTrial(Path(path), data.trial.trial_id, rec.get_recording_id(), summary))
@@ -176,9 +183,14 @@ def send_to_viewer(trials: Sequence[Path], url: str, options: LogOptions | None 
     """Log trials straight into the viewer at `url` (e.g. the one `spawn_viewer` started)."""
     options = options or LogOptions()
 
-    def connect(rec: rr.RecordingStream, index: int, data: TrialData) -> None:
-        # all trials share one blueprint (one application id): aim it at the first trial's path
-        rec.connect_grpc(url, default_blueprint=blueprint_for(options, data) if index == 0 else None)
+    def connect(rec: rr.RecordingStream, index: int, datas: Sequence[TrialData]) -> None:
+        # all trials share one blueprint (one application id): aim it at the first trial's path,
+        # with the detector lane if any of them has a detector's answers
+        if index == 0:
+            detector = any(d.has_detector for d in datas)
+            rec.connect_grpc(url, default_blueprint=blueprint_for(options, datas[0], detector=detector))
+        else:
+            rec.connect_grpc(url, default_blueprint=None)
 
     viewed, recordings = stream_trials(trials, connect, options)
     for rec in recordings:

@@ -19,9 +19,10 @@ from schemas.types import message_class
 from schemas.writer import TrialWriter
 from sim.synthetic_maneuver import Script, messages, script, trial_info
 from tests.viewer.conftest import rows_by_entity
-from viewer import LiveView, LiveViewConfig, save_trial, trial_blueprint
+from viewer import LiveView, LiveViewConfig, LogOptions, read_trial, save_trial, trial_blueprint
 from viewer import entities as ent
 from viewer.blueprint import DETECTOR_VIEW
+from viewer.output import blueprint_for
 
 START_NS = 1_800_000_000_000_000_000
 WINDOW = 10
@@ -131,3 +132,14 @@ def test_the_live_view_shows_the_answers_as_they_come(tmp_path: Path) -> None:
     sample, probability = column(out, ent.DETECTOR_PROBABILITY)
     np.testing.assert_allclose(probability, probability_of(sample), rtol=1e-6)
     assert DETECTOR_VIEW in view_names(out)
+
+
+def test_trials_viewed_together_share_the_lane_if_any_has_answers(
+    trial: tuple[Path, Script], detected: Path, tmp_path: Path
+) -> None:
+    plain, with_answers = read_trial(trial[0]), read_trial(detected)
+    assert not plain.has_detector and with_answers.has_detector
+    blueprint_for(LogOptions(), plain, detector=True).save("probe", tmp_path / "shared.rbl")
+    blueprint_for(LogOptions(), plain).save("probe", tmp_path / "plain.rbl")
+    assert DETECTOR_VIEW in view_names(tmp_path / "shared.rbl")
+    assert DETECTOR_VIEW not in view_names(tmp_path / "plain.rbl")
