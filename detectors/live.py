@@ -18,18 +18,20 @@ applies the detection rule (`detectors.rule`). Closing the other pipe tells the 
 A detector that raises, returns nonsense, hangs (no answer within `stall_s`) or whose process
 dies (SIGKILL) only ends the detection: the runner marks itself dead with the reason (`failure`),
 logs it once, ends the child, and takes no more windows; the recording goes on. `close` ends the
-child within a deadline whatever it is doing.
+child within a deadline whatever it is doing, and on Linux the child dies with its parent.
 """
 
 from __future__ import annotations
 
 import collections
+import ctypes
 import logging
 import multiprocessing as mp
 import multiprocessing.connection as mpc
 import select
 import signal
 import struct
+import sys
 import time
 import traceback
 from dataclasses import dataclass
@@ -53,6 +55,7 @@ PREDICT_TIMES = 4096
 # then the payload. The monotonic clock is the system's, the same in both processes.
 _HEAD = struct.Struct("<qqqq")
 _READY, _ANSWERS, _ERROR = 1, 2, 3
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
 # Header slots shared with the child: samples written, first sample of the current trial.
 _WRITTEN, _START = 0, 1
 
@@ -196,7 +199,7 @@ class LiveDetector:
 
     def close(self) -> None:
         """End the child: it exits when its first pipe closes; one that does not within
-        `close_timeout_s` (a hung predict) is terminated, then killed."""
+        `close_timeout_s` (a hung predict) is killed (it ignores SIGTERM, see `_serve`)."""
         process, self._process = self._process, None
         for conn in (self._wake, self._answers):
             if conn is not None:
@@ -206,9 +209,6 @@ class LiveDetector:
         if process is None:
             return
         process.join(self.config.close_timeout_s)
-        if process.is_alive():
-            process.terminate()
-            process.join(self.config.close_timeout_s)
         if process.is_alive():
             process.kill()
             process.join(self.config.close_timeout_s)
@@ -458,9 +458,12 @@ def _serve(
     poll_s: float,
 ) -> None:
     """The child's loop: wait for samples, predict the unanswered windows, send the answers."""
-    # Ctrl-C at the terminal reaches the whole process group; the parent decides when we end.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    # Ctrl-C (or SIGTERM, SIGHUP) sent to the whole process group asks the recording to finish:
+    # the parent decides when we end (closing our pipe; killing us if we hang). Should the parent
+    # itself be killed, so are we, even inside a predict that never returns.
+    for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(signum, signal.SIG_IGN)
+    _die_with_parent()
     channels = len(detector.input.channels)
     ring_flat = np.frombuffer(samples, dtype=np.float32)
     ring = ring_flat.reshape(-1, channels)
@@ -504,6 +507,18 @@ def _serve(
         elapsed = time.perf_counter_ns() - t0 if valid.any() else 0
         payload = ends.tobytes() + probability.tobytes()
         answers.send_bytes(_HEAD.pack(_ANSWERS, dropped, elapsed, time.monotonic_ns()) + payload)
+
+
+def _die_with_parent() -> None:
+    """Linux: SIGKILL this process when the thread that started it ends (prctl PR_SET_PDEATHSIG);
+    elsewhere the child still ends at the EOF of its pipe, unless its predict hangs."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError) as exc:  # no prctl: the pipe's EOF is the only way down
+        log.debug("prctl(PR_SET_PDEATHSIG) failed: %s", exc)
 
 
 def _check(probability: Any, n: int) -> npt.NDArray[np.float32]:

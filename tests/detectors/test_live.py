@@ -6,8 +6,11 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
@@ -17,6 +20,7 @@ from detectors.errors import DetectorError
 from detectors.live import LiveConfig, LiveDetector
 from detectors.rule import ConsecutiveRule
 from schemas.detection import DetectorOutputRows
+from tests.cli import ROOT
 from tests.detectors import plugins
 from tests.wait import wait_until
 
@@ -176,3 +180,33 @@ def test_an_unpicklable_detector_is_refused_at_start() -> None:
     detector.model = lambda: None  # type: ignore[assignment]  # a lambda cannot cross to the child
     with pytest.raises(DetectorError, match="cannot start the detector process"):
         LiveDetector(detector).start()
+
+
+def test_a_hung_detector_dies_with_its_parent() -> None:
+    parent = subprocess.Popen(
+        [sys.executable, "-m", "tests.detectors.hang_parent"], cwd=ROOT, stdout=subprocess.PIPE, text=True
+    )
+    child = None
+    try:
+        assert parent.stdout is not None
+        line = parent.stdout.readline()
+        assert line.startswith("PID "), line
+        child = int(line.split()[1])
+        assert _running(child)
+        parent.kill()
+        parent.wait(timeout=10)
+        wait_until(lambda: not _running(child), what="the hung detector to die with its parent")
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+            parent.wait(timeout=10)
+        if child is not None and _running(child):  # the test failed: leave no orphan behind
+            os.kill(child, signal.SIGKILL)
+
+
+def _running(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")
