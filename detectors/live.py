@@ -141,7 +141,8 @@ class LiveDetector:
     # -- lifecycle ----------------------------------------------------------------------------
     def start(self) -> Self:
         """Start the child and wait until it has loaded the detector and answered a first window;
-        DetectorError (and nothing left running) if it does not."""
+        DetectorError (and nothing left running) if it does not. On Linux the child dies with the
+        thread that starts it: start it from the thread that outlives the recording (the main one)."""
         if self._process is not None:
             raise DetectorError("this live detector was already started")
         spawn = self.config.start_method == "spawn"
