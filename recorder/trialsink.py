@@ -6,7 +6,10 @@
 * `/takktile/pressure`: every frame (NaN kPa and °C where they are unknown);
 * `/sync/sample`: one per frame, stamped with the frame's receive time;
 * `/ft/wrench`: every wrist-sensor reading, raw (when the force source is the FT300);
-* `/diagnostics`: DiagnosticArray of the loop's entries.
+* `/detector/output`: a live detector's answers (`add_detector_output`, `recorder.sidecar`), in the
+  write batch of the tick that received them: header stamp = the window's last sample's, log time
+  = the newest sample offered by then (log time minus header stamp is how late the answer came);
+* `/diagnostics`: DiagnosticArray of the loop's entries (and the detector's end).
 
 The high-rate messages go through `recorder.encode`'s batch encoders, one call per topic and
 *write batch*: the sink keeps what the ticks hand it for `batch_ns` of loop time (50 ms, five live
@@ -31,6 +34,7 @@ from recorder.sources import Compensated, FrameLike, RobotSample
 from recorder.sync import DiagnosticEntry, SyncBatch
 from recorder.wrench import WrenchSample
 from schemas import topics
+from schemas.detection import DetectorOutputRows
 from schemas.types import message_class
 from schemas.writer import TrialWriter
 
@@ -49,9 +53,10 @@ class _Waiting:
     compensated: list[Compensated] = field(default_factory=list)
     batches: list[SyncBatch] = field(default_factory=list)
     wrenches: list[Stamped[WrenchSample]] = field(default_factory=list)
+    answers: list[tuple[DetectorOutputRows, int]] = field(default_factory=list)  # with their log time
 
     def __bool__(self) -> bool:
-        return bool(self.robots or self.frames or self.batches or self.wrenches)
+        return bool(self.robots or self.frames or self.batches or self.wrenches or self.answers)
 
 
 class TrialSink:
@@ -88,6 +93,15 @@ class TrialSink:
     def on_wrenches(self, samples: Sequence[Stamped[WrenchSample]]) -> None:
         self._waiting.wrenches.extend(samples)
 
+    def expect_detector_output(self) -> None:
+        """A live detector will answer: plan its message layout now (~60 ms), not in a tick."""
+        self.counts.setdefault(topics.DETECTOR_OUTPUT, 0)
+        self._encode_answers(DetectorOutputRows.concatenate([]))
+
+    def add_detector_output(self, rows: DetectorOutputRows, log_ns: int) -> None:
+        """A live detector's answers, written with the tick's batch; `log_ns` is their log time."""
+        self._waiting.answers.append((rows, log_ns))
+
     def end_tick(self, now_ns: int, *, final: bool = False) -> None:
         """Write what waits once it has waited a batch's time (everything when `final`)."""
         if not self._waiting:
@@ -108,6 +122,22 @@ class TrialSink:
             self._write_sync(waiting.batches)
         if waiting.wrenches:
             self._write_wrenches(waiting.wrenches)
+        if waiting.answers:
+            self._write_answers(waiting.answers)
+
+    def _write_answers(self, answers: Sequence[tuple[DetectorOutputRows, int]]) -> None:
+        rows = DetectorOutputRows.concatenate([r for r, _ in answers])
+        log_ns = np.concatenate([np.full(len(r), t, dtype=np.int64) for r, t in answers])
+        self._write(topics.DETECTOR_OUTPUT, encode.DETECTOR_OUTPUT, self._encode_answers(rows), log_ns)
+
+    def _encode_answers(self, rows: DetectorOutputRows) -> encode.Rows:
+        return encode.detector_output_rows(
+            wall_ns=rows.stamp_ns + self._wall_offset_ns(),
+            sync_seq=rows.sync_seq,
+            probability=rows.probability,
+            slip=rows.slip,
+            inference_ns=rows.inference_ns,
+        )
 
     def _write_robots(self, samples: Sequence[Stamped[RobotSample]]) -> None:
         values = [s.value for s in samples]
@@ -213,7 +243,7 @@ class TrialSink:
     ) -> None:
         self.writer.write_cdr_many(topic, typename, rows, stamps_ns)
         with self._lock:
-            self.counts[topic] += len(rows)
+            self.counts[topic] = self.counts.get(topic, 0) + len(rows)
 
 
 def diagnostic_array(writer: TrialWriter, stamp_ns: int, entries: Sequence[DiagnosticEntry]) -> object:
