@@ -29,6 +29,13 @@ class Format(StrEnum):
     MAT = "mat"  # the thesis training code's per-trial data.mat tree
 
 
+class NpyLayout(StrEnum):
+    """How the npy format stores a split's windows (labeller.export_npy)."""
+
+    SAMPLES = "samples"  # each sample once (M, 6) plus a window index: ~100x smaller
+    WINDOWS = "windows"  # every window materialised (N, W, 6), as before issue 16
+
+
 def _positive(name: str, value: float) -> None:
     if not (math.isfinite(value) and value > 0):
         raise LabelConfigError(f"{name} must be a finite number > 0, got {value!r}.")
@@ -143,6 +150,7 @@ class ExportConfig:
     formats: tuple[Format, ...] = (Format.PARQUET, Format.NPY)
     strict: bool = False
     npy_kpa: bool = False
+    npy_layout: NpyLayout = NpyLayout.SAMPLES
     resample_hz: float | None = None  # resample every trial onto this frame rate first
     include_aborted: bool = False  # also read the aborted/ and rejected/ folders of input directories
     windows_per_batch: int = 4096
@@ -187,6 +195,7 @@ class ExportConfig:
             "formats": [str(f) for f in self.formats],
             "strict": self.strict,
             "npy_kpa": self.npy_kpa,
+            "npy_layout": str(self.npy_layout),
             "resample_hz": self.resample_hz,
             "include_aborted": self.include_aborted,
         }

@@ -33,3 +33,11 @@ class DatasetExistsError(LabellerError, FileExistsError):
 
 class DatasetWriteError(LabellerError, OSError):
     """The dataset cannot be written: the disk is full, the folder is read-only or not there."""
+
+
+class DatasetSplitError(LabellerError, FileNotFoundError):
+    """A dataset has no such split in its npy export (or no npy export at all)."""
+
+
+class DatasetFileError(LabellerError, ValueError):
+    """A dataset's npy files are missing, malformed, or disagree with each other."""

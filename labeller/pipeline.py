@@ -37,7 +37,7 @@ from labeller.rates import check_rates
 from labeller.sources import SET_ASIDE_DIRS, find_trials
 from labeller.split import SplitItem, assign_splits
 from labeller.validity import describe
-from labeller.writers import FILE_NOTES, DatasetWriters, trial_entries
+from labeller.writers import DatasetWriters, file_notes, trial_entries
 
 log = logging.getLogger(__name__)
 
@@ -232,7 +232,7 @@ def export_dataset(
                 skipped=skipped,
                 damaged=damaged,
                 table=writers.table,
-                files={str(f): FILE_NOTES[f] for f in config.formats},
+                files=file_notes(config),
                 mat_dropped=writers.mat_dropped,
             )
         )

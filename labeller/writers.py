@@ -19,7 +19,7 @@ import polars as pl
 from labeller import export_mat, export_npy, export_parquet
 from labeller.balance import select, trial_rng
 from labeller.card import TrialEntry
-from labeller.config import SPLITS, ExportConfig, Format
+from labeller.config import SPLITS, ExportConfig, Format, NpyLayout
 from labeller.errors import LabellerError
 from labeller.frames import vector_columns
 from labeller.index import TrialIndex
@@ -34,7 +34,7 @@ MAT_SINGLE_WINDOW = (
     "its only kept window is left out of mat/ (the thesis loader fails with AxisError on a "
     "data.mat of one window); it is in the other formats"
 )
-#: Per-window arrays of a split besides the tensors: name -> (dtype, shape after N).
+#: Per-window arrays of a split besides the pressure: name -> (dtype, shape after N).
 SMALL_ARRAYS: dict[str, tuple[type[np.generic], tuple[int, ...]]] = {
     "labels": (np.int8, ()),
     "slip": (np.float32, (3,)),
@@ -42,6 +42,8 @@ SMALL_ARRAYS: dict[str, tuple[type[np.generic], tuple[int, ...]]] = {
     "trial_index": (np.int32, ()),
     "end_row": (np.int32, ()),
 }
+#: The pressure quantities of the npy format: name in the file names -> staged column prefix.
+PRESSURES = {"counts": "pressure_zeroed_counts", "kpa": "pressure_zeroed_kpa"}
 
 
 class TrialWindows:
@@ -74,7 +76,8 @@ class DatasetWriters:
         self.config = config
         self.formats = set(config.formats)
         self.width = config.window.length
-        self.tensors: dict[str, dict[str, export_npy.NpyStreamWriter]] = {}
+        self.tensors: dict[str, dict[str, export_npy.NpyStreamWriter]] = {}  # windows layout
+        self.samples: dict[str, dict[str, export_npy.NpyAppendWriter]] = {}  # samples layout
         self.small: dict[str, dict[str, export_npy.NpyStreamWriter]] = {}
         self.table: dict[tuple[str, str, str, str], int] = {}
         self.mat_dropped: list[tuple[str, str]] = []  # (trial id, why no data.mat was written)
@@ -84,20 +87,31 @@ class DatasetWriters:
             self._open_npy(indexed)
 
     def _open_npy(self, indexed: list[TrialIndex]) -> None:
-        self.background = export_npy.BackgroundWriter((self.config.windows_per_batch, self.width, 6))
-        names = ["pressure_counts", *(["pressure_kpa"] if self.config.npy_kpa else [])]
+        quantities = ["counts", *(["kpa"] if self.config.npy_kpa else [])]
+        materialised = self.config.npy_layout is NpyLayout.WINDOWS
+        if materialised:
+            self.background = export_npy.BackgroundWriter((self.config.windows_per_batch, self.width, 6))
+        small = dict(SMALL_ARRAYS)
+        if not materialised:
+            small["window_start"] = (np.int64, ())
         for split in SPLITS:
             n = sum(sum(i.kept) for i in indexed if i.split == split)
             folder = export_npy.split_dir(self.root, split)
-            self.tensors[split] = {
-                name: export_npy.NpyStreamWriter(
-                    folder / f"{name}.npy", (n, self.width, 6), np.float32
-                ).open()
-                for name in names
-            }
+            if materialised:
+                self.tensors[split] = {
+                    q: export_npy.NpyStreamWriter(
+                        folder / f"pressure_{q}.npy", (n, self.width, 6), np.float32
+                    ).open()
+                    for q in quantities
+                }
+            else:
+                self.samples[split] = {
+                    q: export_npy.NpyAppendWriter(folder / f"samples_{q}.npy", (6,), np.float32).open()
+                    for q in quantities
+                }
             self.small[split] = {
                 name: export_npy.NpyStreamWriter(folder / f"{name}.npy", (n, *tail), dtype).open()
-                for name, (dtype, tail) in SMALL_ARRAYS.items()
+                for name, (dtype, tail) in small.items()
             }
 
     def columns(self) -> list[str]:
@@ -126,10 +140,10 @@ class DatasetWriters:
             return
         counts = frame.select(vector_columns("pressure_zeroed_counts")).to_numpy().astype(np.float32)
         if Format.NPY in self.formats:
-            sources = {"pressure_counts": counts}
+            sources = {"counts": counts}
             if self.config.npy_kpa:
-                kpa = frame.select(vector_columns("pressure_zeroed_kpa")).to_numpy()
-                sources["pressure_kpa"] = kpa.astype(np.float32)
+                kpa = frame.select(vector_columns(PRESSURES["kpa"])).to_numpy()
+                sources["kpa"] = kpa.astype(np.float32)
             self._add_npy(index, item, windows, sources)
         if Format.MAT in self.formats and len(windows.ends) == 1:
             # The thesis loader squeezes the window axis away and fails (AxisError) on one window.
@@ -150,8 +164,25 @@ class DatasetWriters:
         export_parquet.write_table(table, path)
 
     def _add_npy(self, index: int, item: TrialIndex, windows: TrialWindows, sources: dict[str, F32]) -> None:
-        assert self.background is not None  # opened with the npy format
         ends = windows.ends
+        small = self.small[item.split]
+        if self.config.npy_layout is NpyLayout.WINDOWS:
+            self._add_tensors(item, ends, sources)
+        else:
+            covered = export_npy.covered_rows(ends, self.width, len(sources["counts"]))
+            # A window's first row, counted among the covered rows, plus the rows written before.
+            first = (np.cumsum(covered, dtype=np.int64) - 1)[ends - (self.width - 1)]
+            offsets = {q: w.write(sources[q][covered]) for q, w in self.samples[item.split].items()}
+            small["window_start"].write(first + offsets["counts"])
+        small["labels"].write(windows.labels)
+        small["slip"].write(windows.slip.astype(np.float32))
+        small["slip_type"].write(windows.kinds)
+        small["trial_index"].write(np.full(len(ends), index, dtype=np.int32))
+        small["end_row"].write(ends.astype(np.int32))
+
+    def _add_tensors(self, item: TrialIndex, ends: npt.NDArray[np.int64], sources: dict[str, F32]) -> None:
+        """The windows layout: every window gathered into the (N, W, 6) tensors."""
+        assert self.background is not None  # opened with the windows layout
         batch = self.config.windows_per_batch
         for start in range(0, len(ends), batch):
             chunk = ends[start : start + batch]
@@ -159,12 +190,6 @@ class DatasetWriters:
                 buffer, array = self.background.take_buffer()
                 rows = gather(sources[name], chunk, self.width, out=array[: len(chunk)])
                 self.background.put(writer, rows, buffer)
-        small = self.small[item.split]
-        small["labels"].write(windows.labels)
-        small["slip"].write(windows.slip.astype(np.float32))
-        small["slip_type"].write(windows.kinds)
-        small["trial_index"].write(np.full(len(ends), index, dtype=np.int32))
-        small["end_row"].write(ends.astype(np.int32))
 
     def _add_mat(self, item: TrialIndex, windows: TrialWindows, frame: pl.DataFrame, counts: F32) -> None:
         ends = windows.ends
@@ -186,6 +211,9 @@ class DatasetWriters:
         for writers in (*self.tensors.values(), *self.small.values()):
             for writer in writers.values():
                 writer.close()
+        for appending in self.samples.values():
+            for samples in appending.values():
+                samples.close()
 
     def abort(self) -> None:
         """Stop the writer thread after an error (the build directory is then removed)."""
@@ -200,6 +228,7 @@ class DatasetWriters:
         if Format.NPY in self.formats:
             ids = json.dumps([i.trial_id for i in indexed], indent=2) + "\n"
             (self.root / "npy" / "trials.json").write_text(ids, encoding="utf-8")
+            export_npy.write_layout(self.root, str(self.config.npy_layout), self.width)
         if Format.PARQUET in self.formats:
             for split in SPLITS:
                 members = [i for i in indexed if i.split == split]
@@ -260,13 +289,26 @@ FILE_NOTES = {
     Format.PARQUET: "samples/ and windows/ (one file per trial), trials/ (part-0), Hive-partitioned by "
     "split=train|val|test (see labeller.export_parquet); a window is the samples rows "
     "end_row-W+1..end_row of its trial.",
-    Format.NPY: "npy/<split>/pressure_counts.npy float32 (N, W, 6) zeroed counts, labels.npy int8, "
-    "slip.npy float32 (N, 3) [vx, vy, omega], slip_type.npy, trial_index.npy (into "
-    "npy/trials.json), end_row.npy; uncompressed, numpy.load(..., mmap_mode='r').",
     Format.MAT: "mat/<train|val|validation>/takktile_<object>/<maneuver>/<speed>/"
     "takktile_<trial>/data.mat in the thesis layout (its val/ is our test split; our val split "
     "is in validation/).",
 }
+NPY_NOTES = {
+    NpyLayout.SAMPLES: "npy/<split>/samples_counts.npy float32 (M, 6) zeroed counts, each sample once, "
+    "window_start.npy int64 (window k is rows window_start[k] .. +W-1), labels.npy int8, slip.npy "
+    "float32 (N, 3) [vx, vy, omega], slip_type.npy, trial_index.npy (into npy/trials.json), "
+    "end_row.npy; uncompressed; read with labeller.windowview.open_split.",
+    NpyLayout.WINDOWS: "npy/<split>/pressure_counts.npy float32 (N, W, 6) zeroed counts, labels.npy "
+    "int8, slip.npy float32 (N, 3) [vx, vy, omega], slip_type.npy, trial_index.npy (into "
+    "npy/trials.json), end_row.npy; uncompressed, numpy.load(..., mmap_mode='r').",
+}
+
+
+def file_notes(config: ExportConfig) -> dict[str, str]:
+    """What each exported format's files hold, for the card."""
+    return {
+        str(f): NPY_NOTES[config.npy_layout] if f is Format.NPY else FILE_NOTES[f] for f in config.formats
+    }
 
 
 def trial_entries(indexed: list[TrialIndex]) -> list[TrialEntry]:

@@ -18,7 +18,7 @@ from rich.progress import (
 )
 from rich.table import Table
 
-from labeller.config import Balance, ExportConfig, Format, Holdout, WindowConfig
+from labeller.config import Balance, ExportConfig, Format, Holdout, NpyLayout, WindowConfig
 from labeller.pipeline import ExportResult, export_dataset
 from slipkit.commands.label_options import (
     ContactForce,
@@ -169,8 +169,20 @@ def register(app: typer.Typer) -> None:
         invalid_speed: InvalidSpeed = 0.3,
         contact_force: ContactForce = 0.5,
         npy_kpa: Annotated[
-            bool, typer.Option("--npy-kpa", help="Also write pressure_kpa.npy (zeroed kPa windows).")
+            bool,
+            typer.Option(
+                "--npy-kpa", help="Also write the zeroed kPa (samples_kpa.npy or pressure_kpa.npy)."
+            ),
         ] = False,
+        npy_layout: Annotated[
+            NpyLayout,
+            typer.Option(
+                "--npy-layout",
+                help="samples: each sample once with a window index (read with "
+                "labeller.windowview.open_split); windows: every window materialised as "
+                "pressure_counts.npy (N, W, 6), each sample stored up to W times.",
+            ),
+        ] = NpyLayout.SAMPLES,
         resample_hz: Annotated[
             float | None,
             typer.Option(
@@ -197,6 +209,7 @@ def register(app: typer.Typer) -> None:
             formats=parse_formats(formats),
             strict=strict,
             npy_kpa=npy_kpa,
+            npy_layout=npy_layout,
             resample_hz=resample_hz,
             include_aborted=include_aborted,
         )

@@ -28,6 +28,7 @@ from labeller.resample import resample
 from labeller.samples import label_trial
 from labeller.sources import SET_ASIDE_DIRS, discover, load_trial
 from labeller.windows import segment_starts
+from labeller.windowview import open_split
 from maneuvers.campaign import ABORTED_DIR
 from schemas.metadata import RigInfo, TrialInfo
 from sim.synthetic_phases import TrialSpec, slide, static, trial_info, write_trial
@@ -235,8 +236,10 @@ def test_item10_invalid_samples_are_counted_and_never_inside_a_window(
         "invalid samples (a non-finite pressure, pose, speed or force): 12"
         in (tmp_path / "ds" / "README.md").read_text()
     )
-    tensors = np.load(tmp_path / "ds" / "npy" / "train" / "pressure_counts.npy", mmap_mode="r")
-    assert np.isfinite(tensors).all()
+    tensors = open_split(tmp_path / "ds", "train").windows(slice(None))
+    assert len(tensors) and np.isfinite(tensors).all()
+    # only rows inside kept windows are stored, so no invalid sample is
+    assert np.isfinite(np.load(tmp_path / "ds" / "npy" / "train" / "samples_counts.npy")).all()
     windows = pl.read_parquet(tmp_path / "ds" / "windows" / "split=train" / "some.parquet")
     invalid_rows = {*range(300, 310), 400, 420}
     for end in windows["end_row"].to_list():

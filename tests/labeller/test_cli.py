@@ -5,6 +5,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
+
+from labeller.windowview import open_split
 from tests.cli import Result, slipkit
 
 
@@ -44,7 +47,8 @@ def test_export_then_strict_failure(trial_dir: Path, tmp_path: Path) -> None:
     assert card["config"]["label"]["slip_speed_mps"] == 0.004 and card["config"]["holdout"] == [
         "surface=sphere"
     ]
-    assert (out / "npy" / "train" / "pressure_counts.npy").exists()
+    assert (out / "npy" / "train" / "samples_counts.npy").exists()
+    assert not (out / "npy" / "train" / "pressure_counts.npy").exists()
     _one_error_line(
         slipkit("export", str(trial_dir), "-o", str(tmp_path / "strict"), "--strict"),
         "3 of 9 trials are unusable",
@@ -65,6 +69,19 @@ def test_export_rejects_bad_options(trial_dir: Path, tmp_path: Path) -> None:
         slipkit("export", str(trial_dir), "-o", str(tmp_path / "c"), "--holdout", "colour=red"),
         "holdout key must be one of",
     )
+
+
+def test_export_writes_the_materialised_layout_on_request(trial_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "ds"
+    proc = slipkit("export", str(trial_dir), "-o", str(out), "--format", "npy", "--npy-layout", "windows")
+    assert proc.code == 0, proc.err
+    tensor = np.load(out / "npy" / "train" / "pressure_counts.npy", mmap_mode="r")
+    assert tensor.shape[1:] == (100, 6) and not (out / "npy" / "train" / "samples_counts.npy").exists()
+    view = open_split(out, "train")
+    assert len(view) == len(tensor) and view.windows(slice(0, 4)).tobytes() == tensor[:4].tobytes()
+    bad = slipkit("export", str(trial_dir), "-o", str(tmp_path / "bad"), "--npy-layout", "tensor")
+    assert bad.code == 2 and "Traceback" not in bad.err + bad.out
+    assert "'tensor' is not one of 'samples', 'windows'" in bad.err and not (tmp_path / "bad").exists()
 
 
 def test_label_prints_summaries(trial_dir: Path) -> None:

@@ -14,6 +14,7 @@ import scipy.io
 from labeller.config import SPLITS, Balance, ExportConfig, Format, Holdout, LabelConfig
 from labeller.errors import DatasetExistsError, LabelConfigError, UnusableTrialError
 from labeller.pipeline import ExportResult, export_dataset
+from labeller.windowview import open_split
 
 ALL = (Format.PARQUET, Format.NPY, Format.MAT)
 W = 100
@@ -87,25 +88,30 @@ def test_windows_end_on_labelled_samples_and_stay_in_one_segment(dataset: Export
     assert samples.filter(pl.col("trial") == "trial_1")["segment"].max() == 1  # its gap
 
 
-def test_npy_tensors_match_the_samples(dataset: ExportResult) -> None:
+def test_npy_windows_match_the_samples(dataset: ExportResult) -> None:
     root = dataset.root
     trial_ids = json.loads((root / "npy" / "trials.json").read_text())
     samples = _scan(root, "samples")
     counts = [f"pressure_zeroed_counts_{i}" for i in range(6)]
     for split in SPLITS:
         folder = root / "npy" / split
-        pressure = np.load(folder / "pressure_counts.npy", mmap_mode="r")
+        stored = np.load(folder / "samples_counts.npy", mmap_mode="r")
+        starts = np.load(folder / "window_start.npy")
         labels = np.load(folder / "labels.npy")
         n = dataset.card["splits"][split]["windows"]
-        assert pressure.shape == (n["slip"] + n["no_slip"], W, 6) and pressure.dtype == np.float32
+        assert starts.shape == (n["slip"] + n["no_slip"],) and stored.dtype == np.float32
+        assert stored.shape[1:] == (6,)
         assert labels.dtype == np.int8 and labels.sum() == n["slip"]
         assert np.load(folder / "slip.npy").shape == (len(labels), 3)
         trial_index, end_row = np.load(folder / "trial_index.npy"), np.load(folder / "end_row.npy")
+        view = open_split(root, split)
         for k in np.linspace(0, len(labels) - 1, 5).astype(int) if len(labels) else []:
             rows = samples.filter(pl.col("trial") == trial_ids[trial_index[k]]).sort("row")
             expected = rows[int(end_row[k]) - W + 1 : int(end_row[k]) + 1].select(counts).to_numpy()
-            np.testing.assert_array_equal(pressure[k], expected.astype(np.float32))
-            assert labels[k] == int(rows["slip"][int(end_row[k])])
+            window = stored[int(starts[k]) : int(starts[k]) + W]
+            np.testing.assert_array_equal(window, expected.astype(np.float32))
+            np.testing.assert_array_equal(view[int(k)][0], window)
+            assert labels[k] == int(rows["slip"][int(end_row[k])]) == view[int(k)][1]
 
 
 def test_mat_files_load_in_the_thesis_layout(dataset: ExportResult) -> None:
@@ -226,7 +232,11 @@ def test_single_formats_and_kpa_tensors(good_trials: list[Path], tmp_path: Path)
     assert sorted(p.name for p in mat_only.root.iterdir()) == ["README.md", "card.json", "mat"]
     npy = export_dataset(good_trials, tmp_path / "npy", ExportConfig(formats=(Format.NPY,), npy_kpa=True))
     folder = npy.root / "npy" / "train"
-    counts = np.load(folder / "pressure_counts.npy", mmap_mode="r")
-    kpa = np.load(folder / "pressure_kpa.npy", mmap_mode="r")
+    counts = np.load(folder / "samples_counts.npy", mmap_mode="r")
+    kpa = np.load(folder / "samples_kpa.npy", mmap_mode="r")
     assert kpa.shape == counts.shape
     np.testing.assert_allclose(kpa[:50], counts[:50] * 0.005, rtol=1e-6)  # the writer's kPa per count
+    windows = open_split(npy.root, "train", pressure="kpa").windows(slice(0, 50))
+    np.testing.assert_allclose(
+        windows, open_split(npy.root, "train").windows(slice(0, 50)) * 0.005, rtol=1e-6
+    )
