@@ -1,10 +1,12 @@
 """Benchmark: export one hour of 100 Hz trials (labelled, windowed, balanced, split; parquet + npy).
 
 Writes synthetic trials with the TrialWriter (12 x 5 min = 1 h by default) into a temp dir, then
-times `labeller.export_dataset` over half of them and over all of them, each in a fresh process
-that reports its wall time and peak RSS (ru_maxrss), so memory growth with hours shows. The
-baseline reads every message of a subset with the mcap reader and the mcap_ros2 decoder and labels
-it in Python, scaled up to the same number of samples.
+times `labeller.export_dataset` (the default formats and npy layout) over half of them and over
+all of them, each in a fresh process that reports its wall time and peak RSS (ru_maxrss), so
+memory growth with hours shows; and once more over all of them with the materialised npy layout
+(`--npy-layout windows`), for the size of the npy dataset in both layouts. The baseline reads
+every message of a subset with the mcap reader and the mcap_ros2 decoder and labels it in Python,
+scaled up to the same number of samples.
 
     python -m bench.export [--hours 1] [--trial-minutes 5] [--repeats 3]
 """
@@ -24,7 +26,7 @@ import time
 from pathlib import Path
 
 from bench._report import report
-from labeller.config import ExportConfig, LabelConfig
+from labeller.config import ExportConfig, LabelConfig, NpyLayout
 from labeller.pipeline import export_dataset
 from sim.synthetic_phases import Phase, TrialSpec, rotate, slide, static, write_trial
 
@@ -65,20 +67,32 @@ def campaign_spec(k: int, minutes: float) -> TrialSpec:
     )
 
 
-def child(out: Path, files: list[Path]) -> None:
-    """Run one export in this process and print its time and peak RSS as JSON."""
+def npy_bytes(root: Path) -> tuple[int, int]:
+    """Bytes of the npy dataset: every file under npy/, and the pressure arrays with their index."""
+    files = [p for p in (root / "npy").rglob("*") if p.is_file()]
+    pressure = ("pressure_", "samples_", "window_start")
+    return sum(p.stat().st_size for p in files), sum(
+        p.stat().st_size for p in files if p.name.startswith(pressure)
+    )
+
+
+def child(out: Path, layout: str, files: list[Path]) -> None:
+    """Run one export in this process and print its time, peak RSS and npy bytes as JSON."""
+    config = ExportConfig() if layout == "default" else ExportConfig(npy_layout=NpyLayout(layout))
     start = time.perf_counter()
-    result = export_dataset(files, out, ExportConfig())
+    result = export_dataset(files, out, config)
     seconds = time.perf_counter() - start
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     windows = sum(sum(s["windows"].values()) for s in result.card["splits"].values())
     label_s = result.seconds["label"]
-    print(json.dumps({"seconds": seconds, "label_s": label_s, "peak_mb": peak_mb, "windows": windows}))
+    npy, pressure = npy_bytes(out)
+    figures = {"seconds": seconds, "label_s": label_s, "peak_mb": peak_mb, "windows": windows}
+    print(json.dumps(figures | {"npy_bytes": npy, "pressure_bytes": pressure}))
 
 
-def run_child(out: Path, files: list[Path]) -> dict[str, float]:
+def run_child(out: Path, files: list[Path], layout: str = "default") -> dict[str, float]:
     proc = subprocess.run(
-        [sys.executable, "-m", "bench.export", "--child", str(out), *map(str, files)],
+        [sys.executable, "-m", "bench.export", "--child", str(out), layout, *map(str, files)],
         capture_output=True,
         text=True,
         check=True,
@@ -130,7 +144,7 @@ def main() -> None:
     parser.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        child(Path(args.child[0]), [Path(p) for p in args.child[1:]])
+        child(Path(args.child[0]), args.child[1], [Path(p) for p in args.child[2:]])
         return
     n_trials = max(2, round(args.hours * 60 / args.trial_minutes))
     with tempfile.TemporaryDirectory() as tmp:
@@ -140,11 +154,13 @@ def main() -> None:
         files = [write_trial(root / "trials", campaign_spec(k, args.trial_minutes)) for k in range(n_trials)]
         generate_s = time.perf_counter() - start
         samples = n_trials * int(args.trial_minutes * 6000)
-        runs: dict[str, list[dict[str, float]]] = {"half": [], "full": []}
+        runs: dict[str, list[dict[str, float]]] = {"half": [], "full": [], "windows": []}
+        plan = [("half", files[: n_trials // 2], "default"), ("full", files, "default")]
+        plan.append(("windows", files, str(NpyLayout.WINDOWS)))
         for r in range(args.repeats):
-            for name, subset in (("half", files[: n_trials // 2]), ("full", files)):
+            for name, subset, layout in plan:
                 out = root / f"out_{name}_{r}"
-                runs[name].append(run_child(out, subset))
+                runs[name].append(run_child(out, subset, layout))
                 shutil.rmtree(out)  # steady state: the page cache recycles the last export's pages
         subset = files[:2]
         start = time.perf_counter()
@@ -154,6 +170,9 @@ def main() -> None:
     full_s = statistics.median(r["seconds"] for r in runs["full"])
     half_s = statistics.median(r["seconds"] for r in runs["half"])
     label_s = statistics.median(r["label_s"] for r in runs["full"])
+    windows_s = statistics.median(r["seconds"] for r in runs["windows"])
+    new_bytes, new_pressure = runs["full"][0]["npy_bytes"], runs["full"][0]["pressure_bytes"]
+    old_bytes, old_pressure = runs["windows"][0]["npy_bytes"], runs["windows"][0]["pressure_bytes"]
     full_mb = statistics.median(r["peak_mb"] for r in runs["full"])
     half_mb = statistics.median(r["peak_mb"] for r in runs["half"])
     hours = samples / 100 / 3600
@@ -171,14 +190,24 @@ def main() -> None:
             f"peak RSS {hours:g} h MB (median)": full_mb,
             "peak RSS growth full/half": full_mb / half_mb,
             "  of which pass 1 (read, label, window, stage) s": label_s,
+            f"export {hours:g} h, materialised npy layout s (median)": windows_s,
             "baseline (per-message mcap_ros2 + Python label) s, scaled": baseline_s,
             "ratio baseline / pass 1 (same work)": baseline_s / label_s,
+            "ratio baseline / full export": baseline_s / full_s,
+            "npy dataset MB (samples layout)": new_bytes / 1e6,
+            "npy dataset MB (materialised layout)": old_bytes / 1e6,
+            "ratio npy materialised / samples (all files)": old_bytes / new_bytes,
+            "  pressure + window index MB (samples layout)": new_pressure / 1e6,
+            "  pressure tensors MB (materialised layout)": old_pressure / 1e6,
+            "  ratio pressure materialised / samples + index": old_pressure / new_pressure,
         },
         ratio=("baseline / full export", baseline_s / full_s),
         targets={
-            f"export {hours:g} h s (median)": "<= 5 s per hour",
+            f"export {hours:g} h s (median)": f"<= {hours:g} s (1 s per hour)",
             "peak RSS growth full/half": "~1",
             "ratio baseline / pass 1 (same work)": ">= 10",
+            "ratio baseline / full export": ">= 20",
+            "ratio npy materialised / samples (all files)": ">= 50",
         },
     )
 
