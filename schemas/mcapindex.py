@@ -9,6 +9,7 @@ gathering the message records through a strided view yields all payloads of a ch
 from __future__ import annotations
 
 import struct
+import threading
 import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -76,9 +77,21 @@ class VariableLength(Exception):
 OnDamage = Callable[[ChunkDamagedError], None]
 
 
+_local = threading.local()
+
+
+def _zstd() -> zstandard.ZstdDecompressor:
+    # One per thread: making one costs as much as decompressing a small chunk, and a
+    # decompressor may not be used by two threads at once.
+    found: zstandard.ZstdDecompressor | None = getattr(_local, "zstd", None)
+    if found is None:
+        found = _local.zstd = zstandard.ZstdDecompressor()
+    return found
+
+
 def _decompress(compression: str, data: bytes, size: int) -> bytes:
     if compression == "zstd":
-        return bytes(zstandard.ZstdDecompressor().decompress(data, max_output_size=size))
+        return bytes(_zstd().decompress(data, max_output_size=size))
     if compression == "":
         return data
     if compression == "lz4":
@@ -167,16 +180,23 @@ def _message_index(buf: memoryview, offset: int) -> npt.NDArray[np.uint64]:
 
 
 def channel_bytes(
-    buf: memoryview, chunk_indexes: Sequence[Any], channel_id: int, on_damage: OnDamage | None = None
+    buf: memoryview,
+    chunk_indexes: Sequence[Any],
+    channel_id: int,
+    on_damage: OnDamage | None = None,
+    payloads: dict[int, bytes] | None = None,
 ) -> ChannelBytes:
     """All messages of `channel_id`, in file order. Raises VariableLength or IndexReadError.
 
     Every chunk read is checked against its CRC; a damaged one is passed to `on_damage` and left
-    out (without `on_damage` the ChunkDamagedError is raised).
+    out (without `on_damage` the ChunkDamagedError is raised). `payloads` (chunk offset -> checked
+    records) is reused and filled, so reading several channels decompresses each chunk once. The
+    chunks are only decompressed one by one; the messages of all of them are then checked and
+    gathered in one pass, since a recording closes a chunk every few samples and per-chunk array
+    work would dominate.
     """
-    times: list[npt.NDArray[np.int64]] = []
-    rows: list[npt.NDArray[np.uint8]] = []
-    length: int | None = None
+    chunks: list[bytes] = []
+    indexes: list[npt.NDArray[np.uint64]] = []
     for index in sorted(chunk_indexes, key=lambda c: c.chunk_start_offset):
         index_offset = index.message_index_offsets.get(channel_id)
         if index_offset is None:
@@ -184,32 +204,43 @@ def channel_bytes(
         pairs = _message_index(buf, index_offset)
         if len(pairs) == 0:
             continue
-        try:
-            payload = chunk_payload(buf, index.chunk_start_offset, verify_crc=True)
-        except ChunkDamagedError as exc:
-            if on_damage is None:
-                raise
-            on_damage(exc)
-            continue
-        chunk = np.frombuffer(payload, dtype=np.uint8)
-        offsets = pairs[:, 1].astype(np.int64)
-        if offsets.max() + MESSAGE_DATA_OFFSET > len(chunk) or np.any(chunk[offsets] != MESSAGE_OPCODE):
-            raise IndexReadError("message index points outside its chunk")
-        record_lengths = (
-            np.lib.stride_tricks.sliding_window_view(chunk, 8)[offsets + 1].copy().view("<u8").ravel()
-        )
-        data_lengths = record_lengths - MESSAGE_FIXED_CONTENT
-        if np.any(data_lengths != data_lengths[0]) or (length is not None and data_lengths[0] != length):
-            raise VariableLength
-        length = int(data_lengths[0])
-        if offsets.max() + MESSAGE_DATA_OFFSET + length > len(chunk):
-            raise IndexReadError("message runs past its chunk")
-        windows = np.lib.stride_tricks.sliding_window_view(chunk, max(length, 1))
-        rows.append(windows[offsets + MESSAGE_DATA_OFFSET][:, :length])
-        times.append(pairs[:, 0].astype(np.int64))
-    if not rows:
+        found = None if payloads is None else payloads.get(index.chunk_start_offset)
+        if found is None:
+            try:
+                found = chunk_payload(buf, index.chunk_start_offset, verify_crc=True)
+            except ChunkDamagedError as exc:
+                if on_damage is None:
+                    raise
+                on_damage(exc)
+                continue
+            if payloads is not None:
+                payloads[index.chunk_start_offset] = found
+        chunks.append(found)
+        indexes.append(pairs)
+    if not chunks:
         return ChannelBytes(np.empty(0, np.int64), np.empty((0, 0), np.uint8))
-    return ChannelBytes(np.concatenate(times), np.concatenate(rows))
+    sizes = np.array([len(c) for c in chunks], dtype=np.int64)
+    chunk_end = np.cumsum(sizes)
+    counts = np.array([len(p) for p in indexes], dtype=np.int64)
+    pairs = np.concatenate(indexes)
+    # Offsets into the concatenated records; each message must lie inside its own chunk.
+    ends = np.repeat(chunk_end, counts)
+    offsets = pairs[:, 1].astype(np.int64) + np.repeat(chunk_end - sizes, counts)
+    if np.any(pairs[:, 1] > np.uint64(2**62)) or np.any(offsets + MESSAGE_DATA_OFFSET > ends):
+        raise IndexReadError("message index points outside its chunk")
+    records = np.frombuffer(b"".join(chunks), dtype=np.uint8)
+    if np.any(records[offsets] != MESSAGE_OPCODE):
+        raise IndexReadError("message index points outside its chunk")
+    record_lengths = records[offsets[:, None] + np.arange(1, 9)].copy().view("<u8").ravel()
+    data_lengths = record_lengths - MESSAGE_FIXED_CONTENT
+    if np.any(data_lengths != data_lengths[0]):
+        raise VariableLength
+    length = int(data_lengths[0])
+    if np.any(offsets + MESSAGE_DATA_OFFSET + length > ends):
+        raise IndexReadError("message runs past its chunk")
+    windows = np.lib.stride_tricks.sliding_window_view(records, max(length, 1))
+    rows = windows[offsets + MESSAGE_DATA_OFFSET][:, :length]
+    return ChannelBytes(pairs[:, 0].astype(np.int64), rows)
 
 
 def message_index_count(buf: memoryview, offset: int) -> int:

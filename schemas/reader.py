@@ -82,6 +82,7 @@ class TrialReader(ClosesOnExit):
         self.skip_damaged = skip_damaged
         self._file: Any = None
         self._bytes: bytes | None = None
+        self._payloads: dict[int, bytes] = {}  # checked chunk records, while open (each read once)
         self.finished = False
         self.profile = ""
         self.channels: dict[str, ChannelInfo] = {}
@@ -121,6 +122,7 @@ class TrialReader(ClosesOnExit):
 
     def close(self) -> None:
         self._bytes = None
+        self._payloads = {}
         if self._file is not None:
             self._file.close()
             self._file = None
@@ -248,6 +250,8 @@ class TrialReader(ClosesOnExit):
         return self._damaged
 
     def _check_chunk(self, index: Any) -> DamagedChunk | None:
+        if index.chunk_start_offset in self._payloads:
+            return None  # read and checked already
         try:
             self._read_chunk(index)
         except (IndexReadError, OSError) as exc:
@@ -388,7 +392,9 @@ class TrialReader(ClosesOnExit):
         decoded: tuple[Any, dict[str, pl.Series]] | None = None
         if view is not None:
             try:
-                data = channel_bytes(view[0], view[1].chunk_indexes, info.channel_id, self._on_damage)
+                data = channel_bytes(
+                    view[0], view[1].chunk_indexes, info.channel_id, self._on_damage, self._payloads
+                )
                 if len(data.log_time_ns) == 0:
                     return pl.DataFrame({"log_time_ns": pl.Series([], dtype=pl.Int64)})
                 decoded = data.log_time_ns, decode_rows(info.typename, data.rows, found.store)
