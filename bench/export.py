@@ -67,6 +67,12 @@ def campaign_spec(k: int, minutes: float) -> TrialSpec:
     )
 
 
+def cpu_seconds() -> float:
+    """User + system CPU time of this process, all threads (the export's own thread pools too)."""
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
 def npy_bytes(root: Path) -> tuple[int, int]:
     """Bytes of the npy dataset: every file under npy/, and the pressure arrays with their index."""
     files = [p for p in (root / "npy").rglob("*") if p.is_file()]
@@ -79,14 +85,16 @@ def npy_bytes(root: Path) -> tuple[int, int]:
 def child(out: Path, layout: str, files: list[Path]) -> None:
     """Run one export in this process and print its time, peak RSS and npy bytes as JSON."""
     config = ExportConfig() if layout == "default" else ExportConfig(npy_layout=NpyLayout(layout))
+    cpu = cpu_seconds()
     start = time.perf_counter()
     result = export_dataset(files, out, config)
     seconds = time.perf_counter() - start
+    cpu = cpu_seconds() - cpu
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     windows = sum(sum(s["windows"].values()) for s in result.card["splits"].values())
     label_s = result.seconds["label"]
     npy, pressure = npy_bytes(out)
-    figures = {"seconds": seconds, "label_s": label_s, "peak_mb": peak_mb, "windows": windows}
+    figures = {"seconds": seconds, "cpu_s": cpu, "label_s": label_s, "peak_mb": peak_mb, "windows": windows}
     print(json.dumps(figures | {"npy_bytes": npy, "pressure_bytes": pressure}))
 
 
@@ -163,11 +171,13 @@ def main() -> None:
                 runs[name].append(run_child(out, subset, layout))
                 shutil.rmtree(out)  # steady state: the page cache recycles the last export's pages
         subset = files[:2]
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         for path in subset:
             baseline_label(path, LabelConfig())
         baseline_s = (time.perf_counter() - start) * n_trials / len(subset)
+        baseline_cpu = (time.process_time() - cpu) * n_trials / len(subset)
     full_s = statistics.median(r["seconds"] for r in runs["full"])
+    full_cpu = statistics.median(r["cpu_s"] for r in runs["full"])
     half_s = statistics.median(r["seconds"] for r in runs["half"])
     label_s = statistics.median(r["label_s"] for r in runs["full"])
     windows_s = statistics.median(r["seconds"] for r in runs["windows"])
@@ -194,6 +204,10 @@ def main() -> None:
             "baseline (per-message mcap_ros2 + Python label) s, scaled": baseline_s,
             "ratio baseline / pass 1 (same work)": baseline_s / label_s,
             "ratio baseline / full export": baseline_s / full_s,
+            # CPU seconds do not grow when other work shares the cores, unlike wall time
+            f"export {hours:g} h CPU s (median, all threads)": full_cpu,
+            "baseline CPU s, scaled": baseline_cpu,
+            "ratio baseline / full export, CPU": baseline_cpu / full_cpu,
             "npy dataset MB (samples layout)": new_bytes / 1e6,
             "npy dataset MB (materialised layout)": old_bytes / 1e6,
             "ratio npy materialised / samples (all files)": old_bytes / new_bytes,

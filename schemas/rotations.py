@@ -7,10 +7,13 @@ angle in [0, π]); quaternions here are (w, x, y, z). Three kinds of function, b
   per-sample paths (the 100 Hz sync loop, the wrist-sensor mapping at 125-500 Hz), where numpy's
   per-call overhead on three numbers is ten times the arithmetic;
 - one 3 × 3 numpy matrix (`rotvec_to_matrix`, `matrix_to_rotvec`): the simulator and the arm;
-- rows (`*_rows`): many samples at once. Matrices, composition and rotating vectors go through
-  SciPy's `Rotation` (several times faster than numpy expressions over (n, 3, 3)); the pairwise
-  slerp of bracketing samples stays in numpy, where SciPy's composition-based equivalent measured
-  about three times slower. SciPy is imported on first use, so the CLI's start-up never loads it.
+- rows (`*_rows`): many samples at once. Matrices of rotation vectors (and so rotating vectors)
+  are Rodrigues' formula in numpy: about half as fast as SciPy's `Rotation` per call (5 against
+  3 ms for 30 000 rows), but importing `scipy.spatial` takes 0.4-1 s, a third of exporting an
+  hour of trials, which needs nothing else from it. Matrices back to rotation vectors and
+  composition go through `Rotation`; the pairwise slerp of bracketing samples stays in numpy,
+  where SciPy's composition-based equivalent measured about three times slower. SciPy is
+  imported on first use, so the CLI's start-up never loads it.
 
 Slerp picks the shorter arc; interpolated orientations come back in whichever of the two
 equivalent rotation-vector forms (`r` and `r·(1 − 2π/|r|)`) lies closer to the first input, so a
@@ -196,10 +199,27 @@ def _rotation() -> Any:
 
 
 def rotvec_to_matrix_rows(rotvec: F64) -> F64:
-    """Rotation matrices (..., 3, 3) of rotation vectors (..., 3)."""
+    """Rotation matrices (..., 3, 3) of rotation vectors (..., 3): R = cos θ I + a [r]x + b r rᵀ."""
     r = np.asarray(rotvec, dtype=np.float64)
-    flat = r.reshape(-1, 3)
-    out: F64 = _rotation().from_rotvec(flat).as_matrix().reshape((*r.shape[:-1], 3, 3))
+    theta = np.sqrt(np.einsum("...i,...i->...", r, r))
+    small = theta < 1e-6  # the series' next terms are below 1e-24
+    safe = np.where(small, 1.0, theta)
+    half = np.sin(0.5 * safe)
+    c = np.where(small, 1.0 - theta * theta / 2.0, np.cos(safe))
+    a = np.where(small, 1.0 - theta * theta / 6.0, np.sin(safe) / safe)  # sin θ / θ
+    b = np.where(small, 0.5 - theta * theta / 24.0, 2.0 * half * half / (safe * safe))  # (1 - cos θ) / θ²
+    x, y, z = r[..., 0], r[..., 1], r[..., 2]
+    bx, by, bz = b * x, b * y, b * z
+    out: F64 = np.empty((*r.shape[:-1], 3, 3))
+    out[..., 0, 0] = c + bx * x
+    out[..., 0, 1] = bx * y - a * z
+    out[..., 0, 2] = bx * z + a * y
+    out[..., 1, 0] = by * x + a * z
+    out[..., 1, 1] = c + by * y
+    out[..., 1, 2] = by * z - a * x
+    out[..., 2, 0] = bz * x - a * y
+    out[..., 2, 1] = bz * y + a * x
+    out[..., 2, 2] = c + bz * z
     return out
 
 
