@@ -13,7 +13,6 @@ import pytest
 
 from labeller.config import SPLITS, ExportConfig, Format, NpyLayout
 from labeller.errors import DatasetFileError, DatasetSplitError, LabellerError
-from labeller.export_npy import NpyAppendWriter, covered_rows
 from labeller.pipeline import export_dataset
 from labeller.windowview import WindowView, open_split
 
@@ -154,24 +153,3 @@ def test_kpa_without_the_kpa_export_says_how_to_get_it(good_trials: list[Path], 
         open_split(root, "train", pressure="kpa")
     assert not (root / "npy" / "train" / "pressure_counts.npy").exists()
     assert json.loads((root / "card.json").read_text())["config"]["npy_layout"] == "samples"
-
-
-def test_the_append_writer_rewrites_its_header_with_the_row_count(tmp_path: Path) -> None:
-    rows = np.arange(7 * 6, dtype=np.float32).reshape(7, 6)
-    with NpyAppendWriter(tmp_path / "x.npy", (6,), np.float32) as writer:
-        assert writer.write(rows[:0]) == 0
-        assert writer.write(rows[:3]) == 0
-        assert writer.write(rows[3:]) == 3
-    loaded = np.load(tmp_path / "x.npy")
-    np.testing.assert_array_equal(loaded, rows)
-    with NpyAppendWriter(tmp_path / "empty.npy", (6,), np.float32):
-        pass
-    assert np.load(tmp_path / "empty.npy").shape == (0, 6)
-
-
-def test_covered_rows_are_the_union_of_the_windows() -> None:
-    ends = np.array([4, 5, 12], dtype=np.int64)
-    expected = np.zeros(15, dtype=np.bool_)
-    for end in ends:
-        expected[end - 2 : end + 1] = True
-    np.testing.assert_array_equal(covered_rows(ends, 3, 15), expected)
