@@ -11,7 +11,7 @@ import numpy as np
 import polars as pl
 import pytest
 
-from labeller.config import SPLITS, ExportConfig, Format, NpyLayout
+from labeller.config import SPLITS, Balance, ExportConfig, Format, NpyLayout, WindowConfig
 from labeller.errors import DatasetFileError, DatasetSplitError, LabellerError
 from labeller.pipeline import export_dataset
 from labeller.windowview import WindowView, open_split
@@ -55,6 +55,22 @@ def test_the_samples_layout_gives_every_materialised_window_bit_for_bit(both: di
                 getattr(open_split(both[NpyLayout.SAMPLES], split), name), np.load(folder / f"{name}.npy")
             )
     assert checked > 1000
+
+
+def test_short_windows_unbalanced_match_too(good_trials: list[Path], tmp_path: Path) -> None:
+    # Every valid window kept (the samples are then almost all covered) and one-sample windows.
+    for length in (1, 7):
+        config = {"formats": (Format.NPY,), "balance": Balance.NONE, "window": WindowConfig(length=length)}
+        roots = [
+            export_dataset(
+                good_trials, tmp_path / f"{layout}{length}", ExportConfig(npy_layout=layout, **config)
+            ).root
+            for layout in NpyLayout
+        ]
+        for split in SPLITS:
+            new, old = (open_split(root, split) for root in roots)
+            assert new.window == old.window == length and len(new) == len(old)
+            assert new.windows(slice(None)).tobytes() == old.windows(slice(None)).tobytes()
 
 
 def test_a_window_is_the_trials_own_samples_without_a_copy(both: dict[NpyLayout, Path]) -> None:
