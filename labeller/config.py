@@ -32,7 +32,7 @@ class Format(StrEnum):
 class NpyLayout(StrEnum):
     """How the npy format stores a split's windows (labeller.export_npy)."""
 
-    SAMPLES = "samples"  # each sample once (M, 6) plus a window index: ~100x smaller
+    SAMPLES = "samples"  # each sample once (M, 6) plus a window index: ~40x smaller at W = 100
     WINDOWS = "windows"  # every window materialised (N, W, 6), as before issue 16
 
 

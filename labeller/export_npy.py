@@ -3,7 +3,7 @@
 The default `samples` layout stores every sample once, with an index of where each window starts;
 the `windows` layout (`--npy-layout windows`) materialises every window, as slipkit did before.
 Windows overlap by W - 1 of their W samples, so the materialised tensor repeats each sample up to
-W times: ~600 MB per hour at W = 100 against ~8 MB for the samples once. Read either through
+W times: ~600 MB per hour at W = 100 against ~9 MB for the samples once. Read either through
 `labeller.windowview.open_split`, which returns the same windows, bit for bit, from both.
 
 Layout under the dataset root (N kept windows of the split, W samples each, M stored samples)::
@@ -25,7 +25,7 @@ Layout under the dataset root (N kept windows of the split, W samples each, M st
 
 The samples arrays hold, trial after trial in trial_index order, only the rows of a trial that
 some kept window covers (the union of its windows' rows, in row order): balancing drops windows,
-and rows before a trial's first full window or outside contact are never used. A window's rows
+and rows before a segment's first full window or outside contact are never used. A window's rows
 are consecutive in its trial and stay consecutive after the unused rows are dropped, so every
 window is one slice of the samples array. Load with `numpy.load(path, mmap_mode="r")`. Everything
 is streamed to disk per trial, so memory use does not grow with the dataset.

@@ -42,8 +42,6 @@ SMALL_ARRAYS: dict[str, tuple[type[np.generic], tuple[int, ...]]] = {
     "trial_index": (np.int32, ()),
     "end_row": (np.int32, ()),
 }
-#: The pressure quantities of the npy format: name in the file names -> staged column prefix.
-PRESSURES = {"counts": "pressure_zeroed_counts", "kpa": "pressure_zeroed_kpa"}
 
 
 class TrialWindows:
@@ -142,7 +140,7 @@ class DatasetWriters:
         if Format.NPY in self.formats:
             sources = {"counts": counts}
             if self.config.npy_kpa:
-                kpa = frame.select(vector_columns(PRESSURES["kpa"])).to_numpy()
+                kpa = frame.select(vector_columns("pressure_zeroed_kpa")).to_numpy()
                 sources["kpa"] = kpa.astype(np.float32)
             self._add_npy(index, item, windows, sources)
         if Format.MAT in self.formats and len(windows.ends) == 1:
