@@ -39,6 +39,7 @@ from schemas.mcapindex import (
     chunk_payload,
     message_index_count,
 )
+from schemas.mcapsummary import read_metadata, read_summary
 from schemas.metadata import (
     Calibration,
     ContactInfo,
@@ -135,10 +136,15 @@ class TrialReader(ClosesOnExit):
             self._file.seek(0)
             reader = SeekingReader(self._file, record_size_limit=RECORD_SIZE_LIMIT)
             self.profile = reader.get_header().profile
-            self._summary = reader.get_summary()
+            self._summary = read_summary(self._file, os.fstat(self._file.fileno()).st_size)
+            if self._summary is not None:
+                records = read_metadata(self._file, self._summary, RECORD_SIZE_LIMIT)
+            else:  # the library reads it, and judges a damaged one, as it always did
+                self._summary = reader.get_summary()
+                records = reader.iter_metadata()
             if self._summary is None:
                 raise TrialFormatError(f"{self.path}: finished MCAP file without a summary")
-            for metadata in reader.iter_metadata():
+            for metadata in records:
                 self.metadata[metadata.name] = dict(metadata.metadata)
         except READ_ERRORS as exc:
             log.info("indexed read of %s failed (%s); scanning linearly", self.path, exc)
