@@ -32,10 +32,13 @@ from labeller.config import (
     Format,
     Holdout,
     LabelConfig,
+    NpyLayout,
     WindowConfig,
 )
 from labeller.errors import (
     DatasetExistsError,
+    DatasetFileError,
+    DatasetSplitError,
     FrameError,
     InvalidSamplesError,
     LabelConfigError,
@@ -63,6 +66,7 @@ from labeller.split import SplitItem, assign_splits
 from labeller.summary import LabelSummary, slip_segments, stroke_table, summarize
 from labeller.validity import INVALID_FIELDS, live_channels, non_finite
 from labeller.windows import gather, segment_ids, segment_starts, window_ends
+from labeller.windowview import WindowView, open_split
 
 __all__ = [
     "AUGMENTATIONS",
@@ -77,6 +81,8 @@ __all__ = [
     "VELOCITY_SIGNS",
     "Balance",
     "DatasetExistsError",
+    "DatasetFileError",
+    "DatasetSplitError",
     "ExportConfig",
     "ExportResult",
     "Format",
@@ -91,6 +97,7 @@ __all__ = [
     "LabellerError",
     "LoadedTrial",
     "MixedRateError",
+    "NpyLayout",
     "ProgressHook",
     "Resampled",
     "SensorKinematics",
@@ -99,6 +106,7 @@ __all__ = [
     "TrialIndex",
     "UnusableTrialError",
     "WindowConfig",
+    "WindowView",
     "allocate",
     "annotate",
     "assign_splits",
@@ -120,6 +128,7 @@ __all__ = [
     "load_trial",
     "measured_rate_hz",
     "non_finite",
+    "open_split",
     "resample",
     "rotate_180",
     "rotvec_to_matrix",
