@@ -169,13 +169,19 @@ def chunk_messages(offset: int, records: bytes, channel_ids: set[int] | None) ->
     return out
 
 
-def _message_index(buf: memoryview, offset: int) -> npt.NDArray[np.uint64]:
+def _message_index_span(buf: memoryview, offset: int) -> tuple[int, int]:
+    """(start, byte length) of the (log time, offset) pairs of the MessageIndex at `offset`."""
     if not 0 <= offset < len(buf) - 15 or buf[offset] != MESSAGE_INDEX_OPCODE:
         raise IndexReadError(f"no message index at offset {offset}")
     (records_len,) = struct.unpack_from("<I", buf, offset + 9 + 2)
     if offset + 15 + records_len > len(buf) or records_len % 16:
         raise IndexReadError(f"message index at offset {offset} runs past the end of the file")
-    pairs = np.frombuffer(buf, dtype="<u8", count=records_len // 8, offset=offset + 15)
+    return offset + 15, records_len
+
+
+def _message_index(buf: memoryview, offset: int) -> npt.NDArray[np.uint64]:
+    start, length = _message_index_span(buf, offset)
+    pairs = np.frombuffer(buf, dtype="<u8", count=length // 8, offset=start)
     return pairs.reshape(-1, 2)
 
 
@@ -196,13 +202,13 @@ def channel_bytes(
     work would dominate.
     """
     chunks: list[bytes] = []
-    indexes: list[npt.NDArray[np.uint64]] = []
+    indexes: list[memoryview] = []  # each chunk's (log time, offset) pairs, as bytes
     for index in sorted(chunk_indexes, key=lambda c: c.chunk_start_offset):
         index_offset = index.message_index_offsets.get(channel_id)
         if index_offset is None:
             continue
-        pairs = _message_index(buf, index_offset)
-        if len(pairs) == 0:
+        start, length = _message_index_span(buf, index_offset)
+        if length == 0:
             continue
         found = None if payloads is None else payloads.get(index.chunk_start_offset)
         if found is None:
@@ -216,13 +222,13 @@ def channel_bytes(
             if payloads is not None:
                 payloads[index.chunk_start_offset] = found
         chunks.append(found)
-        indexes.append(pairs)
+        indexes.append(buf[start : start + length])
     if not chunks:
         return ChannelBytes(np.empty(0, np.int64), np.empty((0, 0), np.uint8))
     sizes = np.array([len(c) for c in chunks], dtype=np.int64)
     chunk_end = np.cumsum(sizes)
-    counts = np.array([len(p) for p in indexes], dtype=np.int64)
-    pairs = np.concatenate(indexes)
+    counts = np.array([len(p) // 16 for p in indexes], dtype=np.int64)
+    pairs = np.frombuffer(b"".join(indexes), dtype="<u8").reshape(-1, 2)
     # Offsets into the concatenated records; each message must lie inside its own chunk.
     ends = np.repeat(chunk_end, counts)
     offsets = pairs[:, 1].astype(np.int64) + np.repeat(chunk_end - sizes, counts)
