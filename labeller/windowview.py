@@ -24,7 +24,7 @@ from typing import Any, Literal, cast
 import numpy as np
 import numpy.typing as npt
 
-from labeller.errors import DatasetFileError, DatasetSplitError
+from labeller.errors import DatasetFileError, DatasetSplitError, LabelConfigError
 from labeller.export_npy import LAYOUT_FORMAT
 
 Pressure = Literal["counts", "kpa"]
@@ -108,6 +108,8 @@ class WindowView:
     """The windows of one split: `len`, `view[i] -> (window, label)`, `windows(index)`."""
 
     def __init__(self, dataset: Path, split: str, pressure: Pressure = "counts") -> None:
+        if pressure not in ("counts", "kpa"):
+            raise LabelConfigError(f"pressure must be 'counts' or 'kpa', got {pressure!r}")
         self.dataset = dataset
         self.split = split
         self.pressure: Pressure = pressure

@@ -12,7 +12,7 @@ import polars as pl
 import pytest
 
 from labeller.config import SPLITS, Balance, ExportConfig, Format, NpyLayout, WindowConfig
-from labeller.errors import DatasetFileError, DatasetSplitError, LabellerError
+from labeller.errors import DatasetFileError, DatasetSplitError, LabelConfigError, LabellerError
 from labeller.pipeline import export_dataset
 from labeller.windowview import WindowView, open_split
 
@@ -137,6 +137,8 @@ def test_a_missing_split_or_export_is_a_clear_error(both: dict[NpyLayout, Path],
     with pytest.raises(DatasetSplitError, match="it has no npy export"):
         open_split(tmp_path / "empty", "test")
     assert issubclass(DatasetSplitError, LabellerError)
+    with pytest.raises(LabelConfigError, match="pressure must be 'counts' or 'kpa'"):
+        open_split(both[NpyLayout.SAMPLES], "train", pressure="pa")  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize(
