@@ -77,15 +77,21 @@ class VariableLength(Exception):
 OnDamage = Callable[[ChunkDamagedError], None]
 
 
-_local = threading.local()  # one zstd decompressor per thread: making one costs more than a chunk
+_local = threading.local()
+
+
+def _zstd() -> zstandard.ZstdDecompressor:
+    # One per thread: making one costs as much as decompressing a small chunk, and a
+    # decompressor may not be used by two threads at once.
+    found: zstandard.ZstdDecompressor | None = getattr(_local, "zstd", None)
+    if found is None:
+        found = _local.zstd = zstandard.ZstdDecompressor()
+    return found
 
 
 def _decompress(compression: str, data: bytes | memoryview, size: int) -> bytes:
     if compression == "zstd":
-        decompressor = getattr(_local, "zstd", None)
-        if decompressor is None:
-            decompressor = _local.zstd = zstandard.ZstdDecompressor()
-        return bytes(decompressor.decompress(data, max_output_size=size))
+        return bytes(_zstd().decompress(data, max_output_size=size))
     if compression == "":
         return bytes(data)
     if compression == "lz4":
@@ -165,96 +171,84 @@ def chunk_messages(offset: int, records: bytes, channel_ids: set[int] | None) ->
     return out
 
 
-def _message_index(buf: memoryview, offset: int) -> npt.NDArray[np.uint64]:
+def _message_index_span(buf: memoryview, offset: int) -> tuple[int, int]:
+    """(start, byte length) of the (log time, offset) pairs of the MessageIndex at `offset`."""
     if not 0 <= offset < len(buf) - 15 or buf[offset] != MESSAGE_INDEX_OPCODE:
         raise IndexReadError(f"no message index at offset {offset}")
     (records_len,) = struct.unpack_from("<I", buf, offset + 9 + 2)
     if offset + 15 + records_len > len(buf) or records_len % 16:
         raise IndexReadError(f"message index at offset {offset} runs past the end of the file")
-    pairs = np.frombuffer(buf, dtype="<u8", count=records_len // 8, offset=offset + 15)
+    return offset + 15, records_len
+
+
+def _message_index(buf: memoryview, offset: int) -> npt.NDArray[np.uint64]:
+    start, length = _message_index_span(buf, offset)
+    pairs = np.frombuffer(buf, dtype="<u8", count=length // 8, offset=start)
     return pairs.reshape(-1, 2)
 
 
-#: Chunks are gathered in groups of about this many decompressed bytes: a live trial closes a chunk
-#: every 0.2 s (~20 messages of a channel), so numpy's cost per call, paid per group rather than
-#: per chunk, stays small, while memory stays bounded for hour-long trials.
-GATHER_GROUP_BYTES = 32 * 1024 * 1024
-
-
 def channel_bytes(
-    buf: memoryview, chunk_indexes: Sequence[Any], channel_id: int, on_damage: OnDamage | None = None
+    buf: memoryview,
+    chunk_indexes: Sequence[Any],
+    channel_id: int,
+    on_damage: OnDamage | None = None,
+    payloads: dict[int, bytes] | None = None,
 ) -> ChannelBytes:
     """All messages of `channel_id`, in file order. Raises VariableLength or IndexReadError.
 
     Every chunk read is checked against its CRC; a damaged one is passed to `on_damage` and left
-    out (without `on_damage` the ChunkDamagedError is raised).
+    out (without `on_damage` the ChunkDamagedError is raised). `payloads` (chunk offset -> checked
+    records) is reused and filled, so reading several channels decompresses each chunk once. The
+    chunks are only decompressed one by one; the messages of all of them are then checked and
+    gathered in one pass, since a recording closes a chunk every few samples and per-chunk array
+    work would dominate.
     """
-    group = _Gather()
-    times: list[npt.NDArray[np.uint64]] = []
-    rows: list[npt.NDArray[np.uint8]] = []
+    chunks: list[bytes] = []
+    indexes: list[memoryview] = []  # each chunk's (log time, offset) pairs, as bytes
     for index in sorted(chunk_indexes, key=lambda c: c.chunk_start_offset):
         index_offset = index.message_index_offsets.get(channel_id)
         if index_offset is None:
             continue
-        pairs = _message_index(buf, index_offset)
-        if len(pairs) == 0:
+        start, length = _message_index_span(buf, index_offset)
+        if length == 0:
             continue
-        try:
-            payload = chunk_payload(buf, index.chunk_start_offset, verify_crc=True)
-        except ChunkDamagedError as exc:
-            if on_damage is None:
-                raise
-            on_damage(exc)
-            continue
-        group.add(payload, pairs[:, 1])
-        times.append(pairs[:, 0])
-        if group.size >= GATHER_GROUP_BYTES:
-            rows.append(group.rows())
-            group = _Gather(group.length)
-    if group.size:
-        rows.append(group.rows())
-    if not rows:
+        found = None if payloads is None else payloads.get(index.chunk_start_offset)
+        if found is None:
+            try:
+                found = chunk_payload(buf, index.chunk_start_offset, verify_crc=True)
+            except ChunkDamagedError as exc:
+                if on_damage is None:
+                    raise
+                on_damage(exc)
+                continue
+            if payloads is not None:
+                payloads[index.chunk_start_offset] = found
+        chunks.append(found)
+        indexes.append(buf[start : start + length])
+    if not chunks:
         return ChannelBytes(np.empty(0, np.int64), np.empty((0, 0), np.uint8))
-    return ChannelBytes(np.concatenate(times).astype(np.int64), np.concatenate(rows))
-
-
-class _Gather:
-    """Decompressed chunks and their messages' offsets, gathered into rows together."""
-
-    def __init__(self, length: int | None = None) -> None:
-        self.length = length  # the channel's message length, once known
-        self.size = 0
-        self._payloads: list[bytes] = []
-        self._offsets: list[npt.NDArray[np.uint64]] = []
-        self._bases: list[int] = []  # where each chunk starts in the joined payloads
-
-    def add(self, payload: bytes, offsets: npt.NDArray[np.uint64]) -> None:
-        self._bases.append(self.size)
-        self._payloads.append(payload)
-        self._offsets.append(offsets)
-        self.size += len(payload)
-
-    def rows(self) -> npt.NDArray[np.uint8]:
-        """The (n, length) message payloads. Raises VariableLength or IndexReadError."""
-        chunk = np.frombuffer(b"".join(self._payloads), dtype=np.uint8)
-        counts = [len(o) for o in self._offsets]
-        local = np.concatenate(self._offsets).astype(np.int64)
-        bases = np.repeat(np.array(self._bases, dtype=np.int64), counts)
-        ends = np.repeat(np.array([*self._bases[1:], self.size], dtype=np.int64), counts)
-        offsets = local + bases
-        if np.any(offsets + MESSAGE_DATA_OFFSET > ends) or np.any(chunk[offsets] != MESSAGE_OPCODE):
-            raise IndexReadError("message index points outside its chunk")
-        record_lengths = np.lib.stride_tricks.sliding_window_view(chunk, 8)[offsets + 1].view("<u8").ravel()
-        data_lengths = record_lengths - MESSAGE_FIXED_CONTENT
-        length = int(data_lengths[0])
-        if np.any(data_lengths != length) or (self.length is not None and length != self.length):
-            raise VariableLength
-        self.length = length
-        if np.any(offsets + MESSAGE_DATA_OFFSET + length > ends):
-            raise IndexReadError("message runs past its chunk")
-        windows = np.lib.stride_tricks.sliding_window_view(chunk, max(length, 1))
-        out: npt.NDArray[np.uint8] = windows[offsets + MESSAGE_DATA_OFFSET][:, :length]
-        return out
+    sizes = np.array([len(c) for c in chunks], dtype=np.int64)
+    chunk_end = np.cumsum(sizes)
+    counts = np.array([len(p) // 16 for p in indexes], dtype=np.int64)
+    pairs = np.frombuffer(b"".join(indexes), dtype="<u8").reshape(-1, 2)
+    # Offsets into the concatenated records; each message must lie inside its own chunk.
+    ends = np.repeat(chunk_end, counts)
+    offsets = pairs[:, 1].astype(np.int64) + np.repeat(chunk_end - sizes, counts)
+    if np.any(pairs[:, 1] > np.uint64(2**62)) or np.any(offsets + MESSAGE_DATA_OFFSET > ends):
+        raise IndexReadError("message index points outside its chunk")
+    records = np.frombuffer(b"".join(chunks), dtype=np.uint8)
+    if np.any(records[offsets] != MESSAGE_OPCODE):
+        raise IndexReadError("message index points outside its chunk")
+    record_lengths = records[offsets[:, None] + np.arange(1, 9)].copy().view("<u8").ravel()
+    data_lengths = record_lengths - MESSAGE_FIXED_CONTENT
+    if np.any(data_lengths != data_lengths[0]):
+        raise VariableLength
+    length = int(data_lengths[0])
+    if np.any(offsets + MESSAGE_DATA_OFFSET + length > ends):
+        raise IndexReadError("message runs past its chunk")
+    windows = np.lib.stride_tricks.sliding_window_view(records, max(length, 1))
+    rows = windows[offsets + MESSAGE_DATA_OFFSET][:, :length]
+    return ChannelBytes(pairs[:, 0].astype(np.int64), rows)
 
 
 def message_index_count(buf: memoryview, offset: int) -> int:

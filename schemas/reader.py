@@ -39,6 +39,7 @@ from schemas.mcapindex import (
     chunk_payload,
     message_index_count,
 )
+from schemas.mcapsummary import read_metadata, read_summary
 from schemas.metadata import (
     Calibration,
     ContactInfo,
@@ -83,6 +84,7 @@ class TrialReader(ClosesOnExit):
         self.skip_damaged = skip_damaged
         self._file: Any = None
         self._bytes: bytes | None = None
+        self._payloads: dict[int, bytes] = {}  # checked chunk records, while open (each read once)
         self.finished = False
         self.profile = ""
         self.channels: dict[str, ChannelInfo] = {}
@@ -122,6 +124,7 @@ class TrialReader(ClosesOnExit):
 
     def close(self) -> None:
         self._bytes = None
+        self._payloads = {}
         if self._file is not None:
             self._file.close()
             self._file = None
@@ -134,10 +137,15 @@ class TrialReader(ClosesOnExit):
             self._file.seek(0)
             reader = SeekingReader(self._file, record_size_limit=RECORD_SIZE_LIMIT)
             self.profile = reader.get_header().profile
-            self._summary = reader.get_summary()
+            self._summary = read_summary(self._file, os.fstat(self._file.fileno()).st_size)
+            if self._summary is not None:
+                records = read_metadata(self._file, self._summary, RECORD_SIZE_LIMIT)
+            else:  # the library reads it, and judges a damaged one, as it always did
+                self._summary = reader.get_summary()
+                records = reader.iter_metadata()
             if self._summary is None:
                 raise TrialFormatError(f"{self.path}: finished MCAP file without a summary")
-            for metadata in reader.iter_metadata():
+            for metadata in records:
                 self.metadata[metadata.name] = dict(metadata.metadata)
         except READ_ERRORS as exc:
             log.info("indexed read of %s failed (%s); scanning linearly", self.path, exc)
@@ -254,6 +262,8 @@ class TrialReader(ClosesOnExit):
         return self._damaged
 
     def _check_chunk(self, index: Any) -> DamagedChunk | None:
+        if index.chunk_start_offset in self._payloads:
+            return None  # read and checked already
         try:
             self._read_chunk(index)
         except (IndexReadError, OSError) as exc:
@@ -394,7 +404,9 @@ class TrialReader(ClosesOnExit):
         decoded: tuple[Any, dict[str, pl.Series]] | None = None
         if view is not None:
             try:
-                data = channel_bytes(view[0], view[1].chunk_indexes, info.channel_id, self._on_damage)
+                data = channel_bytes(
+                    view[0], view[1].chunk_indexes, info.channel_id, self._on_damage, self._payloads
+                )
                 if len(data.log_time_ns) == 0:
                     return pl.DataFrame({"log_time_ns": pl.Series([], dtype=pl.Int64)})
                 decoded = data.log_time_ns, decode_rows(info.typename, data.rows, found.store)
