@@ -1,9 +1,8 @@
-"""Reading a dataset's windows for training: the one place detectors open an export.
+"""Reading a dataset's windows for training and evaluation: the one place detectors open an export.
 
-Until the labeller's window view (`labeller.windowview.open_split`) lands, `open_split` here
-memory-maps the materialised arrays of the NumPy export (`npy/<split>/pressure_counts.npy`,
-`labels.npy`; labeller/export_npy.py), so swapping it for the window view is one edit. Nothing is
-read into memory until a caller asks for a batch of windows.
+Windows come through the labeller's window view (`labeller.windowview.open_split`), which reads
+either NumPy layout (samples stored once with a window index, or materialised windows) memory-
+mapped; nothing is read into memory until a caller asks for a batch.
 """
 
 from __future__ import annotations
@@ -12,12 +11,16 @@ import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from detectors.base import N_CHANNELS
 from detectors.errors import DatasetError
+from labeller.errors import LabellerError
+from labeller.windowview import WindowView
+from labeller.windowview import open_split as open_view
 
 F32 = npt.NDArray[np.float32]
 DEFAULT_RATE_HZ = 100.0
@@ -29,19 +32,31 @@ class SplitWindows:
 
     dataset: Path
     split: str
-    counts: np.ndarray  # (N, W, 6) float32, memory-mapped
-    labels: npt.NDArray[np.int8]  # (N,)
+    view: WindowView
 
     def __len__(self) -> int:
-        return int(self.labels.shape[0])
+        return len(self.view)
+
+    @property
+    def labels(self) -> npt.NDArray[np.int8]:
+        return np.asarray(self.view.labels, dtype=np.int8)
 
     @property
     def window(self) -> int:
-        return int(self.counts.shape[1])
+        return self.view.window
+
+    @property
+    def nbytes(self) -> int:
+        """The size of the split's windows as one float32 (N, W, 6) tensor."""
+        return len(self) * self.window * N_CHANNELS * 4
 
     def windows(self, index: slice | npt.NDArray[np.intp]) -> F32:
-        """A batch (B, W, 6) float32 in memory (sorted indices read the file in order)."""
-        return np.ascontiguousarray(self.counts[index], dtype=np.float32)
+        """A batch (B, W, 6) float32 in memory."""
+        return np.ascontiguousarray(self.view.windows(index), dtype=np.float32)
+
+    def __getitem__(self, index: Any) -> F32:
+        """`windows`, so a split indexes like the (N, W, 6) tensor it stands for."""
+        return self.windows(index)
 
 
 @dataclass(frozen=True)
@@ -56,26 +71,13 @@ class TrainingData:
 
 def open_split(dataset: Path, split: str) -> SplitWindows:
     """The windows of `split` ("train", "val" or "test") of the export in `dataset`."""
-    folder = dataset / "npy" / split
     if not dataset.is_dir():
         raise DatasetError(f"{dataset}: no such dataset directory")
-    counts_path, labels_path = folder / "pressure_counts.npy", folder / "labels.npy"
-    if not counts_path.is_file() or not labels_path.is_file():
-        raise DatasetError(
-            f"{dataset}: no {split} split of NumPy windows ({folder}/pressure_counts.npy and labels.npy); "
-            "export it with `slipkit export --format npy`"
-        )
     try:
-        counts = np.load(counts_path, mmap_mode="r")
-        labels = np.load(labels_path, mmap_mode="r")
-    except (OSError, ValueError) as exc:
-        raise DatasetError(f"{folder}: cannot read the split's arrays: {exc}") from exc
-    if counts.ndim != 3 or counts.shape[2] != N_CHANNELS or labels.shape != counts.shape[:1]:
-        raise DatasetError(
-            f"{folder}: windows {counts.shape} and labels {labels.shape} do not match "
-            f"(expected (N, W, {N_CHANNELS}) and (N,))"
-        )
-    return SplitWindows(dataset=dataset, split=split, counts=counts, labels=np.asarray(labels, np.int8))
+        view = open_view(dataset, split)
+    except LabellerError as exc:
+        raise DatasetError(str(exc)) from exc
+    return SplitWindows(dataset=dataset, split=split, view=view)
 
 
 def dataset_sha256(dataset: Path) -> str:

@@ -75,11 +75,11 @@ def augment(windows: F32, rng: np.random.Generator) -> F32:
     return out
 
 
-def _source(split: SplitWindows) -> npt.NDArray[Any]:
-    """The split's windows in memory when they fit the budget, else the memory map."""
-    if split.counts.nbytes <= IN_MEMORY_BYTES:
-        return np.asarray(split.counts, dtype=np.float32)
-    return split.counts
+def _source(split: SplitWindows) -> npt.NDArray[Any] | SplitWindows:
+    """The split's windows in memory when they fit the budget, else read batch by batch."""
+    if split.nbytes <= IN_MEMORY_BYTES:
+        return split.windows(slice(None))
+    return split
 
 
 class _Model:
@@ -111,7 +111,7 @@ class _Model:
 def evaluate(
     weights: Weights,
     shape: TcnShape,
-    source: npt.NDArray[Any],
+    source: npt.NDArray[Any] | SplitWindows,
     labels: npt.NDArray[np.int32],
     *,
     norm: Normalisation,

@@ -94,12 +94,19 @@ def small_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def write_windows_dataset(
     root: Path, splits: Mapping[str, tuple[npt.NDArray[np.float32], npt.NDArray[np.int8]]]
 ) -> Path:
-    """A dataset directory in the export's NumPy layout with the given (windows, labels) per split."""
+    """A dataset directory in the export's materialised NumPy layout (`--npy-layout windows`) with
+    the given (windows, labels) per split, each window a trial of its own."""
     for split, (windows, labels) in splits.items():
         folder = root / "npy" / split
         folder.mkdir(parents=True)
+        n = len(labels)
         np.save(folder / "pressure_counts.npy", windows.astype(np.float32))
         np.save(folder / "labels.npy", labels.astype(np.int8))
+        np.save(folder / "slip.npy", np.zeros((n, 3), dtype=np.float32))
+        np.save(folder / "slip_type.npy", labels.astype(np.int8))
+        np.save(folder / "trial_index.npy", np.zeros(n, dtype=np.int32))
+        np.save(folder / "end_row.npy", np.full(n, windows.shape[1] - 1, dtype=np.int32))
+    (root / "npy" / "trials.json").write_text(json.dumps(["synthetic"]), encoding="utf-8")
     (root / "card.json").write_text(json.dumps({"frame_rate_hz": RATE_HZ}), encoding="utf-8")
     return root
 

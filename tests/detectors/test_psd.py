@@ -90,5 +90,5 @@ def test_psd_on_an_exported_dataset(vibration_dataset: Path, tmp_path: Path) -> 
 def test_training_without_a_val_split_is_refused(tmp_path: Path) -> None:
     rng = np.random.default_rng(1)
     root = write_windows_dataset(tmp_path / "ds", {"train": synthetic_windows(20, rng)})
-    with pytest.raises(DatasetError, match="no val split"):
+    with pytest.raises(DatasetError, match="no 'val' split"):
         train(root, tmp_path / "m.npz", TrainConfig(detector="psd"))
