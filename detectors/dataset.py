@@ -11,16 +11,16 @@ import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 
 from detectors.base import N_CHANNELS
 from detectors.errors import DatasetError
-from labeller.errors import LabellerError
-from labeller.windowview import WindowView
-from labeller.windowview import open_split as open_view
+
+if TYPE_CHECKING:  # the labeller (and polars with it) loads only once a dataset is opened
+    from labeller.windowview import WindowView
 
 F32 = npt.NDArray[np.float32]
 DEFAULT_RATE_HZ = 100.0
@@ -73,6 +73,9 @@ def open_split(dataset: Path, split: str) -> SplitWindows:
     """The windows of `split` ("train", "val" or "test") of the export in `dataset`."""
     if not dataset.is_dir():
         raise DatasetError(f"{dataset}: no such dataset directory")
+    from labeller.errors import LabellerError
+    from labeller.windowview import open_split as open_view
+
     try:
         view = open_view(dataset, split)
     except LabellerError as exc:
