@@ -51,3 +51,7 @@ class DeviceTimeoutError(RecorderError, TimeoutError):
 
 class DeviceLostError(RecorderError, ConnectionError):
     """The device went away (unplugged, reset, or a USB error) while in use."""
+
+
+class ReplayError(RecorderError, ValueError):
+    """A trial cannot be replayed (a partial file, no raw streams, an output that exists, ...)."""

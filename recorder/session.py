@@ -22,8 +22,11 @@ one reader per device, one loop thread that also finishes the file; `stop()` onl
 waits, so a Ctrl-C handler can call `stop()` and, on a second Ctrl-C, `abort()` (the file stays
 `.partial`, recoverable). Lost devices never end a trial (the gap is recorded); a reader that
 fails unexpectedly or a writer that cannot write does: the file is finished (or left partial)
-and `stop()` raises. `replay()` runs the same pipeline over `ReplaySource`s on a virtual clock,
-as fast as possible (see `recorder.sources`).
+and `stop()` raises. `replay()` runs the same pipeline over `ReplaySource`s on a replay clock:
+virtual, as fast as possible, or paced at a multiple of real time (see `recorder.sources`,
+`recorder.clock`). `taps=` are further `SyncSink`-shaped listeners of the loop (on its thread,
+after the trial file); `RecorderConfig.write_trial=False` records no file at all (a replay that
+only feeds its taps).
 """
 
 from __future__ import annotations
@@ -43,8 +46,9 @@ from typing import Any, Self
 import numpy as np
 
 from recorder.channels import default_unit, unit_channels
-from recorder.clock import Clock, MonotonicClock, VirtualClock
+from recorder.clock import Clock, MonotonicClock, ReplayClock
 from recorder.errors import DeviceLostError, DeviceTimeoutError, RecorderConfigError, RecorderError
+from recorder.fanout import BatchCallback, FanoutSink
 from recorder.force import ForceSource, TcpForceSource
 from recorder.ft_stream import FtForceSource, FtStream
 from recorder.handlers import HandlerConfig, IntervalGapDetector, StreamHandler, StreamStats
@@ -88,6 +92,7 @@ class RecorderConfig:
     # interval than CPython's 5 ms, and the collector kept off the objects that existed at start.
     switch_interval_s: float | None = 0.0005
     freeze_gc: bool = True
+    write_trial: bool = True  # False: no file is opened or written (a replay feeding its taps only)
 
     def __post_init__(self) -> None:
         if self.first_data_timeout_s <= 0:
@@ -112,10 +117,11 @@ class RecorderConfig:
 class RecordingResult:
     """What `stop()` returns."""
 
-    path: Path  # the finished .mcap, or the .partial after an abort
+    path: Path  # the finished .mcap, or the .partial after an abort (where it would be: `written`)
     complete: bool  # False: aborted (or the writer failed); recover the .partial
     timing: TimingReport
     messages: dict[str, int]
+    written: bool = True  # False: the session wrote no file (`RecorderConfig.write_trial`)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -163,8 +169,12 @@ class RecordingSession:
         writer: TrialWriter | None = None,
         rig_info: RigInfo | None = None,
         software: SoftwareInfo | None = None,
+        taps: Sequence[object] = (),
     ) -> None:
+        if writer is not None and not config.write_trial:
+            raise RecorderConfigError("a writer was given to a session writing no trial (write_trial=False)")
         self.config = config
+        self._taps = tuple(taps)
         self._takktile_spec = takktile
         self._robot_spec = robot
         self.clock: Clock = clock or MonotonicClock()
@@ -212,6 +222,8 @@ class RecordingSession:
 
     @property
     def writer(self) -> TrialWriter:
+        if not self.config.write_trial:
+            raise RecorderError("this session writes no trial file (write_trial=False)")
         if self._writer is None:
             raise RecorderError("the session has not started: call start() first")
         return self._writer
@@ -336,6 +348,29 @@ class RecordingSession:
         unit = self.config.rig.unit
         self.unit = default_unit(info.alive_map) if unit is None else unit
         channels = unit_channels(info.alive_map, self.unit)
+        if self.config.write_trial:
+            self._open_writer(info)
+        self._sink = TrialSink(self._writer) if self._writer is not None else None
+        trial_sink = (self._sink,) if self._sink is not None else ()
+        self._loop = (SyncLoop if replay is None else replay)(
+            takktile=self._tk,
+            robot=self._rb,
+            compensate=self.takktile.compensate,
+            channels=channels,
+            sink=FanoutSink((*trial_sink, BatchCallback(self._remember), *self._taps)),
+            clock=self.clock,
+            config=self._sync_config,
+            force=self._force,
+            other_streams=self._extra_handlers(),
+        )
+        if self.wrench is not None:  # readings from before the trial (the tare) are not part of it
+            before = self.wrench.handler.drain()
+            if isinstance(self._force, FtForceSource):
+                self._force.remember(before)
+            self.wrench.handler.begin_anew()
+
+    def _open_writer(self, info: TakkTileInfo) -> None:
+        assert self.takktile is not None
         if self._writer is None:
             self._writer = TrialWriter(
                 self.config.path,
@@ -356,23 +391,6 @@ class RecordingSession:
             *((topics.FT_WRENCH,) if self.wrench is not None else ()),
         ):
             self._writer.register_topic(topic, topics.TOPIC_TYPES[topic])  # no first-write stall
-        self._sink = TrialSink(self._writer, on_sync_batch=self._remember)
-        self._loop = (SyncLoop if replay is None else replay)(
-            takktile=self._tk,
-            robot=self._rb,
-            compensate=self.takktile.compensate,
-            channels=channels,
-            sink=self._sink,
-            clock=self.clock,
-            config=self._sync_config,
-            force=self._force,
-            other_streams=self._extra_handlers(),
-        )
-        if self.wrench is not None:  # readings from before the trial (the tare) are not part of it
-            before = self.wrench.handler.drain()
-            if isinstance(self._force, FtForceSource):
-                self._force.remember(before)
-            self.wrench.handler.begin_anew()
 
     def _build_rig_info(self, info: TakkTileInfo) -> RigInfo:
         rig = self.config.rig
@@ -498,7 +516,6 @@ class RecordingSession:
 
     def _finish(self, loop: SyncLoop) -> None:
         self._stop_handlers()
-        writer = self.writer
         try:
             if self._error is None and not self._abort.is_set():
                 loop.finish()
@@ -510,23 +527,27 @@ class RecordingSession:
             except BaseException as exc:
                 self._error = self._error or exc
         timing = self._timing_report(loop)
-        complete = False
-        try:
-            if self._abort.is_set() or isinstance(self._error, TrialError):
-                path = writer.abort()
-            else:
-                writer.set_timing(timing)
-                path = writer.finish()
-                complete = True
-        except BaseException as exc:
-            self._error = self._error or exc
-            path = writer.partial
+        path, complete = self._close_file(timing) if self.config.write_trial else (self.path, True)
         self._teardown_devices()
         self._realtime.restore()
         counts = dict(self._sink.counts) if self._sink is not None else {}
-        self._result = RecordingResult(path=path, complete=complete, timing=timing, messages=counts)
+        self._result = RecordingResult(
+            path=path, complete=complete, timing=timing, messages=counts, written=self.config.write_trial
+        )
         self._state = "aborted" if self._abort.is_set() else ("failed" if self.failed else "finished")
         self._done.set()
+
+    def _close_file(self, timing: TimingReport) -> tuple[Path, bool]:
+        """Finish the trial file (or leave it partial after an abort or a write failure)."""
+        writer = self.writer
+        try:
+            if self._abort.is_set() or isinstance(self._error, TrialError):
+                return writer.abort(), False
+            writer.set_timing(timing)
+            return writer.finish(), True
+        except BaseException as exc:
+            self._error = self._error or exc
+            return writer.partial, False
 
     def _timing_report(self, loop: SyncLoop) -> TimingReport:
         streams = [h.stats() for h in (self._tk, self._rb, *self._extra_handlers()) if h is not None]
@@ -682,19 +703,25 @@ class RecordingSession:
 
     # -- replay ----------------------------------------------------------------------------
     def replay(self, progress: Callable[[int], None] | None = None) -> RecordingResult:
-        """Run the pipeline over replay sources on a `VirtualClock`, as fast as possible.
+        """Run the pipeline over replay sources on the session's replay clock.
 
         Both devices must be `ReplaySource`s (the TakkTile one also a `TakkTileDevice`); the
-        session's clock must be a `VirtualClock`. Returns when both sources are exhausted and
-        every frame is synced; `progress(synced)` is called after every tick. It ticks once per
-        `SyncConfig.replay_tick_ns` of recorded time (frames wait for their later bracket at most
-        `max_wait_ns` live; a replay has every sample to hand, so waiting longer costs nothing).
+        session's clock must be a `recorder.clock.ReplayClock`. Returns when both sources are
+        exhausted and every frame is synced, or after `request_stop()` (from another thread: the
+        frames delivered so far are synced); `progress(synced)` is called after every tick.
+
+        On a `VirtualClock` (as fast as possible) it ticks once per `SyncConfig.replay_tick_ns`
+        of recorded time (frames wait for their later bracket at most `max_wait_ns` live; a
+        replay has every sample to hand, so waiting longer costs nothing). On a paced clock it
+        ticks every period, as live, with the interpreter set for real time as `start()` does.
         """
         if self._state != "new":
             raise RecorderError("a RecordingSession records one trial; create a new one")
         clock = self.clock
-        if not isinstance(clock, VirtualClock):
-            raise RecorderConfigError("replay() needs the session built with clock=VirtualClock(...)")
+        if not isinstance(clock, ReplayClock):
+            raise RecorderConfigError(
+                "replay() needs the session built with a replay clock: VirtualClock() or PacedClock(rate)"
+            )
         self._state = "starting"
         self._connect()
         self._start_handlers(threads=False)
@@ -709,19 +736,22 @@ class RecordingSession:
             t for src in sources if isinstance(src, ReplaySource) if (t := src.peek_receive_ns()) is not None
         ]
         t0 = min(starts) if starts else clock.now_ns()
-        clock.advance_to(t0)
-        stride, last_data_ns = self._sync_config.replay_stride, _last_receive_ns(sources)
+        stride = 1 if clock.paced else self._sync_config.replay_stride
+        last_data_ns = _last_receive_ns(sources)
         self._open_trial(lambda **loop: ReplayLoop(stride=stride, last_data_ns=last_data_ns, **loop))
         loop = self._loop
         assert loop is not None
         self._started_ns = t0
         self._state = "recording"
+        if clock.paced:
+            self._realtime.apply()  # restored by _finish
+        clock.advance_to(t0)  # last: a paced clock starts running from here
         loop.start(t0)
 
         def done() -> bool:
             if progress is not None:
                 progress(loop.counters.synced)
-            return tk.exhausted and rb.exhausted and loop.counters.ticks > 0
+            return self._stop.is_set() or (tk.exhausted and rb.exhausted and loop.counters.ticks > 0)
 
         try:
             loop.run(done)

@@ -2,17 +2,19 @@
 
 `/takktile/raw` (with the trial's calibration) and `/robot/state` become replay sources, so a
 trial can be synchronised again with another sync mode or loop configuration, or checked to come
-out the same. (The bag importer builds its sources the same way, from a bag.)
+out the same. (The bag importer builds its sources the same way, from a bag.) `recorder.replay`
+plays trials through the same session to consumers, at real pace or as fast as possible.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 
-from recorder.clock import VirtualClock
+from recorder.clock import ReplayClock, VirtualClock
 from recorder.errors import RecorderConfigError
 from recorder.interp import Vector6
 from recorder.session import RecorderConfig, RecordingResult, RecordingSession
@@ -101,19 +103,39 @@ def recorded_sources(path: Path) -> tuple[RecordedTakkTile, ListReplaySource[Rob
     return RecordedTakkTile(frames, calibration, rig.alive_map), ListReplaySource("robot", samples)
 
 
-def replay_trial(
-    path: Path, out_dir: Path, *, trial_id: str, sync: SyncConfig | None = None
-) -> RecordingResult:
-    """Replay `path`'s raw streams into OUT_DIR/<trial_id>.mcap (sync: the loop's configuration).
+def trial_session(
+    path: Path,
+    out_dir: Path | None,
+    *,
+    trial_id: str,
+    sync: SyncConfig | None = None,
+    clock: ReplayClock | None = None,
+    taps: Sequence[object] = (),
+) -> RecordingSession:
+    """A session (not yet replayed) over `path`'s raw streams, writing OUT_DIR/<trial_id>.mcap, or
+    no file when `out_dir` is None; `clock`: a `VirtualClock` (default) or a `PacedClock`.
 
     The stamps stay those of the recording, so its `contact` record (the force zeroing) carries over."""
     takktile, robot = recorded_sources(path)
     with TrialReader(path) as reader:
         contact = reader.contact
     info = TrialInfo(trial_id=trial_id, source="imported")
-    config = RecorderConfig(out_dir=out_dir, trial=info, sync=sync, contact=contact)
-    session = RecordingSession(config, takktile=takktile, robot=robot, clock=VirtualClock())
-    return session.replay()
+    config = RecorderConfig(
+        out_dir=path.parent if out_dir is None else out_dir,
+        trial=info,
+        sync=sync,
+        contact=contact,
+        write_trial=out_dir is not None,
+    )
+    return RecordingSession(config, takktile=takktile, robot=robot, clock=clock or VirtualClock(), taps=taps)
+
+
+def replay_trial(
+    path: Path, out_dir: Path, *, trial_id: str, sync: SyncConfig | None = None
+) -> RecordingResult:
+    """Replay `path`'s raw streams into OUT_DIR/<trial_id>.mcap (sync: the loop's configuration),
+    as fast as possible."""
+    return trial_session(path, out_dir, trial_id=trial_id, sync=sync).replay()
 
 
 def _vectors(rows: npt.NDArray[np.float64]) -> list[Vector6]:

@@ -12,14 +12,14 @@ The high-rate messages go through `recorder.encode`'s batch encoders, one call p
 *write batch*: the sink keeps what the ticks hand it for `batch_ns` of loop time (50 ms, five live
 ticks) and encodes and writes it together, because a live tick has one or two rows and numpy's
 cost per call, not per row, would dominate (docs/trial-format.md, Durability, counts the wait).
-A replay's ticks are longer than a batch: each is written as it comes. Sync batches still reach
-`on_sync_batch` subscribers at once.
+A replay's ticks are longer than a batch: each is written as it comes. (The session hands sync
+batches to its live subscribers and taps at once, beside this sink: `recorder.fanout`.)
 """
 
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -57,15 +57,8 @@ class _Waiting:
 class TrialSink:
     """Encodes the loop's output and writes it with a `TrialWriter`, one call per topic and tick."""
 
-    def __init__(
-        self,
-        writer: TrialWriter,
-        *,
-        on_sync_batch: Callable[[SyncBatch], None] | None = None,
-        batch_ns: int = WRITE_BATCH_NS,
-    ) -> None:
+    def __init__(self, writer: TrialWriter, *, batch_ns: int = WRITE_BATCH_NS) -> None:
         self.writer = writer
-        self._on_sync_batch = on_sync_batch
         self.batch_ns = batch_ns
         self._waiting = _Waiting()
         self._since_ns: int | None = None  # the end of the first tick whose data waits
@@ -82,8 +75,6 @@ class TrialSink:
 
     def on_sync_batch(self, batch: SyncBatch) -> None:
         self._waiting.batches.append(batch)
-        if self._on_sync_batch is not None:
-            self._on_sync_batch(batch)
 
     def on_wrenches(self, samples: Sequence[Stamped[WrenchSample]]) -> None:
         self._waiting.wrenches.extend(samples)
