@@ -140,6 +140,11 @@ def check_replayable(path: Path) -> None:
         )
     check_trial_path(path)
     with TrialReader(path) as reader:
+        if not reader.finished:  # torn (a crash, a copy cut short) or damaged in its index
+            raise ReplayError(
+                f"{path}: not a finished trial file (damaged or cut short); "
+                f"`slipkit recover {path}` repairs what it can"
+            )
         counts = reader.message_counts()
         calibration, rig = reader.calibration, reader.rig
     missing = [topic for topic in RAW_STREAMS if counts.get(topic, 0) == 0]

@@ -31,6 +31,7 @@ COMMAND_MODULES: dict[str, tuple[str, ...]] = {
     "sim": ("sim",),
     "record": ("record",),
     "run": ("run",),
+    "replay": ("replay",),
     "label": ("label",),
     "export": ("export",),
     "view": ("view",),

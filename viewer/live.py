@@ -225,6 +225,12 @@ class LiveView:
         """Queue one /maneuver/state message (or executor CycleRecord) without blocking, like `offer`."""
         return self._put(_STATE, state, wall_ns)
 
+    @property
+    def queued(self) -> int:
+        """Messages offered and not yet taken by the worker (a producer that may wait, such as a
+        replay, waits while this is at `queue_size` instead of losing samples)."""
+        return len(self._queue)
+
     def _put(self, kind: int, message: object, wall_ns: int | None) -> bool:
         if len(self._queue) >= self.config.queue_size:
             self.dropped += 1
