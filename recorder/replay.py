@@ -72,6 +72,16 @@ class TrialReplay:
 
 
 @dataclass(frozen=True, kw_only=True)
+class ConsumerStats:
+    """What became of one consumer's calls."""
+
+    name: str  # its class name
+    errors: int  # calls that raised
+    dropped_samples: int  # sync samples it never got (its queue full, or it stalled)
+    stalled: bool  # it stopped taking calls (fed no more)
+
+
+@dataclass(frozen=True, kw_only=True)
 class ReplayStats:
     """What a replay did, and how well it kept time."""
 
@@ -83,9 +93,18 @@ class ReplayStats:
     late_ticks: int  # ticks that woke more than `SyncConfig.late_tick_ns` after their deadline
     tick_error_p50_ms: float | None  # |wall interval between ticks - period / rate|; None at max
     tick_error_p99_ms: float | None
-    consumer_errors: int  # consumer calls that raised
-    dropped_samples: int  # sync samples a consumer never got (its queue full, or it stalled)
+    consumers: tuple[ConsumerStats, ...]  # in the order given
     stopped: bool  # ended early by `stop`
+
+    @property
+    def consumer_errors(self) -> int:
+        """Consumer calls that raised, over every consumer."""
+        return sum(c.errors for c in self.consumers)
+
+    @property
+    def dropped_samples(self) -> int:
+        """Sync samples not delivered, summed over the consumers."""
+        return sum(c.dropped_samples for c in self.consumers)
 
     @property
     def pace(self) -> float:
@@ -270,8 +289,12 @@ class _Run:
             late_ticks=sum(t.late_ticks for t in self._done),
             tick_error_p50_ms=p50,
             tick_error_p99_ms=p99,
-            consumer_errors=sum(f.errors for f in self.feeds),
-            dropped_samples=sum(f.dropped_samples for f in self.feeds),
+            consumers=tuple(
+                ConsumerStats(
+                    name=f.name, errors=f.errors, dropped_samples=f.dropped_samples, stalled=f.stalled
+                )
+                for f in self.feeds
+            ),
             stopped=self._stop is not None and self._stop.is_set(),
         )
 

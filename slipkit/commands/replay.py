@@ -73,11 +73,12 @@ def summary_lines(stats: ReplayStats) -> list[str]:
             f"  tick interval error p50 {stats.tick_error_p50_ms:.3f} ms, "
             f"p99 {stats.tick_error_p99_ms:.3f} ms, late ticks {stats.late_ticks}"
         )
-    if stats.consumer_errors or stats.dropped_samples:
-        lines.append(
-            f"  consumers: {stats.consumer_errors} call(s) raised, "
-            f"{stats.dropped_samples} sample(s) not delivered"
-        )
+    lines.extend(
+        f"  {c.name}: {c.errors} call(s) raised, {c.dropped_samples} sample(s) not delivered"
+        + (", stalled" if c.stalled else "")
+        for c in stats.consumers
+        if c.errors or c.dropped_samples or c.stalled
+    )
     lines.extend(f"  wrote {t.written}" for t in stats.trials if t.written is not None)
     return lines
 
