@@ -11,6 +11,8 @@
   interface finds its input registers IN_USE.
 * ``make_sim_rig``: a factory for a private rig, ``make_sim_rig(controller="e-series",
   surface="sphere", lifetime_s=5)``, stopped when the test ends (for fault tests).
+* ``moving_trial`` (session): a ~2 s trial recorded live from the pooled CB3 rig, the arm sliding
+  and turning (`tests.replaytrials`): a trial to replay. Read it, never change it.
 
 Every rig is killed with its process group on teardown and exits by itself when pytest dies.
 """
@@ -18,6 +20,7 @@ Every rig is killed with its process group on teardown and exits by itself when 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -101,3 +104,12 @@ def make_sim_rig() -> Iterator[Callable[..., SimRig]]:
     finally:
         for rig in rigs:
             rig.stop()
+
+
+@pytest.fixture(scope="session")
+def moving_trial(sim_rig_pool: SimRigPool, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A ~2 s trial recorded live from the pooled CB3 rig, to replay (read only)."""
+    from tests.replaytrials import record_moving_trial
+
+    rig = sim_rig_pool.get(controller="cb3", surface="planar")
+    return record_moving_trial(rig, tmp_path_factory.mktemp("moving-trial"), "moving")

@@ -23,14 +23,12 @@ from schemas import topics
 from schemas.errors import TrialError
 from schemas.trial import TrialReader
 from sim.synthetic import SyntheticTrial, write_synthetic_trial
-from tests.conftest import SimRigPool
-from tests.replaytrials import Collector, record_moving_trial, recorded_sync
+from tests.replaytrials import Collector, recorded_sync
 
 
-@pytest.fixture(scope="module")
-def trial(sim_rig_pool: SimRigPool, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    rig = sim_rig_pool.get(controller="cb3", surface="planar")
-    return record_moving_trial(rig, tmp_path_factory.mktemp("recorded"), "moving")
+@pytest.fixture
+def trial(moving_trial: Path) -> Path:
+    return moving_trial
 
 
 def duration_s(path: Path) -> float:
