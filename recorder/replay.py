@@ -15,7 +15,8 @@ Consumers are fed through `recorder.replayfeed.ConsumerFeed` (a queue and a thre
 consumer that raises is logged and counted, one that is slow loses calls at a paced rate (never
 slowing the loop) and slows an as-fast-as-possible replay to its own pace (never losing any).
 Nothing is written unless `out_dir` is given; the sync configuration is the one the trial was
-recorded with (its `software` record), unless `sync` says otherwise.
+recorded with (its `software` record), unless `sync` says otherwise. (`recorder.trialreplay`
+re-synchronises one trial into a file with the default configuration.)
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from recorder.errors import RecorderConfigError, ReplayError
 from recorder.replayfeed import ConsumerFeed
 from recorder.session import RecordingSession
 from recorder.sync import SyncConfig
-from recorder.trialreplay import trial_session
+from recorder.trialreplay import replayable_records, trial_session
 from schemas import topics
 from schemas.trial import PARTIAL_SUFFIX, TrialReader, check_trial_path
 
@@ -134,8 +135,7 @@ def replay_trials(
     paths = [Path(p) for p in paths]
     if not paths:
         raise ReplayError("no trials to replay")
-    for path in paths:
-        check_replayable(path)
+    recorded = [check_replayable(path) for path in paths]
     if out_dir is not None:
         _check_outputs(paths, out_dir)
     feeds = [ConsumerFeed(c, block=rate is None, maxsize=queue_size) for c in consumers]
@@ -144,15 +144,16 @@ def replay_trials(
         for index, path in enumerate(paths):
             if stop is not None and stop.is_set():
                 break
-            run.play(index, path, out_dir, sync or recorded_sync(path))
+            run.play(index, path, out_dir, sync or recorded[index])
     finally:
         for feed in feeds:
             feed.close()
     return run.stats()
 
 
-def check_replayable(path: Path) -> None:
-    """Refuse, with the reason, a file that is not a finished trial with raw streams to replay."""
+def check_replayable(path: Path) -> SyncConfig | None:
+    """Refuse, with the reason, a file that is not a finished trial with raw streams to replay;
+    returns the sync configuration it was recorded with (None: not stored, or not valid now)."""
     if path.name.endswith(PARTIAL_SUFFIX):
         raise ReplayError(
             f"{path}: an unfinished recording (.partial); recover it first with `slipkit recover {path}`"
@@ -165,30 +166,24 @@ def check_replayable(path: Path) -> None:
                 f"`slipkit recover {path}` repairs what it can"
             )
         counts = reader.message_counts()
-        calibration, rig = reader.calibration, reader.rig
-    missing = [topic for topic in RAW_STREAMS if counts.get(topic, 0) == 0]
-    if missing:
-        raise ReplayError(
-            f"{path}: no {' or '.join(missing)} messages; only trials recorded with their raw streams replay"
-        )
-    if calibration is None or not calibration.barometers or rig is None:
-        raise ReplayError(f"{path}: no calibration or rig record; only trials recorded by slipkit replay")
-
-
-def recorded_sync(path: Path) -> SyncConfig | None:
-    """The sync configuration `path` was recorded with (None: not stored, or not valid now)."""
-    with TrialReader(path) as reader:
+        missing = [topic for topic in RAW_STREAMS if counts.get(topic, 0) == 0]
+        if missing:
+            raise ReplayError(
+                f"{path}: no {' or '.join(missing)} messages; only trials recorded with raw streams replay"
+            )
+        replayable_records(reader)
         software = reader.software
-    stored = software.configuration.get("sync") if software is not None else None
+    return _sync_config(path, software.configuration.get("sync") if software is not None else None)
+
+
+def _sync_config(path: Path, stored: object) -> SyncConfig | None:
     if not isinstance(stored, dict):
         return None
     known = {f.name for f in dataclasses.fields(SyncConfig)}
     try:
         return SyncConfig(**{k: v for k, v in stored.items() if k in known})
     except (TypeError, ValueError) as exc:
-        log.warning(
-            "%s: its recorded sync configuration is not usable (%s); replaying with the defaults", path, exc
-        )
+        log.warning("%s: its recorded sync configuration is unusable (%s); using the defaults", path, exc)
         return None
 
 

@@ -183,6 +183,30 @@ class TakkTileCalibrator:
             temperature_c=deg_c,
         )
 
+    def calibrate_many(self, frames: Sequence[RawFrame]) -> list[PressureFrame]:
+        """`calibrate` of each frame (frames of one width), in one pass over stacked arrays: the
+        same element-wise arithmetic, so the same values, for a replay's whole recording at once."""
+        if not frames:
+            return []
+        counts = np.stack([f.pressure_counts for f in frames])
+        tadc = np.stack([f.temperature_adc for f in frames])
+        valid = np.stack([f.valid for f in frames])
+        kpa = np.where(valid, mpl115a2.pressure_kpa(counts, tadc, self.coefficients), np.nan)
+        deg_c = np.where(valid, mpl115a2.temperature_c(tadc), np.nan)
+        folded = mpl115a2.fold_legacy(counts) if self.legacy_fold else counts
+        zeroed_counts = np.where(valid, folded.astype(np.float64), np.nan) - self._tare.zero_adc
+        zeroed_kpa = kpa - self._tare.zero_kpa
+        return [
+            PressureFrame(
+                receive_ns=f.receive_ns,
+                pressure_kpa=kpa[i],
+                pressure_zeroed_kpa=zeroed_kpa[i],
+                pressure_zeroed_counts=zeroed_counts[i],
+                temperature_c=deg_c[i],
+            )
+            for i, f in enumerate(frames)
+        ]
+
     def take_tare(self, frames: Sequence[RawFrame]) -> Tare:
         """Zero offsets from the per-sensor median over `frames` (failed reads ignored); stored.
 

@@ -20,9 +20,9 @@ from recorder.interp import Vector6
 from recorder.session import RecorderConfig, RecordingResult, RecordingSession
 from recorder.sources import Compensated, FrameLike, ListReplaySource, RobotSample, TakkTileInfo
 from recorder.sync import SyncConfig
-from recorder.takktile_frames import FrameDecoder, RawFrame, TakkTileCalibrator
+from recorder.takktile_frames import FrameDecoder, PressureFrame, RawFrame, TakkTileCalibrator
 from schemas import topics
-from schemas.metadata import Calibration, TrialInfo
+from schemas.metadata import Calibration, RigInfo, TrialInfo
 from schemas.trial import TrialReader
 
 
@@ -34,6 +34,12 @@ class RecordedTakkTile(ListReplaySource[RawFrame]):
         self._calibration = calibration
         self._calibrator = TakkTileCalibrator.from_metadata(calibration)
         self._alive_map = alive_map
+        # Every frame compensated up front in one array pass (the per-frame call costs ~30 us,
+        # a third of an unpaced replay); keyed by identity: the replay hands back these objects.
+        self._compensated = {
+            id(frame): _compensated(p)
+            for frame, p in zip(frames, self._calibrator.calibrate_many(frames), strict=True)
+        }
 
     def info(self) -> TakkTileInfo:
         return TakkTileInfo(url="replay", alive_map=self._alive_map, frame_rate_hz=100.0)
@@ -42,31 +48,47 @@ class RecordedTakkTile(ListReplaySource[RawFrame]):
         return self._calibration
 
     def compensate(self, frame: FrameLike) -> Compensated:
+        known = self._compensated.get(id(frame))
+        if known is not None:
+            return known
         if not isinstance(frame, RawFrame):
             raise TypeError(f"expected a RawFrame, got {type(frame).__name__}")
-        p = self._calibrator.calibrate(frame)
-        return Compensated(
-            pressure_kpa=p.pressure_kpa,
-            pressure_zeroed_kpa=p.pressure_zeroed_kpa,
-            temperature_c=p.temperature_c,
-            pressure_zeroed_counts=p.pressure_zeroed_counts,
+        return _compensated(self._calibrator.calibrate(frame))
+
+
+def _compensated(p: PressureFrame) -> Compensated:
+    return Compensated(
+        pressure_kpa=p.pressure_kpa,
+        pressure_zeroed_kpa=p.pressure_zeroed_kpa,
+        temperature_c=p.temperature_c,
+        pressure_zeroed_counts=p.pressure_zeroed_counts,
+    )
+
+
+def replayable_records(reader: TrialReader) -> tuple[Calibration, RigInfo]:
+    """The open trial's calibration and rig; RecorderConfigError when it cannot be replayed."""
+    path, calibration, rig = reader.path, reader.calibration, reader.rig
+    if calibration is None or rig is None or not calibration.barometers:
+        raise RecorderConfigError(f"{path}: no calibration or rig record; only recorded trials replay")
+    if rig.force_source not in ("tcp", "none") and not rig.force_source.startswith("bag:"):
+        # Its /sync/sample wrench came from /ft/wrench, which this replay does not feed: it would
+        # silently put the controller's force there instead.
+        raise RecorderConfigError(
+            f"{path}: recorded with the {rig.force_source} force source; replaying its /ft/wrench "
+            "is not supported yet"
         )
+    return calibration, rig
 
 
 def recorded_sources(path: Path) -> tuple[RecordedTakkTile, ListReplaySource[RobotSample]]:
     """The trial's frames and robot samples as replay sources."""
     with TrialReader(path) as reader:
-        calibration, rig = reader.calibration, reader.rig
-        if calibration is None or rig is None or not calibration.barometers:
-            raise RecorderConfigError(f"{path}: no calibration or rig record; only recorded trials replay")
-        if rig.force_source not in ("tcp", "none") and not rig.force_source.startswith("bag:"):
-            # Its /sync/sample wrench came from /ft/wrench, which this replay does not feed: it would
-            # silently put the controller's force there instead.
-            raise RecorderConfigError(
-                f"{path}: recorded with the {rig.force_source} force source; replaying its /ft/wrench "
-                "is not supported yet"
-            )
-        raw, robot = reader.frame(topics.TAKKTILE_RAW), reader.frame(topics.ROBOT_STATE)
+        return _sources(reader)
+
+
+def _sources(reader: TrialReader) -> tuple[RecordedTakkTile, ListReplaySource[RobotSample]]:
+    calibration, rig = replayable_records(reader)
+    raw, robot = reader.frame(topics.TAKKTILE_RAW), reader.frame(topics.ROBOT_STATE)
     n = len(calibration.barometers)
     decoder = FrameDecoder(n)
     padc = raw.select([f"pressure_adc_{i}" for i in range(n)]).to_numpy()
@@ -116,8 +138,8 @@ def trial_session(
     no file when `out_dir` is None; `clock`: a `VirtualClock` (default) or a `PacedClock`.
 
     The stamps stay those of the recording, so its `contact` record (the force zeroing) carries over."""
-    takktile, robot = recorded_sources(path)
     with TrialReader(path) as reader:
+        takktile, robot = _sources(reader)
         contact = reader.contact
     info = TrialInfo(trial_id=trial_id, source="imported")
     config = RecorderConfig(
