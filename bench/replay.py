@@ -12,7 +12,10 @@ carry no /robot/state to replay), then, on it:
 * `--rate max`: pace in recorded seconds per wall second, reading the trial included (target
   >= 100x real time), median over repeats, with a consumer taking every batch;
 * baseline, same run: `recorder.trialreplay.replay_trial` re-synchronising the trial into a new
-  file (reading, encoding and writing it), median pace over repeats; and their ratio.
+  file (reading, encoding and writing it), median pace over repeats; and their ratio;
+* the machine's own timekeeping, same run: the tick interval error of an empty loop sleeping to
+  the same 100 Hz absolute deadlines (`--idle-seconds`), which bounds what any paced loop can
+  reach on it now (a loaded 2-core machine delays every wake-up by milliseconds).
 """
 
 from __future__ import annotations
@@ -24,8 +27,11 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from bench._report import report
 from bench.record import record
+from recorder.clock import MonotonicClock
 from recorder.replay import replay_trials
 from recorder.sync import SyncBatch
 from recorder.trialreplay import replay_trial
@@ -51,12 +57,27 @@ def recorded_stamps(path: Path) -> list[int]:
     return stamps
 
 
+def idle_loop_errors_ms(seconds: float, period_ns: int = 10_000_000) -> tuple[float, float]:
+    """p50, p99 |interval between wake-ups - period| of a loop doing nothing but sleep to deadlines."""
+    clock = MonotonicClock()
+    t0 = clock.now_ns()
+    wakes = []
+    for k in range(1, max(2, int(seconds * 1e9 / period_ns))):
+        clock.sleep_until(t0 + k * period_ns)
+        wakes.append(clock.now_ns())
+    errors = np.abs(np.diff(np.asarray(wakes, dtype=np.int64)) - period_ns)
+    return float(np.percentile(errors, 50)) / 1e6, float(np.percentile(errors, 99)) / 1e6
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--seconds", type=float, default=20.0, help="trial length (default 20)")
     parser.add_argument("--repeats", type=int, default=5, help="runs of each unpaced replay (default 5)")
+    parser.add_argument(
+        "--idle-seconds", type=float, default=5.0, help="length of the empty-loop baseline (default 5)"
+    )
     args = parser.parse_args()
     load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
@@ -64,6 +85,9 @@ def main() -> None:
         trial = record(args.seconds, out, "cb3")[0].path
         truth = recorded_stamps(trial)
 
+        # warm-up (imports, the typestore, first-use allocations), not measured
+        replay_trials([trial], rate=None)
+        replay_trial(trial, out, trial_id="warm-up").path.unlink()
         max_paces, virtual_s = [], 0.0
         for _ in range(max(1, args.repeats)):
             count = Count()
@@ -82,6 +106,7 @@ def main() -> None:
         count = Count()
         paced = replay_trials([trial], rate=1.0, consumers=[count])
         same = count.stamps == truth
+        idle_p50, idle_p99 = idle_loop_errors_ms(args.idle_seconds)
 
     pace_max, pace_baseline = statistics.median(max_paces), statistics.median(baseline_paces)
     report(
@@ -93,6 +118,8 @@ def main() -> None:
             "rate1_late_ticks": paced.late_ticks,
             "rate1_pace": round(paced.pace, 4),
             "rate1_same_samples": str(same),
+            "idle_loop_tick_error_p50_ms": round(idle_p50, 3),
+            "idle_loop_tick_error_p99_ms": round(idle_p99, 3),
             "max_pace_x_median": round(pace_max, 1),
             "baseline_replay_trial_pace_x_median": round(pace_baseline, 1),
         },

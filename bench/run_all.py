@@ -25,6 +25,7 @@ BENCHES: dict[str, list[str]] = {  # name -> flags for --quick
     "sim": ["--seconds", "3"],
     "takktile_stream": ["--seconds", "1"],
     "record": ["--seconds", "10"],
+    "replay": ["--seconds", "10", "--repeats", "3"],
     "force": ["--quick"],
     "force_modes": ["--quick"],
     "export": ["--hours", "0.25"],
