@@ -43,6 +43,7 @@ from schemas.trial import PARTIAL_SUFFIX, TrialReader, check_trial_path
 
 log = logging.getLogger(__name__)
 
+#: What every replay plays (and `/ft/wrench` when the FT300 was the force source).
 RAW_STREAMS = (topics.TAKKTILE_RAW, topics.ROBOT_STATE)
 
 
@@ -166,7 +167,12 @@ def check_replayable(path: Path) -> SyncConfig | None:
                 f"`slipkit recover {path}` repairs what it can"
             )
         counts = reader.message_counts()
-        missing = [topic for topic in RAW_STREAMS if counts.get(topic, 0) == 0]
+        rig = reader.rig
+        streams = (
+            *RAW_STREAMS,
+            *((topics.FT_WRENCH,) if rig is not None and rig.force_source == "ft300" else ()),
+        )
+        missing = [topic for topic in streams if counts.get(topic, 0) == 0]
         if missing:
             raise ReplayError(
                 f"{path}: no {' or '.join(missing)} messages; only trials recorded with raw streams replay"

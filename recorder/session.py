@@ -279,7 +279,7 @@ class RecordingSession:
         if writer.messages_written == 0:
             writer.partial.unlink(missing_ok=True)
 
-    def _connect(self) -> None:
+    def _connect(self, *, replay: bool = False) -> None:
         takktile = self._takktile_spec() if callable(self._takktile_spec) else self._takktile_spec
         robot = self._robot_spec() if callable(self._robot_spec) else self._robot_spec
         self.takktile, self.robot = takktile, robot
@@ -289,7 +289,9 @@ class RecordingSession:
         if self._wrench_spec is not None:
             spec = self._wrench_spec
             self.wrench = spec if isinstance(spec, FtStream) else spec()
-            if not self.wrench.handler.running:
+            if replay:  # pumped like the other replay sources, no reader thread
+                self.wrench.driver.connect()
+            elif not self.wrench.handler.running:
                 self.wrench.open()
             self._force = FtForceSource(self.wrench)
         takktile.connect()
@@ -723,13 +725,14 @@ class RecordingSession:
                 "replay() needs the session built with a replay clock: VirtualClock() or PacedClock(rate)"
             )
         self._state = "starting"
-        self._connect()
+        self._connect(replay=True)
         self._start_handlers(threads=False)
         tk, rb = self._tk, self._rb
         assert tk is not None and rb is not None
-        clock.add_listener(tk.pump)
-        clock.add_listener(rb.pump)
-        sources = (tk.source, rb.source)
+        handlers: tuple[StreamHandler[Any], ...] = (tk, rb, *self._extra_handlers())  # and a wrist sensor
+        for handler in handlers:
+            clock.add_listener(handler.pump)
+        sources = tuple(h.source for h in handlers)
         if not all(isinstance(src, ReplaySource) for src in sources):
             raise RecorderConfigError("replay() needs ReplaySource devices (see recorder.sources)")
         starts = [
@@ -751,7 +754,7 @@ class RecordingSession:
         def done() -> bool:
             if progress is not None:
                 progress(loop.counters.synced)
-            return self._stop.is_set() or (tk.exhausted and rb.exhausted and loop.counters.ticks > 0)
+            return self._stop.is_set() or (all(h.exhausted for h in handlers) and loop.counters.ticks > 0)
 
         try:
             loop.run(done)

@@ -1,6 +1,7 @@
 """Re-synchronise a recorded trial: its raw streams replayed through a new `RecordingSession`.
 
-`/takktile/raw` (with the trial's calibration) and `/robot/state` become replay sources, so a
+`/takktile/raw` (with the trial's calibration), `/robot/state` and, when the FT300 was the force
+source, `/ft/wrench` (with the rig's mounting and the contact record's tare) become replay sources, so a
 trial can be synchronised again with another sync mode or loop configuration, or checked to come
 out the same. (The bag importer builds its sources the same way, from a bag.) `recorder.replay`
 plays trials through the same session to consumers, at real pace or as fast as possible.
@@ -8,6 +9,7 @@ plays trials through the same session to consumers, at real pace or as fast as p
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -16,14 +18,20 @@ import numpy.typing as npt
 
 from recorder.clock import ReplayClock, VirtualClock
 from recorder.errors import RecorderConfigError
+from recorder.ft_mount import FtMount, FtTare
+from recorder.ft_stream import FtStream
 from recorder.interp import Vector6
 from recorder.session import RecorderConfig, RecordingResult, RecordingSession
 from recorder.sources import Compensated, FrameLike, ListReplaySource, RobotSample, TakkTileInfo
 from recorder.sync import SyncConfig
 from recorder.takktile_frames import FrameDecoder, PressureFrame, RawFrame, TakkTileCalibrator
+from recorder.wrench import WrenchSample
 from schemas import topics
 from schemas.metadata import Calibration, RigInfo, TrialInfo
 from schemas.trial import TrialReader
+
+#: The replayed wrist sensor's stream name (the live drivers' name, in counters and diagnostics).
+FT300_NAME = "ft300"
 
 
 class RecordedTakkTile(ListReplaySource[RawFrame]):
@@ -70,14 +78,60 @@ def replayable_records(reader: TrialReader) -> tuple[Calibration, RigInfo]:
     path, calibration, rig = reader.path, reader.calibration, reader.rig
     if calibration is None or rig is None or not calibration.barometers:
         raise RecorderConfigError(f"{path}: no calibration or rig record; only recorded trials replay")
-    if rig.force_source not in ("tcp", "none") and not rig.force_source.startswith("bag:"):
-        # Its /sync/sample wrench came from /ft/wrench, which this replay does not feed: it would
-        # silently put the controller's force there instead.
+    if rig.force_source not in ("tcp", "none", "ft300") and not rig.force_source.startswith("bag:"):
+        # Its /sync/sample wrench came from a stream this replay does not feed: it would silently
+        # put the controller's force there instead.
         raise RecorderConfigError(
-            f"{path}: recorded with the {rig.force_source} force source; replaying its /ft/wrench "
-            "is not supported yet"
+            f"{path}: recorded with the {rig.force_source} force source, which does not replay"
         )
     return calibration, rig
+
+
+def recorded_wrench(reader: TrialReader, *, clock: ReplayClock | None = None) -> FtStream | None:
+    """The trial's wrist-sensor readings (`/ft/wrench`) as a replayed `FtStream` with the rig's
+    mounting and the contact record's tare, when its force source was the FT300 (else None).
+
+    The readings before the trial began (the tare's) are not recorded: the robot samples ahead of
+    the first recorded reading get no wrench (NaN) where the recording interpolated one.
+    """
+    rig = reader.rig
+    if rig is None or rig.force_source != "ft300":
+        return None
+    ft = reader.frame(topics.FT_WRENCH)
+    wrench = ft.select([f"wrench_{i}" for i in range(6)]).to_numpy().tolist()
+    samples = [
+        WrenchSample(receive_ns=r, seq=d, fx=w[0], fy=w[1], fz=w[2], mx=w[3], my=w[4], mz=w[5])
+        for r, d, w in zip(ft["receive_ns"].to_list(), ft["device_seq"].to_list(), wrench, strict=True)
+    ]
+    mount = FtMount(
+        rotation=_vec3(rig.force_mount_rotation),
+        tip_m=_vec3(rig.force_tip_m),
+        tool_mass_kg=rig.force_tool_mass_kg,
+        tool_cog_m=_vec3(rig.force_tool_cog_m),
+    )
+    stream = FtStream(ListReplaySource(FT300_NAME, samples), mount, clock=clock, url="replay")
+    contact = reader.contact
+    if contact is not None and len(contact.tare_bias) == 6:
+        # Only the bias enters the wrench (recorder.ft_mount.fingertip_wrench); the rest is what
+        # the record kept of the tare.
+        stream.tare_value = FtTare(
+            bias=_vec6(contact.tare_bias),
+            reading=(math.nan,) * 6,
+            spread=_vec6(contact.tare_spread) if len(contact.tare_spread) == 6 else (math.nan,) * 6,
+            readings=contact.rest_readings,
+            stamp_ns=contact.zeroed_stamp_ns,
+            tcp_pose=(math.nan,) * 6,
+        )
+    return stream
+
+
+def _vec3(values: Sequence[float]) -> tuple[float, float, float]:
+    return (float(values[0]), float(values[1]), float(values[2])) if len(values) == 3 else (0.0, 0.0, 0.0)
+
+
+def _vec6(values: Sequence[float]) -> Vector6:
+    a, b, c, d, e, f = (float(v) for v in values)
+    return (a, b, c, d, e, f)
 
 
 def recorded_sources(path: Path) -> tuple[RecordedTakkTile, ListReplaySource[RobotSample]]:
@@ -138,8 +192,10 @@ def trial_session(
     no file when `out_dir` is None; `clock`: a `VirtualClock` (default) or a `PacedClock`.
 
     The stamps stay those of the recording, so its `contact` record (the force zeroing) carries over."""
+    clock = clock or VirtualClock()
     with TrialReader(path) as reader:
         takktile, robot = _sources(reader)
+        wrench = recorded_wrench(reader, clock=clock)
         contact = reader.contact
     info = TrialInfo(trial_id=trial_id, source="imported")
     config = RecorderConfig(
@@ -149,7 +205,7 @@ def trial_session(
         contact=contact,
         write_trial=out_dir is not None,
     )
-    return RecordingSession(config, takktile=takktile, robot=robot, clock=clock or VirtualClock(), taps=taps)
+    return RecordingSession(config, takktile=takktile, robot=robot, clock=clock, wrench=wrench, taps=taps)
 
 
 def replay_trial(

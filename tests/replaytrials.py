@@ -23,7 +23,7 @@ from schemas import topics
 from schemas.metadata import TrialInfo
 from schemas.trial import TrialReader
 from sim.launcher import SimRig
-from slipkit.devices import open_robot, open_takktile
+from slipkit.devices import open_ft300, open_robot, open_takktile, sim_ft300_mount, sim_ft300_url
 
 #: The /sync/sample columns a sync batch carries (everything but the header and log time).
 SYNC_COLUMNS = (
@@ -33,16 +33,22 @@ SYNC_COLUMNS = (
 )  # fmt: skip
 
 
-def record_moving_trial(rig: SimRig, out_dir: Path, name: str) -> Path:
-    """~2 s: at rest, a slide along x turning about z, at rest again; returns the finished trial."""
+def record_moving_trial(rig: SimRig, out_dir: Path, name: str, *, ft300: bool = False) -> Path:
+    """~2 s: at rest, a slide along x turning about z, at rest again; returns the finished trial.
+
+    `ft300`: the rig's FT300 (through its URCap) is the force source, recorded on /ft/wrench."""
     rig.faults.reset()
-    config = RecorderConfig(
-        out_dir=out_dir, trial=TrialInfo(trial_id=name), rig=RigConfig(robot_url=rig.robot_url)
-    )
+    url, mount = sim_ft300_url(rig.ft300_urcap_address), sim_ft300_mount()
+    force: dict[str, Any] = {"force_source": "ft300", "force_url": url, "force_mount": mount} if ft300 else {}
+    rig_config = RigConfig(robot_url=rig.robot_url, **force)
+    config = RecorderConfig(out_dir=out_dir, trial=TrialInfo(trial_id=name), rig=rig_config)
     # Before the session: ur-rtde's constructor holds the GIL for ~60 ms (readers would stall).
     ctrl = rtde_control.RTDEControlInterface(rig.host)
     session = RecordingSession(
-        config, takktile=lambda: open_takktile(rig.takktile_url), robot=lambda: open_robot(rig.robot_url)
+        config,
+        takktile=lambda: open_takktile(rig.takktile_url),
+        robot=lambda: open_robot(rig.robot_url),
+        wrench=(lambda: open_ft300(url, mount)) if ft300 else None,
     )
     try:
         session.start()

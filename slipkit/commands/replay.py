@@ -139,7 +139,7 @@ def register(app: typer.Typer) -> None:
     def replay_command(
         trials: Annotated[
             list[Path],
-            typer.Argument(metavar="TRIAL...", help="Finished trial files (.mcap), played in order."),
+            typer.Argument(metavar="TRIAL", help="Finished trial files (.mcap), played in order."),
         ],
         rate: Annotated[
             str,
@@ -162,7 +162,7 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Play trials back through the recorder's own handlers and 100 Hz sync loop, as a live rig.
 
-        The raw streams (/takktile/raw with the trial's calibration, /robot/state) are delivered
+        The raw streams (/takktile/raw with the trial's calibration, /robot/state, /ft/wrench) are delivered
         as they were received, at --rate times real pace (or as fast as possible with --rate
         max), and synchronised again; the result goes to the consumers (--view) and, with -o, to
         a new trial file. Nothing is written otherwise. Ctrl-C stops after the current tick.

@@ -21,7 +21,6 @@ from maneuvers.arm import UrArm
 from maneuvers.executor import CycleRecord, ManeuverExecutor, Outcome
 from maneuvers.paths import Phase
 from maneuvers.sensor_arm import SensorArm
-from recorder.errors import RecorderConfigError
 from recorder.ft_mount import FtMount
 from recorder.rigfile import RigConfig
 from recorder.session import RecorderConfig, RecordingResult, RecordingSession
@@ -110,8 +109,14 @@ def test_a_urcap_drop_is_a_loss_and_a_reconnect(sim_rig_pool: SimRigPool, tmp_pa
     receive, _, force = _frames(result.path)
     assert np.diff(receive).max() < 60 * MS
     assert np.isfinite(force).all()
-    with pytest.raises(RecorderConfigError, match="ft300 force source"):  # not a silent tcp replay
-        replay_trial(result.path, tmp_path / "replayed", trial_id="again")
+    # A replay feeds the recorded /ft/wrench (not the controller's force): the same wrench, lost
+    # frames included, but for the robot samples ahead of the first recorded reading (the readings
+    # of the tare before the trial are not recorded).
+    (tmp_path / "replayed").mkdir()
+    again = replay_trial(result.path, tmp_path / "replayed", trial_id="again")
+    replayed = _frames(again.path)[2]
+    known = np.isfinite(replayed)
+    assert known[10:].all() and np.array_equal(replayed[known], force[known])
 
 
 def test_a_urcap_stall_is_a_gap_with_nan_wrench(sim_rig_pool: SimRigPool, tmp_path: Path) -> None:

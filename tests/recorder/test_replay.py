@@ -23,7 +23,8 @@ from schemas import topics
 from schemas.errors import TrialError
 from schemas.trial import TrialReader
 from sim.synthetic import SyntheticTrial, write_synthetic_trial
-from tests.replaytrials import Collector, recorded_sync
+from tests.conftest import SimRigPool
+from tests.replaytrials import Collector, record_moving_trial, recorded_sync
 
 
 @pytest.fixture
@@ -69,6 +70,41 @@ def test_real_pace_takes_the_trials_time_and_gives_the_same_samples(trial: Path)
     assert np.median(sizes) == 1  # as live: a tick drains the frame or two that arrived since the last
     assert stats.tick_error_p50_ms is not None and stats.tick_error_p99_ms is not None
     assert stats.pace == pytest.approx(1.0, rel=0.7)
+
+
+@pytest.fixture(scope="module")
+def ft300_trial(sim_rig_pool: SimRigPool, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    rig = sim_rig_pool.get(controller="cb3", surface="planar")
+    return record_moving_trial(rig, tmp_path_factory.mktemp("ft300"), "ft300", ft300=True)
+
+
+@pytest.mark.slow
+def test_a_trial_with_the_ft300_as_force_source_replays_its_wrench(ft300_trial: Path) -> None:
+    """/ft/wrench is replayed too: the same rows, but for the robot samples ahead of the first
+    recorded reading (they were interpolated from the tare's readings, which are not recorded).
+
+    (Nor can a replay promise the live loop's decision for a frame that gave up waiting for its
+    robot bracket: there, the robot samples waited for the FT300's readings, which a loaded
+    machine delivers late; such frames are held, `robot_skew_ns` > 0, in the recording.)
+    """
+    recorded = recorded_sync(ft300_trial)
+    collector = Collector()
+    replay_trials([ft300_trial], rate=None, consumers=[collector])
+    ours, theirs = collector.frame(recorded).to_numpy(), recorded.to_numpy()
+    differs = ~((ours == theirs) | (np.isnan(ours) & np.isnan(theirs))).all(axis=1)
+    first = int(np.argmin(differs))  # the rows ahead of the first wrench: a prefix, with no force
+    forces = [recorded.columns.index(f"tcp_force_{i}") for i in range(6)]
+    assert differs[:first].all() and np.isnan(ours[:first][:, forces]).all()
+    interpolated = (recorded["robot_skew_ns"] == 0).to_numpy()
+    assert not (differs & interpolated)[first:].any() and interpolated.mean() > 0.9
+    with TrialReader(ft300_trial) as reader:
+        first_reading_ns = int(reader.frame(topics.FT_WRENCH)["receive_ns"][0])
+        robot_ns = reader.frame(topics.ROBOT_STATE)["sample_ns"].to_numpy()
+    # a row is interpolated from the robot sample at or before it: the first with a wrench is
+    # the first at or after the first reading
+    first_with_wrench_ns = int(robot_ns[robot_ns >= first_reading_ns][0])
+    assert first == 0 or int(recorded["stamp_ns"][first - 1]) < first_with_wrench_ns
+    assert recorded["tcp_force_2"].abs().max() > 0.0  # the FT300's, not a constant
 
 
 class Failing:
