@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 import shutil
+import signal
 from pathlib import Path
 
 import pytest
@@ -11,8 +12,10 @@ import pytest
 from recorder.replay import replay_trials
 from sim.synthetic import SyntheticTrial, write_synthetic_trial
 from slipkit.replayview import ReplayView
-from tests.cli import assert_clean_error, slipkit
+from tests.cli import assert_clean_error, slipkit, slipkit_popen
+from tests.partial import flushed
 from tests.replaytrials import recorded_sync
+from tests.wait import wait_until
 from viewer.live import LiveViewConfig
 
 
@@ -79,3 +82,23 @@ def test_the_view_consumer_offers_every_replayed_sample(moving_trial: Path, tmp_
     assert view.view.sent == stats.samples == recorded_sync(moving_trial).height
     assert view.view.dropped == 0 and view.given_up == 0
     assert rrd.stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_a_replay_and_finishes_its_file(moving_trial: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    proc = slipkit_popen("replay", str(moving_trial), "--rate", "0.5", "-o", str(out))
+    try:
+        partial = out / "moving.mcap.partial"
+        scratch = tmp_path / "scratch.mcap"
+        wait_until(lambda: flushed(partial, scratch) > 0, what="the replay to write its first samples")
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, stderr
+    stopped = re.search(r"replayed 1 trial \(stopped early\): (\d+) samples", stdout)
+    assert stopped, stdout
+    written = recorded_sync(out / "moving.mcap")  # finished, not left partial
+    assert written.height == int(stopped.group(1)) < recorded_sync(moving_trial).height
