@@ -36,6 +36,7 @@ from recorder.clock import PacedClock, ReplayClock, VirtualClock
 from recorder.errors import RecorderConfigError, ReplayError
 from recorder.replayfeed import ConsumerFeed
 from recorder.session import RecordingSession
+from recorder.sidecar import SideConsumer
 from recorder.sync import SyncConfig
 from recorder.trialreplay import replayable_records, trial_session
 from schemas import topics
@@ -124,12 +125,15 @@ def replay_trials(
     progress: Callable[[ReplayProgress], None] | None = None,
     stop: threading.Event | None = None,
     queue_size: int = 256,
+    detector: SideConsumer | None = None,
 ) -> ReplayStats:
     """Replay `paths` in order at `rate` x real pace (None: as fast as possible) to `consumers`.
 
     Every path is checked before the first plays (ReplayError or TrialError with the reason).
     `out_dir`: write OUT_DIR/<stem>.mcap per trial (never over an existing file). `stop`: set it
     from another thread to end the replay after the current tick (what was delivered is synced).
+    `detector`: a live detector each trial's session runs beside its loop (`recorder.sidecar`),
+    its answers written on /detector/output of the `out_dir` trials; the caller closes it.
     """
     if rate is not None and not (math.isfinite(rate) and rate > 0):
         raise RecorderConfigError(f"the replay rate must be a finite number > 0 (or max), got {rate}")
@@ -140,7 +144,7 @@ def replay_trials(
     if out_dir is not None:
         _check_outputs(paths, out_dir)
     feeds = [ConsumerFeed(c, block=rate is None, maxsize=queue_size) for c in consumers]
-    run = _Run(paths=paths, rate=rate, feeds=feeds, progress=progress, stop=stop)
+    run = _Run(paths=paths, rate=rate, feeds=feeds, progress=progress, stop=stop, detector=detector)
     try:
         for index, path in enumerate(paths):
             if stop is not None and stop.is_set():
@@ -224,8 +228,9 @@ class _Run:
         feeds: Sequence[ConsumerFeed],
         progress: Callable[[ReplayProgress], None] | None,
         stop: threading.Event | None,
+        detector: SideConsumer | None,
     ) -> None:
-        self.paths, self.rate, self.feeds = paths, rate, feeds
+        self.paths, self.rate, self.feeds, self.detector = paths, rate, feeds, detector
         self._progress, self._stop = progress, stop
         self._started = time.monotonic()
         self._done: list[TrialReplay] = []
@@ -234,7 +239,15 @@ class _Run:
     def play(self, index: int, path: Path, out_dir: Path | None, sync: SyncConfig | None) -> None:
         started = time.monotonic()
         clock: ReplayClock = VirtualClock() if self.rate is None else PacedClock(self.rate)
-        session = trial_session(path, out_dir, trial_id=_stem(path), sync=sync, clock=clock, taps=self.feeds)
+        session = trial_session(
+            path,
+            out_dir,
+            trial_id=_stem(path),
+            sync=sync,
+            clock=clock,
+            taps=self.feeds,
+            detector=self.detector,
+        )
         samples_before = sum(t.samples for t in self._done)
         virtual_before = sum(t.virtual_s for t in self._done)
 

@@ -22,6 +22,7 @@ from recorder.ft_mount import FtMount, FtTare
 from recorder.ft_stream import FtStream
 from recorder.interp import Vector6
 from recorder.session import RecorderConfig, RecordingResult, RecordingSession
+from recorder.sidecar import SideConsumer
 from recorder.sources import Compensated, FrameLike, ListReplaySource, RobotSample, TakkTileInfo
 from recorder.sync import SyncConfig
 from recorder.takktile_frames import FrameDecoder, PressureFrame, RawFrame, TakkTileCalibrator
@@ -187,9 +188,12 @@ def trial_session(
     sync: SyncConfig | None = None,
     clock: ReplayClock | None = None,
     taps: Sequence[object] = (),
+    detector: SideConsumer | None = None,
 ) -> RecordingSession:
     """A session (not yet replayed) over `path`'s raw streams, writing OUT_DIR/<trial_id>.mcap, or
-    no file when `out_dir` is None; `clock`: a `VirtualClock` (default) or a `PacedClock`.
+    no file when `out_dir` is None; `clock`: a `VirtualClock` (default) or a `PacedClock`;
+    `taps`: further listeners of the loop (`RecordingSession`); `detector`: a live detector
+    (`RecorderConfig.detector`: its answers on /detector/output when a file is written).
 
     The stamps stay those of the recording, so its `contact` record (the force zeroing) carries over."""
     clock = clock or VirtualClock()
@@ -204,6 +208,7 @@ def trial_session(
         sync=sync,
         contact=contact,
         write_trial=out_dir is not None,
+        detector=detector,
     )
     return RecordingSession(config, takktile=takktile, robot=robot, clock=clock, wrench=wrench, taps=taps)
 

@@ -229,3 +229,28 @@ def test_the_paced_clock_wakes_at_its_deadlines_and_delivers_what_has_arrived() 
     assert elapsed >= 0.200 / 50 * 0.99  # 200 ms of recorded time at 50x
     assert len(clock.wakes_ns) == 20
     assert pl.Series(np.diff(clock.wakes_ns)).min() > 0
+
+
+@pytest.mark.slow
+def test_a_live_detector_runs_beside_the_replayed_loop_and_its_answers_are_written(
+    trial: Path, tmp_path: Path
+) -> None:
+    """`detector=`: the recorder's live-detector seam (`RecorderConfig.detector`) in each trial's
+    replay session; at a paced rate it keeps up, and its answers are the detector's on the
+    replayed windows."""
+    from detectors.live import LiveDetector
+    from tests.detectors import plugins
+
+    with LiveDetector(plugins.TrendDetector()) as live:
+        stats = replay_trials([trial], rate=2.0, out_dir=tmp_path, detector=live)
+    written = stats.trials[0].written
+    assert written is not None
+    with TrialReader(written) as reader:
+        sync = reader.frame(topics.SYNC_SAMPLE).sort("seq")
+        out = reader.frame(topics.DETECTOR_OUTPUT)
+        assert reader.record(type(live.record())) == live.record()
+    assert len(out) > 0.5 * (len(sync) - plugins.WINDOW)  # most windows answered at twice real time
+    seqs = out["sync_seq"].to_numpy().astype(np.int64)
+    counts = np.stack([sync[f"pressure_zeroed_counts_{i}"].to_numpy() for i in range(6)], axis=1)
+    windows = np.stack([counts[s - plugins.WINDOW + 1 : s + 1] for s in seqs]).astype(np.float32)
+    np.testing.assert_allclose(out["probability"].to_numpy(), plugins.trend_probability(windows), rtol=1e-6)
