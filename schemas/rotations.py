@@ -195,10 +195,16 @@ def _rotation() -> Any:
     return Rotation
 
 
+def _writable(a: F64) -> F64:
+    """`a`, or a copy of it when it is read-only: scipy's compiled Rotation takes a writable buffer
+    (a one-row column of a polars frame, zero-copy, is not)."""
+    return a if a.flags.writeable else a.copy()
+
+
 def rotvec_to_matrix_rows(rotvec: F64) -> F64:
     """Rotation matrices (..., 3, 3) of rotation vectors (..., 3)."""
     r = np.asarray(rotvec, dtype=np.float64)
-    flat = r.reshape(-1, 3)
+    flat = _writable(r.reshape(-1, 3))
     out: F64 = _rotation().from_rotvec(flat).as_matrix().reshape((*r.shape[:-1], 3, 3))
     return out
 
@@ -221,7 +227,8 @@ def rotate_rows(rotvec: F64, vectors: F64, *, inverse: bool = False) -> F64:
 def compose_rows(a: F64, b: F64) -> F64:
     """Rotation vectors of R(a) @ R(b) per row (rotate by b, then by a), angle in [0, π]."""
     rotation = _rotation()
-    out: F64 = (rotation.from_rotvec(np.atleast_2d(a)) * rotation.from_rotvec(np.atleast_2d(b))).as_rotvec()
+    ra, rb = (rotation.from_rotvec(_writable(np.atleast_2d(np.asarray(v, dtype=np.float64)))) for v in (a, b))
+    out: F64 = (ra * rb).as_rotvec()
     return out
 
 

@@ -107,3 +107,13 @@ def test_integration_at_constant_rate_is_exact() -> None:
         m = rot.integrate_rotation(m, omega, dt)
     np.testing.assert_allclose(rot.matrix_to_rotvec(m), (0.0, 0.0, 1.0), atol=1e-12)
     np.testing.assert_allclose(rot.rotation_error(np.eye(3), m), (0.0, 0.0, 1.0), atol=1e-12)
+
+
+def test_row_maths_takes_read_only_rows() -> None:
+    """A one-row column of a polars frame is a read-only view; scipy's compiled Rotation refused it
+    (the live view's labelling of a one-sample batch failed)."""
+    rows = np.array([[0.1, -0.2, 3.0]])
+    frozen = rows.copy()
+    frozen.flags.writeable = False
+    np.testing.assert_array_equal(rot.rotvec_to_matrix_rows(frozen), rot.rotvec_to_matrix_rows(rows))
+    np.testing.assert_array_equal(rot.compose_rows(frozen, frozen), rot.compose_rows(rows, rows))
