@@ -240,6 +240,12 @@ class LiveView:
         are plotted at their samples' host time (stamp_ns + the wall-clock offset)."""
         return self._put(_DETECTOR, rows, None)
 
+    @property
+    def queued(self) -> int:
+        """Messages offered and not yet taken by the worker (a producer that may wait, such as a
+        replay, waits while this is at `queue_size` instead of losing samples)."""
+        return len(self._queue)
+
     def _put(self, kind: int, message: object, wall_ns: int | None) -> bool:
         if len(self._queue) >= self.config.queue_size:
             self.dropped += 1
