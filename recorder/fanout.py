@@ -16,9 +16,19 @@ from recorder.handlers import Stamped
 from recorder.sources import Compensated, FrameLike, RobotSample
 from recorder.sync import DiagnosticEntry, SyncBatch
 from recorder.wrench import WrenchSample
+from schemas.detection import DetectorOutputRows
 
-#: The callbacks of `recorder.sync.SyncSink`.
-CALLBACKS = ("on_robots", "on_frames", "on_sync_batch", "on_diagnostics", "on_wrenches", "end_tick")
+#: The callbacks of `recorder.sync.SyncSink`, and a live detector's answers (the session's own,
+#: `recorder.session`; a listener without a detector never gets it).
+CALLBACKS = (
+    "on_robots",
+    "on_frames",
+    "on_sync_batch",
+    "on_diagnostics",
+    "on_wrenches",
+    "end_tick",
+    "on_detector_output",
+)
 
 
 def callbacks_of(sink: object) -> dict[str, Callable[..., Any]]:
@@ -56,6 +66,10 @@ class FanoutSink:
     def end_tick(self, now_ns: int, *, final: bool = False) -> None:
         for fn in self._calls["end_tick"]:
             fn(now_ns, final=final)
+
+    def on_detector_output(self, rows: DetectorOutputRows) -> None:
+        for fn in self._calls["on_detector_output"]:
+            fn(rows)
 
 
 class BatchCallback:

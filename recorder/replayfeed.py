@@ -2,9 +2,10 @@
 
 A consumer (a detector, a viewer, a test's collector) is any object with some of the
 `recorder.sync.SyncSink` callbacks (`on_sync_batch` at least, in practice) and optionally
-`on_trial_start(path)` / `on_trial_end(path)`. The feed is the `SyncSink` the loop calls: every call
-becomes an item on a bounded queue that the feed's thread hands to the consumer in order, so
-the loop never runs consumer code.
+`on_trial_start(path)` / `on_trial_end(path)` and `on_detector_output(rows)` (a live detector's
+answers, `schemas.detection.DetectorOutputRows`, when the replay runs one). The feed is the
+`SyncSink` the loop calls: every call becomes an item on a bounded queue that the feed's thread
+hands to the consumer in order, so the loop never runs consumer code.
 
 * A consumer that raises is logged (the first time with its traceback) and counted; it keeps
   receiving the calls that follow, and the replay goes on.
@@ -29,6 +30,7 @@ from recorder.handlers import Stamped
 from recorder.sources import Compensated, FrameLike, RobotSample
 from recorder.sync import DiagnosticEntry, SyncBatch
 from recorder.wrench import WrenchSample
+from schemas.detection import DetectorOutputRows
 
 log = logging.getLogger(__name__)
 
@@ -82,6 +84,9 @@ class ConsumerFeed:
 
     def on_wrenches(self, samples: Sequence[Stamped[WrenchSample]]) -> None:
         self._put("on_wrenches", (samples,))
+
+    def on_detector_output(self, rows: DetectorOutputRows) -> None:
+        self._put("on_detector_output", (rows,))
 
     def trial_start(self, path: Path) -> None:
         self._put("on_trial_start", (path,))

@@ -32,7 +32,8 @@ fails unexpectedly or a writer that cannot write does: the file is finished (or 
 and `stop()` raises. `replay()` runs the same pipeline over `ReplaySource`s on a replay clock:
 virtual, as fast as possible, or paced at a multiple of real time (see `recorder.sources`,
 `recorder.clock`). `taps=` are further `SyncSink`-shaped listeners of the loop (on its thread,
-after the trial file); `RecorderConfig.write_trial=False` records no file at all (a replay that
+after the trial file; those with `on_detector_output(rows)` also get the live detector's
+answers); `RecorderConfig.write_trial=False` records no file at all (a replay that
 only feeds its taps).
 """
 
@@ -191,6 +192,7 @@ class RecordingSession:
             raise RecorderConfigError("a writer was given to a session writing no trial (write_trial=False)")
         self.config = config
         self._taps = tuple(taps)
+        self._tap_answers = FanoutSink(self._taps)  # the taps that take a live detector's answers
         self._takktile_spec = takktile
         self._robot_spec = robot
         self.clock: Clock = clock or MonotonicClock()
@@ -506,6 +508,7 @@ class RecordingSession:
         if sink is not None:
             sink.add_detector_output(rows, stamp)
         self._last_detector = rows
+        self._tap_answers.on_detector_output(rows)
         for q in self._detector_subscribers:
             try:
                 q.put_nowait(rows)

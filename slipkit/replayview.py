@@ -17,6 +17,7 @@ import numpy as np
 import numpy.typing as npt
 
 from recorder.sync import SyncBatch
+from schemas.detection import DetectorOutputRows
 from schemas.trial import TrialReader
 from viewer.live import LiveView, LiveViewConfig
 
@@ -75,7 +76,7 @@ class ReplayView:
         self.given_up = 0  # samples not shown: the view's queue stayed full (it went away)
 
     @classmethod
-    def for_trials(cls, trials: Sequence[Path], **config: object) -> ReplayView:
+    def for_trials(cls, trials: Sequence[Path], *, detector: bool = False, **config: object) -> ReplayView:
         """A view named after the first trial, placed with its rig's sensor mounting."""
         with TrialReader(trials[0]) as reader:
             trial, rig, software = reader.trial, reader.rig, reader.software
@@ -85,6 +86,7 @@ class ReplayView:
                 configuration=software.configuration if software is not None else None,
                 sensor_to_tcp=rig.sensor_to_tcp if rig is not None else (0.0,) * 6,
                 sink="spawn",
+                detector=detector,
                 **config,  # type: ignore[arg-type]
             )
         )
@@ -101,6 +103,11 @@ class ReplayView:
                 time.sleep(view.config.batch_interval_s / 4)
             else:
                 view.offer(sample)
+
+    def on_detector_output(self, rows: DetectorOutputRows) -> None:
+        """A live detector's answers, in its lane (config.detector)."""
+        if not self.view.offer_detector(rows):
+            self.given_up += len(rows)
 
     def close(self) -> None:
         self.view.stop()

@@ -14,12 +14,19 @@ from rich.console import Console
 from rich.live import Live
 from rich.text import Text
 
+from slipkit.detection import MODEL_HELP, detector_summary, live_detector
 from slipkit.errors import CliError
 from slipkit.interrupts import INTERRUPTS, Interrupted
 from slipkit.outdir import output_directory
 
 if TYPE_CHECKING:
+    from detectors.live import LiveDetector
     from recorder.replay import ReplayProgress, ReplayStats
+
+REPLAY_DETECTOR_HELP = (
+    "Run a slip detector live on the replayed stream (psd, tcn, or module:attribute), in its own "
+    "process; --view shows its answers beside the true label, -o writes them on /detector/output."
+)
 
 PANEL_PERIOD_S = 0.25
 
@@ -37,13 +44,14 @@ def parse_rate(text: str) -> float | None:
     return rate
 
 
-def consumers_for(*, view: bool, trials: list[Path]) -> list[object]:
-    """What the replayed stream goes to (each an `on_sync_batch` consumer; `recorder.replayfeed`)."""
+def consumers_for(*, view: bool, trials: list[Path], detector: bool = False) -> list[object]:
+    """What the replayed stream goes to (each an `on_sync_batch` consumer; `recorder.replayfeed`);
+    `detector`: a live detector runs, and the view shows its lane."""
     consumers: list[object] = []
     if view:
         from slipkit.replayview import ReplayView
 
-        consumers.append(ReplayView.for_trials(trials))
+        consumers.append(ReplayView.for_trials(trials, detector=detector))
     return consumers
 
 
@@ -86,8 +94,17 @@ def summary_lines(stats: ReplayStats) -> list[str]:
 class _Replay:
     """The replay on a worker thread, so the terminal stays live and Ctrl-C can stop it."""
 
-    def __init__(self, trials: list[Path], *, rate: float | None, out_dir: Path | None, view: bool) -> None:
+    def __init__(
+        self,
+        trials: list[Path],
+        *,
+        rate: float | None,
+        out_dir: Path | None,
+        view: bool,
+        detector: LiveDetector | None = None,
+    ) -> None:
         self.trials, self.rate, self.out_dir, self.view = trials, rate, out_dir, view
+        self.detector = detector
         self.stop = threading.Event()
         self.latest: ReplayProgress | None = None
         self.stats: ReplayStats | None = None
@@ -98,7 +115,7 @@ class _Replay:
         from recorder.replay import replay_trials
 
         try:
-            consumers = consumers_for(view=self.view, trials=self.trials)
+            consumers = consumers_for(view=self.view, trials=self.trials, detector=self.detector is not None)
             try:
                 self.stats = replay_trials(
                     self.trials,
@@ -107,6 +124,7 @@ class _Replay:
                     out_dir=self.out_dir,
                     progress=self._progress,
                     stop=self.stop,
+                    detector=self.detector,
                 )
             finally:
                 for consumer in consumers:
@@ -136,7 +154,7 @@ class _Replay:
 
 def register(app: typer.Typer) -> None:
     @app.command("replay")
-    def replay_command(
+    def replay_command(  # noqa: PLR0917  # one parameter per command-line option
         trials: Annotated[
             list[Path],
             typer.Argument(metavar="TRIAL", help="Finished trial files (.mcap), played in order."),
@@ -159,6 +177,10 @@ def register(app: typer.Typer) -> None:
                 "--view", help="Show the replayed stream live in a Rerun viewer (spawned if none runs)."
             ),
         ] = False,
+        detector: Annotated[
+            str | None, typer.Option("--detector", metavar="SPEC", help=REPLAY_DETECTOR_HELP)
+        ] = None,
+        model: Annotated[Path | None, typer.Option("--model", metavar="FILE", help=MODEL_HELP)] = None,
     ) -> None:
         """Play trials back through the recorder's own handlers and 100 Hz sync loop, as a live rig.
 
@@ -171,15 +193,21 @@ def register(app: typer.Typer) -> None:
         pace = parse_rate(rate)
         if out_dir is not None:
             output_directory(out_dir, "--out")
-        replay = _Replay(list(trials), rate=pace, out_dir=out_dir, view=view)
-
-        def first(_: Interrupted) -> None:
-            replay.stop.set()
-
-        def second() -> None:
-            raise Interrupted(INTERRUPTS.signum or signal.SIGINT)
-
-        with INTERRUPTS.taken_over(first=first, second=second):
-            stats = replay.run()
-        for line in summary_lines(stats):
+        with contextlib.ExitStack() as stack:
+            live = stack.enter_context(live_detector(detector, model))  # its process: the main thread's
+            stats = _run(_Replay(list(trials), rate=pace, out_dir=out_dir, view=view, detector=live))
+        for line in [*summary_lines(stats), *detector_summary(live)]:
             typer.echo(line)
+
+
+def _run(replay: _Replay) -> ReplayStats:
+    """The replay, with Ctrl-C stopping it after the current tick (twice: at once)."""
+
+    def first(_: Interrupted) -> None:
+        replay.stop.set()
+
+    def second() -> None:
+        raise Interrupted(INTERRUPTS.signum or signal.SIGINT)
+
+    with INTERRUPTS.taken_over(first=first, second=second):
+        return replay.run()

@@ -20,6 +20,7 @@ from recorder.errors import RecorderConfigError, ReplayError
 from recorder.replay import replay_trials
 from recorder.sync import SyncBatch
 from schemas import topics
+from schemas.detection import DetectorOutputRows
 from schemas.errors import TrialError
 from schemas.trial import TrialReader
 from sim.synthetic import SyntheticTrial, write_synthetic_trial
@@ -241,8 +242,19 @@ def test_a_live_detector_runs_beside_the_replayed_loop_and_its_answers_are_writt
     from detectors.live import LiveDetector
     from tests.detectors import plugins
 
+    class Answers:  # a consumer that also takes the detector's answers
+        def __init__(self) -> None:
+            self.seqs: list[int] = []
+
+        def on_sync_batch(self, batch: object) -> None:
+            pass
+
+        def on_detector_output(self, rows: DetectorOutputRows) -> None:
+            self.seqs.extend(rows.sync_seq.tolist())
+
+    answers = Answers()
     with LiveDetector(plugins.TrendDetector()) as live:
-        stats = replay_trials([trial], rate=2.0, out_dir=tmp_path, detector=live)
+        stats = replay_trials([trial], rate=2.0, out_dir=tmp_path, detector=live, consumers=[answers])
     written = stats.trials[0].written
     assert written is not None
     with TrialReader(written) as reader:
@@ -254,3 +266,4 @@ def test_a_live_detector_runs_beside_the_replayed_loop_and_its_answers_are_writt
     counts = np.stack([sync[f"pressure_zeroed_counts_{i}"].to_numpy() for i in range(6)], axis=1)
     windows = np.stack([counts[s - plugins.WINDOW + 1 : s + 1] for s in seqs]).astype(np.float32)
     np.testing.assert_allclose(out["probability"].to_numpy(), plugins.trend_probability(windows), rtol=1e-6)
+    assert answers.seqs == seqs.tolist()  # the consumer got every answer the trial holds

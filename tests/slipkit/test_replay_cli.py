@@ -10,6 +10,8 @@ from pathlib import Path
 import pytest
 
 from recorder.replay import replay_trials
+from schemas import topics
+from schemas.trial import TrialReader
 from sim.synthetic import SyntheticTrial, write_synthetic_trial
 from slipkit.replayview import ReplayView
 from tests.cli import assert_clean_error, slipkit, slipkit_popen
@@ -102,3 +104,22 @@ def test_ctrl_c_stops_a_replay_and_finishes_its_file(moving_trial: Path, tmp_pat
     assert stopped, stdout
     written = recorded_sync(out / "moving.mcap")  # finished, not left partial
     assert written.height == int(stopped.group(1)) < recorded_sync(moving_trial).height
+
+
+@pytest.mark.slow
+def test_replay_with_a_detector_writes_its_answers_and_says_what_it_did(
+    moving_trial: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "again"
+    spec = "tests.detectors.plugins:TrendDetector"
+    result = slipkit("replay", str(moving_trial), "--rate", "4", "--detector", spec, "-o", str(out))
+    assert result.code == 0, result
+    assert re.search(r"detector: \d+ of \d+ windows answered", result.out), result
+    with TrialReader(out / "moving.mcap") as reader:
+        assert len(reader.frame(topics.DETECTOR_OUTPUT)) > 0
+        assert reader.detector is not None
+
+
+def test_replay_with_a_detector_that_does_not_import_is_one_error(moving_trial: Path) -> None:
+    result = slipkit("replay", str(moving_trial), "--detector", "no_such_module:Thing")
+    assert_clean_error(result, "no_such_module")
