@@ -16,6 +16,11 @@ rotation vector), 6 float64 TCP twist (m/s, rad/s), 6 float64 contact wrench (en
 tool, base frame, N and N·m about the TCP), float64 normal force (N), 3 float64 contact point
 (base frame, m; zeros without contact), uint8 flags (bit 0 in contact, bit 1 translational
 slip, bit 2 rotational slip), 7 pad bytes.
+
+A replay rig (``--replay TRIAL``) also sends the replayed board's identity on connect and the
+trial's recorded frames (sim/replay_packets.py); every packet kind starts with the same
+magic/version/size header, which the client frames the stream by. `FeedClient.replay_board` is
+None from a live rig.
 """
 
 from __future__ import annotations
@@ -26,12 +31,22 @@ import socket
 import struct
 import threading
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Final
 
 from schemas.closing import ConnectsOnEnter
 from sim.controller.reactor import Connection, Listener, Reactor
 from sim.errors import SimConnectionError
+from sim.replay_packets import (
+    CALIBRATION_MAGIC,
+    FRAME_MAGIC,
+    HEADER,
+    ReplayBoard,
+    decode_calibration,
+    decode_frame,
+)
+from sim.takktile_sources import RecordedCounts
 from sim.world_state import GroundTruth, WorldState
 
 _log = logging.getLogger(__name__)
@@ -43,6 +58,8 @@ FEED_VERSION: Final = 1
 FEED_PACKET: Final = struct.Struct("<4sHHQqd6dd6d6d6dd3dB7x")
 
 _FLAG_CONTACT, _FLAG_SLIP_T, _FLAG_SLIP_R = 1, 2, 4
+_MAX_PACKET_BYTES: Final = 4096  # any packet kind; a larger size field is a corrupt stream
+_RECORDED_FRAMES: Final = 512  # recorded frames kept (the rig sends them ~50 ms ahead)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -94,17 +111,39 @@ def decode(packet: bytes) -> WorldSample:
 class _FeedConnection(Connection):
     """Consumers send nothing; anything received is ignored (`Connection.consume`)."""
 
+    def __init__(self, sock: socket.socket, reactor: Reactor, greeting: bytes = b"") -> None:
+        super().__init__(sock, reactor)
+        if greeting:
+            self.send(greeting)
+
 
 class FeedServer:
-    """The rig side: publishes a packet per step to every connected consumer."""
+    """The rig side: publishes a packet per step to every connected consumer.
+
+    `greeting` (a replay rig's) gives the bytes each new connection gets first.
+    """
 
     def __init__(
-        self, reactor: Reactor, host: str, port: int = FEED_PORT, *, max_connections: int = 32
+        self,
+        reactor: Reactor,
+        host: str,
+        port: int = FEED_PORT,
+        *,
+        max_connections: int = 32,
+        greeting: Callable[[], bytes] | None = None,
     ) -> None:
+        def connect(sock: socket.socket, r: Reactor) -> _FeedConnection:
+            return _FeedConnection(sock, r, greeting() if greeting is not None else b"")
+
         self._listener: Listener = reactor.listen(
-            host, port, _FeedConnection, "feed", max_connections=max_connections
+            host, port, connect, "feed", max_connections=max_connections
         )
         self._seq = 0
+
+    def send_all(self, packet: bytes) -> None:
+        """One packet of another kind (a replay's recorded frame) to every consumer."""
+        for conn in self._listener.live():
+            conn.send(packet, droppable=True)
 
     @property
     def client_count(self) -> int:
@@ -137,6 +176,9 @@ class FeedClient(ConnectsOnEnter):
         self.port = port
         self.connect_timeout_s = connect_timeout_s
         self._history: deque[WorldSample] = deque(maxlen=history_len)
+        self._frames: deque[RecordedCounts] = deque(maxlen=_RECORDED_FRAMES)
+        self._replay_board: ReplayBoard | None = None
+        self._first_packet = threading.Event()
         self._lock = threading.Lock()
         self._sock: socket.socket | None = None
         self._thread: threading.Thread | None = None
@@ -176,6 +218,25 @@ class FeedClient(ConnectsOnEnter):
         """True while the reader thread is receiving from the rig."""
         return self._connected
 
+    def wait_first_packet(self, timeout_s: float) -> bool:
+        """Wait until the first packet arrived (a rig sends one every cycle); False on timeout."""
+        return self._first_packet.wait(timeout_s)
+
+    @property
+    def replay_board(self) -> ReplayBoard | None:
+        """The replayed board a replay rig announced on connect; None from a live rig."""
+        with self._lock:
+            return self._replay_board
+
+    def recorded_frame(self, now_ns: int) -> RecordedCounts | None:
+        """From a replay rig: the newest recorded frame whose stamp is at or before `now_ns` (the
+        oldest received while none is yet), None before any arrived."""
+        with self._lock:
+            for frame in reversed(self._frames):
+                if frame.stamp_ns <= now_ns:
+                    return frame
+            return self._frames[0] if self._frames else None
+
     def latest(self) -> WorldSample | None:
         """The newest sample, or None before the first one arrives."""
         with self._lock:
@@ -188,7 +249,6 @@ class FeedClient(ConnectsOnEnter):
 
     def _read_loop(self) -> None:
         sock = self._sock
-        size = FEED_PACKET.size
         buffer = bytearray()
         try:
             while sock is not None:
@@ -196,13 +256,32 @@ class FeedClient(ConnectsOnEnter):
                 if not chunk:
                     break
                 buffer += chunk
-                while len(buffer) >= size:
-                    sample = decode(bytes(buffer[:size]))
+                while len(buffer) >= HEADER.size:
+                    magic, _version, size = HEADER.unpack_from(buffer)
+                    if not HEADER.size <= size <= _MAX_PACKET_BYTES:
+                        raise ValueError(f"a feed packet of {size} bytes")
+                    if len(buffer) < size:
+                        break
+                    packet = bytes(buffer[:size])
                     del buffer[:size]
-                    with self._lock:
-                        self._history.append(sample)
-                    self.samples_received += 1
-        except (OSError, ValueError) as exc:
+                    self._take(magic, packet)
+                    self._first_packet.set()
+        except (OSError, ValueError, struct.error) as exc:
             _log.debug("world feed reader stopped: %s", exc)
         finally:
             self._connected = False
+
+    def _take(self, magic: bytes, packet: bytes) -> None:
+        if magic == FRAME_MAGIC:
+            frame = decode_frame(packet).counts
+            with self._lock:
+                self._frames.append(frame)
+        elif magic == CALIBRATION_MAGIC:
+            board = decode_calibration(packet)
+            with self._lock:
+                self._replay_board = board
+        else:
+            sample = decode(packet)
+            with self._lock:
+                self._history.append(sample)
+            self.samples_received += 1

@@ -29,13 +29,14 @@ import time
 import weakref
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Self
+from typing import IO, Any, Self
 
 from schemas.closing import ClosesOnExit
 from sim.controller.controller import Generation
 from sim.controller.faults import FaultClient
 from sim.errors import SimConfigError, SimStartError
 from sim.feed import FEED_PORT, FeedClient
+from sim.replay_trial import RecordedTrial
 from sim.rig import ALL_PORTS, MAX_SEED, require_loopback
 from sim.rig_ft300 import SIM_FT300_TOOL, Ft300Tool
 from sim.rig_ft300_devices import FT300_URCAP_PORT
@@ -87,6 +88,8 @@ class SimRigConfig:
     capture_script: Path | None = None
     log_level: str = "WARNING"
     ft300_latency_ms: float = 16.0  # the emulated FTDI adapter's latency timer (its default)
+    replay: Path | None = None  # serve this recorded trial instead of the world model
+    loop: bool = False  # with `replay`: start it again after its end (else hold its last state)
 
     def __post_init__(self) -> None:
         if self.host is not None:
@@ -194,12 +197,20 @@ class SimRig(ClosesOnExit):
         """A (not yet connected) client of this rig's world feed."""
         return FeedClient(*self.feed_address)
 
+    def replay_status(self) -> dict[str, Any] | None:
+        """Where a replay rig is in its trial (`finished` once a replay without loop is over);
+        None for a live rig."""
+        replay = self.faults.status().get("replay")
+        return replay if isinstance(replay, dict) else None
+
     # -- lifecycle ------------------------------------------------------------------------
 
     def start(self) -> Self:
         """Spawn the rig and wait until all its ports accept connections."""
         if self._process is not None:
             return self
+        if self.config.replay is not None:
+            RecordedTrial.load(self.config.replay)  # a trial it cannot serve: refused here, readably
         tried: list[str] = []
         self._ft300_dir = Path(tempfile.mkdtemp(prefix="slipkit-ft300-"))
         for _attempt in range(_BIND_RETRIES):
@@ -226,6 +237,8 @@ class SimRig(ClosesOnExit):
             cmd += ["--version", cfg.version]
         if cfg.capture_script is not None:
             cmd += ["--capture-script", str(cfg.capture_script)]
+        if cfg.replay is not None:
+            cmd += ["--replay", str(cfg.replay.resolve())] + (["--loop"] if cfg.loop else [])
         return cmd
 
     def _spawn(self, host: str) -> int | None:

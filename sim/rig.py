@@ -8,6 +8,10 @@ data. The wrist FT300 (sim/rig_ft300_devices.py) serves its URCap stream (63351)
 pty from two threads of its own, fed the newest reading each cycle. It must run in its own
 process: ur-rtde's constructors block holding the GIL (docs/hardware.md §6, pitfall 1).
 
+With ``--replay TRIAL`` (``--loop``) the world model is replaced by a recorded trial
+(sim/replay_feed.py): the controller serves the trial's arm state, the feed its recorded
+barometer frames, and the controller accepts no program (docs/hardware.md, "The replay rig").
+
 It prints one line ``READY <host> <ports...>`` on stdout once every port is bound. It stops on
 SIGTERM/SIGINT, after ``--lifetime-s``, and when its parent dies (PR_SET_PDEATHSIG plus a poll of
 the parent pid).
@@ -40,10 +44,15 @@ from sim.controller.reactor import Reactor
 from sim.controller.rtde_server import InputOwners, RtdeConnection, RtdeContext
 from sim.controller.script_port import ScriptConnection
 from sim.controller.script_runtime import parse_register_offset
-from sim.errors import SimConfigError
+from sim.errors import SimConfigError, SimError
 from sim.feed import FEED_PORT, FeedServer
+from sim.replay_feed import ReplayFeed
+from sim.replay_packets import encode_frame
+from sim.replay_trial import RecordedTrial
 from sim.rig_ft300_devices import FT300_URCAP_PORT, RigFt300Config, RigFt300Devices
 from sim.world import SURFACES, World, WorldConfig
+from sim.world_rotations import Mat, Vec, rotvec_to_matrix
+from sim.world_state import WorldState
 
 _log = logging.getLogger("sim.rig")
 
@@ -93,6 +102,8 @@ class RigConfig:
     parent_pid: int = 0  # 0: the parent at start-up
     ft300_link: Path | None = None  # a symlink to the FT300's pty (None: use the pty's own path)
     ft300_latency_ms: float = 16.0  # the emulated FTDI adapter's latency timer (its default)
+    replay: Path | None = None  # serve this recorded trial instead of the world model
+    loop: bool = False  # start the replayed trial again after its end (else hold its last state)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "host", require_loopback(self.host))
@@ -110,14 +121,27 @@ class RigConfig:
             )
 
 
+class _StillWorld:
+    """The world of a replay rig's controller: nothing to touch (the recorded trial is the world)."""
+
+    def step(self, position: Vec, rot: Mat, v: Vec, w: Vec, dt_s: float) -> Vec:
+        return np.zeros(6)
+
+    def reset(self) -> None:
+        pass
+
+
 class Rig:
     """The rig's servers and simulation loop."""
 
     def __init__(self, config: RigConfig) -> None:
         self.config = config
         self.world = World(WorldConfig(surface=config.surface, seed=config.seed))
+        self.replay: ReplayFeed | None = None
+        if config.replay is not None:
+            self.replay = ReplayFeed(RecordedTrial.load(config.replay), loop=config.loop)
         ctrl_config = ControllerConfig(generation=config.generation, version=config.version, seed=config.seed)
-        self.controller = Controller(ctrl_config, self.world)
+        self.controller = Controller(ctrl_config, _StillWorld() if self.replay else self.world)
         self.stop_requested = False
         self.stall_until_ns = 0
         self.overruns = 0
@@ -143,7 +167,14 @@ class Rig:
     def _bind(self) -> None:
         c, host, cap = self.controller, self.config.host, _MAX_CONNECTIONS
         rtde_ctx = RtdeContext(c.state, c.version, c.rate_hz, InputOwners())
-        dash_ctx = DashboardContext(c.state, c.version, c.script.stop_program, c.clear_protective_stop)
+        # A replay rig is in local control: the arm follows its recorded trial, no client commands it.
+        dash_ctx = DashboardContext(
+            c.state,
+            c.version,
+            c.script.stop_program,
+            c.clear_protective_stop,
+            remote_control=self.replay is None,
+        )
         self.rtde = self.reactor.listen(
             host, RTDE_PORT, lambda s, r: RtdeConnection(s, r, rtde_ctx), "rtde", max_connections=cap["rtde"]
         )
@@ -162,7 +193,8 @@ class Rig:
                 f"script{port}",
                 max_connections=cap["script"],
             )
-        self.feed = FeedServer(self.reactor, host, FEED_PORT, max_connections=cap["feed"])
+        greeting = self.replay.greeting if self.replay is not None else None
+        self.feed = FeedServer(self.reactor, host, FEED_PORT, max_connections=cap["feed"], greeting=greeting)
         handlers = self._fault_handlers()
         self.reactor.listen(
             host,
@@ -173,6 +205,15 @@ class Rig:
         )
 
     def _on_program(self, program: str) -> None:
+        if self.replay is not None:
+            # Local control: a controller runs no program sent from outside (the arm is replaying).
+            self.programs_refused += 1
+            if self.programs_refused <= 5 or self.programs_refused % 1000 == 0:
+                _log.warning(
+                    "script port: replaying a trial (local control), program refused (%d so far)",
+                    self.programs_refused,
+                )
+            return
         try:
             offset = parse_register_offset(program)
         except ValueError:  # thousands of digits: int() refuses them
@@ -266,6 +307,7 @@ class Rig:
             "refused_connections": sum(lis.refused for lis in self.reactor.listeners),
             "internal_errors": self.reactor.internal_errors,
             "ft300": self.ft300.status(),
+            "replay": self.replay.status(time.monotonic_ns()) if self.replay is not None else None,
         }
 
     # -- loop -----------------------------------------------------------------------------
@@ -308,12 +350,31 @@ class Rig:
 
     def _cycle(self, cycle: int, stamp_ns: int) -> None:
         self.controller.step(cycle)
-        self.ft300.update(self.controller.motion.rot, self.controller.true_wrench)
+        if self.replay is not None:
+            world = self._replay_cycle(self.replay, stamp_ns)
+        else:
+            world = self.world.state
+            self.ft300.update(self.controller.motion.rot, self.controller.true_wrench)
         if stamp_ns >= self.stall_until_ns:
             state = self.controller.state
             for conn in self.rtde.live():
                 self.reactor.guard(conn, conn.stream, state)  # type: ignore[attr-defined]
-        self.feed.publish(stamp_ns, self.world.state, self.controller.state.timestamp_s)
+        self.feed.publish(stamp_ns, world, self.controller.state.timestamp_s)
+
+    def _replay_cycle(self, replay: ReplayFeed, stamp_ns: int) -> WorldState:
+        """The recorded trial's state at this cycle, into the controller's outputs and the feed."""
+        if not replay.started:
+            replay.start(stamp_ns)
+        arm = replay.robot(stamp_ns)
+        s = self.controller.state
+        s.tcp_pose = s.target_tcp_pose = list(arm.tcp_pose)
+        s.tcp_speed = s.target_tcp_speed = list(arm.tcp_speed)
+        s.tcp_force = s.ft_raw_wrench = list(arm.tcp_force)
+        # The wrist FT300 reads the recorded force (a trial's /ft/wrench is not replayed).
+        self.ft300.update(rotvec_to_matrix(np.asarray(arm.tcp_pose[3:])), np.asarray(arm.tcp_force))
+        for frame in replay.due_frames(stamp_ns):
+            self.feed.send_all(encode_frame(frame))
+        return replay.world_state(stamp_ns, arm)
 
     def close(self) -> None:
         self.ft300.stop()
@@ -360,6 +421,9 @@ def _parse(argv: list[str] | None) -> RigConfig:
                         help="keep a symlink here to the emulated FT300's serial port")  # fmt: skip
     parser.add_argument("--ft300-latency-ms", type=float, default=16.0,
                         help="the emulated FTDI adapter's latency timer (ms; 16, its default)")  # fmt: skip
+    parser.add_argument("--replay", type=Path, default=None,
+                        help="serve this recorded trial instead of the world model")  # fmt: skip
+    parser.add_argument("--loop", action="store_true", help="replay the trial again and again")
     parser.add_argument("--log-level", default="WARNING")
     args = parser.parse_args(argv)
     logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
@@ -375,6 +439,8 @@ def _parse(argv: list[str] | None) -> RigConfig:
         parent_pid=args.parent_pid,
         ft300_link=args.ft300_link,
         ft300_latency_ms=args.ft300_latency_ms,
+        replay=args.replay,
+        loop=args.loop,
     )
 
 
@@ -387,6 +453,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         rig = Rig(config)
+    except SimError as exc:  # a trial it cannot replay
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     except OSError as exc:
         print(
             f"error: cannot bind the rig's ports {ALL_PORTS} on {config.host}: {exc}. "

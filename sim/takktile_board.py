@@ -6,6 +6,9 @@
 
     backend = EmulatedTakkTileBackend.from_feed("127.0.0.1", 30210)  # owns its FeedClient
 
+From a replay rig's feed (`slipkit sim --replay TRIAL`) the board becomes the trial's: its alive
+map, serial and chip coefficients, sending the recorded counts (sim/replay_packets.py).
+
 The driver above pyusb is the same code for real and emulated boards. Fault hooks: `unplug()`,
 `replug()`, `stall(seconds)` (per board, by serial; the first board by default).
 """
@@ -13,6 +16,7 @@ The driver above pyusb is the same code for real and emulated boards. Fault hook
 from __future__ import annotations
 
 import array
+import dataclasses
 import itertools
 import threading
 from dataclasses import dataclass, field
@@ -37,7 +41,10 @@ from sim.takktile_descriptors import (
     usb_error,
 )
 from sim.takktile_firmware import BoardConfig, EmulatedBoard
-from sim.takktile_sources import ConstantSource, FeedSource, PressureSource
+from sim.takktile_sources import ConstantSource, FeedSource, PressureSource, ReplayFeedSource
+
+#: How long `from_feed` waits for the rig's first packet (it sends one every controller cycle).
+FIRST_PACKET_TIMEOUT_S = 2.0
 
 _BUS = 1
 _FIRST_ADDRESS = 5
@@ -91,11 +98,29 @@ class EmulatedTakkTileBackend(usb.backend.IBackend):  # type: ignore[misc]  # py
         """A board fed by the simulated rig's world feed (`takktile://sim?feed=HOST:PORT`).
 
         Connects a `sim.feed.FeedClient` (SimConnectionError if the rig is unreachable); the
-        backend's `close()` closes it.
+        backend's `close()` closes it. A replay rig's feed makes the board the replayed trial's
+        (its alive map and chip coefficients; its serial unless `config` names one).
         """
         client = FeedClient(host, port)
         client.connect()
-        backend = cls(config, FeedSource(client))
+        try:
+            client.wait_first_packet(FIRST_PACKET_TIMEOUT_S)
+            source: PressureSource = FeedSource(client)
+            replayed = client.replay_board
+            if replayed is not None:
+                base = config or BoardConfig()
+                config = dataclasses.replace(
+                    base,
+                    alive_map=replayed.alive_map,
+                    coefficient_bytes=replayed.coefficient_bytes,
+                    serial=base.serial or replayed.serial,
+                    failed_sensors=(),
+                )
+                source = ReplayFeedSource(client)
+            backend = cls(config, source)
+        except BaseException:
+            client.close()
+            raise
         backend._feed = client
         return backend
 

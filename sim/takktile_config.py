@@ -37,6 +37,9 @@ class BoardConfig:
     fed_rows: tuple[int, ...] = (0,)  # rows whose columns 0..5 feel the source's taxels 0..5
     ambient_kpa: float = ATMOSPHERE_KPA  # what every other alive sensor feels
     seed: int = 0  # coefficients and noise; mixed with the serial so boards differ
+    # The chips' coefficient registers, 8 bytes per alive sensor row-major ("": drawn from `seed`);
+    # a replayed trial's board holds the trial's (sim/replay_trial.py)
+    coefficient_bytes: bytes = b""
     noise_counts: float = 1.0  # Padc noise, standard deviation in counts
     temperature_noise_counts: float = 0.3
     hardware_version: str = "1.0"
@@ -71,6 +74,10 @@ class BoardConfig:
             raise SimConfigError("sensor_read_ns and pipe_packets must be > 0, frame_extra_bytes >= 0")
         if self.timer_top is not None and not 0 < self.timer_top <= 0xFFFF:
             raise SimConfigError(f"timer_top must be 1..65535 or None, got {self.timer_top}")
+        if len(self.coefficient_bytes) not in (0, 8 * len(alive_sensors(self.alive_map))):
+            raise SimConfigError(
+                f"coefficient_bytes must hold 8 bytes per alive sensor, got {len(self.coefficient_bytes)}"
+            )
         dead = [rc for rc in self.failed_sensors if rc not in alive_sensors(self.alive_map)]
         if dead:
             raise SimConfigError(f"failed_sensors {dead} are not alive in alive_map")

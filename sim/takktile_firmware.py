@@ -115,6 +115,7 @@ class EmulatedBoard:
             ambient_kpa=config.ambient_kpa,
             noise_counts=config.noise_counts,
             temperature_noise_counts=config.temperature_noise_counts,
+            coefficient_bytes=config.coefficient_bytes,
         )
         self.configuration = 1  # the OS configures a device when it enumerates
         self.kernel_driver_active = config.kernel_driver_active

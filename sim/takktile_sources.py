@@ -2,7 +2,8 @@
 
 A source answers `latest()` with the fingertip's six taxel pressures (absolute kPa, channel order
 0..5) and its temperature, or None while it has nothing yet. The board calls it once per frame
-it produces, from its own thread.
+it produces, from its own thread. A replayed board's source answers instead with the counts its
+chips converted when the trial was recorded (`RecordedCounts`, `ReplayFeedSource`).
 """
 
 from __future__ import annotations
@@ -27,8 +28,17 @@ class PressureSample(NamedTuple):
     temperature_c: float
 
 
-#: What `latest()` may return: a PressureSample or any (stamp_ns, pressures_kpa, temperature_c).
-SampleLike = tuple[int, Sequence[float], float]
+class RecordedCounts(NamedTuple):
+    """One recorded frame: every alive barometer's 10-bit counts, row-major, as its chips gave them."""
+
+    stamp_ns: int  # when the replay serves it: its recorded sample time, re-based (monotonic)
+    padc: tuple[int, ...]
+    tadc: tuple[int, ...]
+
+
+#: What `latest()` may return: a PressureSample or any (stamp_ns, pressures_kpa, temperature_c),
+#: or, from a replay, the recorded counts.
+SampleLike = tuple[int, Sequence[float], float] | RecordedCounts
 
 
 class PressureSource(Protocol):
@@ -109,3 +119,21 @@ class FeedSource:
             tuple(float(p) for p in sample.pressure_kpa),
             float(sample.temperature_c),
         )
+
+
+class RecordedFramesLike(Protocol):
+    """What `ReplayFeedSource` needs of `sim.feed.FeedClient`: the recorded frames it received."""
+
+    def recorded_frame(self, now_ns: int) -> RecordedCounts | None: ...
+
+
+class ReplayFeedSource:
+    """The recorded frame a replay rig's feed says is current: the newest one whose (re-based)
+    sample time has come, or the oldest received while none has yet (the rig sends frames a little
+    ahead of their time, so the board never waits on the network for one)."""
+
+    def __init__(self, client: RecordedFramesLike) -> None:
+        self._client = client
+
+    def latest(self) -> RecordedCounts | None:
+        return self._client.recorded_frame(time.monotonic_ns())
