@@ -39,7 +39,7 @@ import numpy.typing as npt
 from sim.takktile_chips import SensorBank, alive_sensors
 from sim.takktile_config import TIMER_TICK_NS, BoardConfig
 from sim.takktile_descriptors import MAX_PACKET_BYTES, usb_error
-from sim.takktile_sources import PressureSource, SampleLike
+from sim.takktile_sources import PressureSource, SampleLike, TimedPressureSource
 
 _T = TypeVar("_T")
 
@@ -324,7 +324,8 @@ class EmulatedBoard:
             self._period_ns = self.frame_period_ns(cca)
             session = self._session
             if self.config.hold_one_frame:  # frames are made when the host asks (see read())
-                self._conversion = (time.monotonic_ns(), self._read_source())
+                started = time.monotonic_ns()
+                self._conversion = (started, self._read_source(started))
                 return True
         threading.Thread(
             target=self._produce_queued, args=(session, cca), name=f"takktile-sim-{self.serial}", daemon=True
@@ -374,7 +375,7 @@ class EmulatedBoard:
             self._mark_taken(taken_ns)
             if self.config.hold_one_frame and self._streaming:
                 # The interrupt leaves its wait for the host: the next conversion starts.
-                self._conversion = (taken_ns, self._read_source())
+                self._conversion = (taken_ns, self._read_source(taken_ns))
         return frame
 
     def _mark_taken(self, taken_ns: int) -> None:
@@ -416,7 +417,8 @@ class EmulatedBoard:
         conversion_ns, sample = self._conversion
         self._conversion = None
         if not self.config.convert_ahead:
-            conversion_ns, sample = time.monotonic_ns(), self._read_source()
+            conversion_ns = time.monotonic_ns()
+            sample = self._read_source(conversion_ns)
         self._append(self._frame(sample) if frame is None else frame, conversion_ns, ready_ns, sample)
 
     def _produce_queued(self, session: int, cca: int) -> None:
@@ -435,7 +437,7 @@ class EmulatedBoard:
                     self._hung = True
                     self._wait_session_end(session)
                     return
-            sample = self._read_source()
+            sample = self._read_source(start_ns)
             frame = self._frame(sample)
             with self._cond:
                 blocked = self._push(session, frame)
@@ -458,18 +460,21 @@ class EmulatedBoard:
             self._cond.wait((start_ns - now) / 1e9)
         return None
 
-    def _read_source(self) -> SampleLike | None:
+    def _read_source(self, conversion_ns: int) -> SampleLike | None:
         """The sensors' input now; a failing source (the world went away, a bad sample) leaves
         the board reading what it last could, as a real board keeps streaming regardless."""
         started = time.thread_time_ns()
         try:
-            return self._read_source_now()
+            return self._read_source_now(conversion_ns)
         finally:
             self.emulation_cpu_ns += time.thread_time_ns() - started
 
-    def _read_source_now(self) -> SampleLike | None:
+    def _read_source_now(self, conversion_ns: int) -> SampleLike | None:
         try:
-            sample = self._source.latest()
+            # A source that knows its past (a replay) is asked for the conversion's own time: the
+            # emulator may run it a little late; a live world is asked for its latest state.
+            source = self._source
+            sample = source.at(conversion_ns) if isinstance(source, TimedPressureSource) else source.latest()
             if sample is not None:
                 self.bank.true_pressures_kpa(sample)  # reject a malformed sample here
         except Exception as exc:

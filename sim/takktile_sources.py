@@ -11,7 +11,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable, Sequence
-from typing import NamedTuple, Protocol
+from typing import NamedTuple, Protocol, runtime_checkable
 
 log = logging.getLogger(__name__)
 
@@ -45,6 +45,14 @@ class PressureSource(Protocol):
     """Anything that can say what the six taxels feel now."""
 
     def latest(self) -> SampleLike | None: ...
+
+
+@runtime_checkable
+class TimedPressureSource(PressureSource, Protocol):
+    """A source that can also say what the taxels felt at a given (monotonic) time: the board
+    asks it for each conversion's own start."""
+
+    def at(self, when_ns: int) -> SampleLike | None: ...
 
 
 class ConstantSource:
@@ -137,3 +145,6 @@ class ReplayFeedSource:
 
     def latest(self) -> RecordedCounts | None:
         return self._client.recorded_frame(time.monotonic_ns())
+
+    def at(self, when_ns: int) -> RecordedCounts | None:
+        return self._client.recorded_frame(when_ns)
