@@ -36,7 +36,6 @@ from sim.controller.controller import Generation
 from sim.controller.faults import FaultClient
 from sim.errors import SimConfigError, SimStartError
 from sim.feed import FEED_PORT, FeedClient
-from sim.replay_trial import RecordedTrial
 from sim.rig import ALL_PORTS, MAX_SEED, require_loopback
 from sim.rig_ft300 import SIM_FT300_TOOL, Ft300Tool
 from sim.rig_ft300_devices import FT300_URCAP_PORT
@@ -210,6 +209,8 @@ class SimRig(ClosesOnExit):
         if self._process is not None:
             return self
         if self.config.replay is not None:
+            from sim.replay_trial import RecordedTrial  # polars: only a replay needs it
+
             RecordedTrial.load(self.config.replay)  # a trial it cannot serve: refused here, readably
         tried: list[str] = []
         self._ft300_dir = Path(tempfile.mkdtemp(prefix="slipkit-ft300-"))

@@ -34,6 +34,7 @@ from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -46,13 +47,14 @@ from sim.controller.script_port import ScriptConnection
 from sim.controller.script_runtime import parse_register_offset
 from sim.errors import SimConfigError, SimError
 from sim.feed import FEED_PORT, FeedServer
-from sim.replay_feed import ReplayFeed
 from sim.replay_packets import encode_frame
-from sim.replay_trial import RecordedTrial
 from sim.rig_ft300_devices import FT300_URCAP_PORT, RigFt300Config, RigFt300Devices
 from sim.world import SURFACES, World, WorldConfig
 from sim.world_rotations import Mat, Vec, rotvec_to_matrix
 from sim.world_state import WorldState
+
+if TYPE_CHECKING:
+    from sim.replay_feed import ReplayFeed
 
 _log = logging.getLogger("sim.rig")
 
@@ -138,7 +140,10 @@ class Rig:
         self.config = config
         self.world = World(WorldConfig(surface=config.surface, seed=config.seed))
         self.replay: ReplayFeed | None = None
-        if config.replay is not None:
+        if config.replay is not None:  # polars and the trial reader: only a replay loads them
+            from sim.replay_feed import ReplayFeed
+            from sim.replay_trial import RecordedTrial
+
             self.replay = ReplayFeed(RecordedTrial.load(config.replay), loop=config.loop)
         ctrl_config = ControllerConfig(generation=config.generation, version=config.version, seed=config.seed)
         self.controller = Controller(ctrl_config, _StillWorld() if self.replay else self.world)

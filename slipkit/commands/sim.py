@@ -82,7 +82,6 @@ def register(app: typer.Typer) -> None:
         rig plays a recorded trial back as if it were live."""
         from sim.errors import SimError
         from sim.launcher import SimRig, SimRigConfig
-        from sim.replay_trial import RecordedTrial
         from sim.rig import require_loopback
         from slipkit.errors import CliError
 
@@ -91,6 +90,8 @@ def register(app: typer.Typer) -> None:
             raise CliError("--loop replays a trial again and again: give the trial with --replay TRIAL")
         generation: Generation = "e-series" if controller == ControllerChoice.E_SERIES else "cb3"
         if replay is not None and controller is None:
+            from sim.replay_trial import RecordedTrial  # polars: only a replay needs it
+
             generation = "e-series" if RecordedTrial.load(replay).e_series else "cb3"
         config = SimRigConfig(host=address, controller=generation, surface=surface.value,
                               seed=seed, lifetime_s=lifetime_s, replay=replay, loop=loop)  # fmt: skip
