@@ -125,6 +125,7 @@ def pass_offset_ns(source: Source, controller_time_s: npt.NDArray[np.float64]) -
     return trial.t0_ns + np.minimum(elapsed % pass_ns, trial.duration_ns)
 
 
+@pytest.mark.slow
 def test_the_source_trial_moves(source: Source) -> None:
     pose = source.robot.select(["tcp_pose_0", "tcp_pose_1"]).to_numpy()
     assert np.ptp(pose[:, 0]) > 0.02 and source.k == 12 and source.raw.height > 150
@@ -190,6 +191,7 @@ def test_the_board_serves_the_recorded_counts_and_coefficients(source: Source, r
     assert np.mean(forward == 1) > 0.75, steps
 
 
+@pytest.mark.slow
 def test_an_arm_under_replay_takes_no_program(source: Source) -> None:
     """e-Series: local control, which ur-rtde refuses at once; CB3 (no such switch): the program
     sent to the script port never starts."""
@@ -266,15 +268,15 @@ def _without_calibration(source: Path, out: Path) -> Path:
     return out
 
 
-def test_trials_it_cannot_replay_are_refused(source: Source, tmp_path: Path) -> None:
+def test_trials_it_cannot_replay_are_refused(tmp_path: Path) -> None:
     missing = tmp_path / "missing.mcap"
-    partial = tmp_path / "cut.mcap.partial"
-    partial.write_bytes(source.path.read_bytes()[:4000])
-    truncated = tmp_path / "cut.mcap"
-    truncated.write_bytes(source.path.read_bytes()[:4000])
     no_robot = write_synthetic_trial(
-        tmp_path / "synthetic.mcap", SyntheticTrial(duration_s=0.5, raw_streams=True)
+        tmp_path / "synthetic.mcap", SyntheticTrial(duration_s=2, raw_streams=True)
     )
+    partial = tmp_path / "cut.mcap.partial"
+    partial.write_bytes(no_robot.read_bytes()[:4000])
+    truncated = tmp_path / "cut.mcap"
+    truncated.write_bytes(no_robot.read_bytes()[:4000])
     cases = {
         missing: "no such file",
         partial: "never finished",
@@ -288,12 +290,14 @@ def test_trials_it_cannot_replay_are_refused(source: Source, tmp_path: Path) -> 
     assert_clean_error(slipkit("sim", "--loop"), "--replay TRIAL")
 
 
+@pytest.mark.slow
 def test_a_trial_without_calibration_is_refused(source: Source, tmp_path: Path) -> None:
     path = _without_calibration(source.path, tmp_path / "uncalibrated.mcap")
     with pytest.raises(ReplayTrialError, match=r"no coefficients for \[\(0, 0\)"):
         RecordedTrial.load(path)
 
 
+@pytest.mark.slow
 def test_the_sim_command_ends_after_the_trial(source: Source) -> None:
     tried: tuple[str, ...] = ()
     for _attempt in range(3):  # another rig on this machine may take the address meanwhile
