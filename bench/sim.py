@@ -8,7 +8,10 @@ and a raw-socket RTDE client (timestamp + TCP pose at the controller rate) conne
 * ``baseline``: CB3, 125 Hz, the arm idle in free space;
 * ``e-series``: 500 Hz, the arm idle in free space;
 * ``e-series contact``: 500 Hz, the fingertip pressed 1.5 mm into the plane (the contact
-  model runs every cycle).
+  model runs every cycle);
+* ``e-series replay``: 500 Hz, the rig replaying a 3 s trial recorded first with
+  ``slipkit record --sim`` (``--loop``: the arm's recorded state interpolated every cycle
+  instead of the world model; no feed client, so no frames are sent).
 
 CPU is the rig process's user+system time over wall time (from /proc/PID/stat); jitter is the
 error of each inter-arrival interval at the raw client against the controller period; "rig late"
@@ -22,6 +25,9 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -62,8 +68,34 @@ def _press_into_surface(host: str) -> None:
     control.disconnect()
 
 
-def measure(name: str, controller: Generation, *, contact: bool, seconds: float, repeats: int) -> Result:
-    with SimRig(SimRigConfig(controller=controller)) as rig:
+def _recorded_trial(out: Path) -> Path:
+    """A short trial from the simulated rig, for the replay case."""
+    command = [
+        sys.executable,
+        "-m",
+        "slipkit",
+        "record",
+        str(out),
+        "--sim",
+        "--duration",
+        "3",
+        "--trial",
+        "src",
+    ]
+    subprocess.run(command, check=True, capture_output=True, timeout=120)
+    return out / "src.mcap"
+
+
+def measure(
+    name: str,
+    controller: Generation,
+    *,
+    contact: bool,
+    seconds: float,
+    repeats: int,
+    replay: Path | None = None,
+) -> Result:
+    with SimRig(SimRigConfig(controller=controller, replay=replay, loop=replay is not None)) as rig:
         assert rig.pid is not None
         if contact:
             _press_into_surface(rig.robot_host)
@@ -105,12 +137,15 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     kw = {"seconds": args.seconds, "repeats": args.repeats}
-    results = [
-        measure("baseline cb3 idle", "cb3", contact=False, **kw),
-        measure("e-series idle", "e-series", contact=False, **kw),
-        measure("e-series contact", "e-series", contact=True, **kw),
-    ]
-    base, idle, contact = results
+    with tempfile.TemporaryDirectory(prefix="bench-sim-") as tmp:
+        trial = _recorded_trial(Path(tmp))
+        results = [
+            measure("baseline cb3 idle", "cb3", contact=False, **kw),
+            measure("e-series idle", "e-series", contact=False, **kw),
+            measure("e-series contact", "e-series", contact=True, **kw),
+            measure("e-series replay", "e-series", contact=False, replay=trial, **kw),
+        ]
+    base, idle, contact, replayed = results
     figures: dict[str, float | int | str] = {}
     for r in results:
         figures[f"{r.name}: rig CPU % of a core"] = round(100 * r.cpu_fraction, 2)
@@ -120,6 +155,7 @@ def main() -> None:
         figures[f"{r.name}: cycle lateness p99 us"] = round(r.late_p99_us, 1)
         figures[f"{r.name}: packages per window"] = r.packages
     figures["e-series idle / baseline CPU"] = round(idle.cpu_fraction / base.cpu_fraction, 2)
+    figures["e-series replay / e-series idle CPU"] = round(replayed.cpu_fraction / idle.cpu_fraction, 2)
     figures["1-min load average (2 CPUs is busy at 2)"] = round(os.getloadavg()[0], 2)
     figures["repeats x window s"] = f"{args.repeats} x {args.seconds:g}"
     report(

@@ -65,8 +65,10 @@ class ReplayFeed:
         self._last_sent: ReplayFrame | None = None
         self._offsets = trial.frame_ns - trial.t0_ns
         self._frame_offsets = self._offsets.tolist()
-        self._unit = [i for i, (r, _c) in enumerate(alive_sensors(trial.alive_map)) if r == trial.unit]
-        self._unit_coefficients = b"".join(trial.coefficient_bytes[8 * i : 8 * i + 8] for i in self._unit)
+        unit = [i for i, (r, _c) in enumerate(alive_sensors(trial.alive_map)) if r == trial.unit]
+        chips = b"".join(trial.coefficient_bytes[8 * i : 8 * i + 8] for i in unit)
+        # The unit row's kPa and °C of every frame, for the world packet (computed once).
+        self._unit_kpa, self._unit_celsius = compensated(trial.padc[:, unit], trial.tadc[:, unit], chips)
 
     def start(self, now_ns: int) -> None:
         self.start_ns = now_ns
@@ -167,15 +169,13 @@ class ReplayFeed:
     def world_state(self, now_ns: int, arm: ArmState) -> WorldState:
         """What the feed's world packet carries in a replay: the recorded arm, and the unit row's
         pressures compensated from the current frame (contact and slip are not recorded: false)."""
-        frame = self._current_frame(now_ns)
-        kpa, celsius = compensated(
-            [frame.padc[i] for i in self._unit], [frame.tadc[i] for i in self._unit], self._unit_coefficients
-        )
-        pressures = tuple(kpa.tolist()) if len(kpa) == TAXEL_COUNT else (math.nan,) * TAXEL_COUNT
+        offset = self.position(now_ns)[1]
+        index = max(0, int(np.searchsorted(self._offsets, offset, side="right")) - 1)
+        kpa, celsius = self._unit_kpa[index], self._unit_celsius[index]
         force = arm.tcp_force
         return WorldState(
-            time_s=self.position(now_ns)[1] / 1e9,
-            pressure_kpa=pressures,
+            time_s=offset / 1e9,
+            pressure_kpa=tuple(kpa.tolist()) if len(kpa) == TAXEL_COUNT else (math.nan,) * TAXEL_COUNT,
             temperature_c=float(np.mean(celsius)) if len(celsius) else math.nan,
             tcp_pose=arm.tcp_pose,
             tcp_twist=arm.tcp_speed,
@@ -186,12 +186,6 @@ class ReplayFeed:
             slipping_translational=False,
             slipping_rotational=False,
         )
-
-    def _current_frame(self, now_ns: int) -> RecordedCounts:
-        offset = self.position(now_ns)[1]
-        index = max(0, int(np.searchsorted(self._offsets, offset, side="right")) - 1)
-        t = self.trial
-        return RecordedCounts(now_ns, tuple(t.padc[index].tolist()), tuple(t.tadc[index].tolist()))
 
     def status(self, now_ns: int) -> dict[str, object]:
         """For the rig's status: where the replay is."""

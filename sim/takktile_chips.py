@@ -48,9 +48,10 @@ def coefficient_memory(
 
 
 def compensated(
-    padc: Sequence[int], tadc: Sequence[int], coefficient_bytes: bytes
+    padc: npt.ArrayLike, tadc: npt.ArrayLike, coefficient_bytes: bytes
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-    """kPa and °C of counts, compensated with the chips' coefficients (as the host does)."""
+    """kPa and °C of counts (one sensor per entry of the last axis), compensated with the
+    chips' coefficients as the host does."""
     c = decode_coefficients(coefficient_bytes)
     kpa = pressure_kpa(np.asarray(padc), np.asarray(tadc), c)
     return np.asarray(kpa, dtype=np.float64), np.asarray(celsius_of_tadc(np.asarray(tadc)), dtype=np.float64)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
+from recorder.mpl115a2 import decode_coefficients, pressure_kpa
 from sim.replay_feed import ReplayFeed
 from sim.replay_packets import decode_calibration, decode_frame, encode_frame
 from sim.replay_trial import RecordedTrial
@@ -124,3 +125,17 @@ def test_status_says_where_the_replay_is(loop: bool) -> None:
     assert status["position_s"] == pytest.approx(0.1) and status["finished"] is False
     late = feed.status(START + 10 * feed.pass_ns + 50 * MS)
     assert late["finished"] is (not loop) and late["pass"] == (10 if loop else 0)
+
+
+def test_the_world_packet_carries_the_recorded_arm_and_the_unit_rows_pressures() -> None:
+    t = trial()
+    feed = ReplayFeed(t)
+    feed.start(START)
+    now = START + int(t.frame_ns[4]) - t.t0_ns + 2 * MS  # frame 4 is the current one
+    arm = feed.robot(now)
+    world = feed.world_state(now, arm)
+    chips = decode_coefficients(t.coefficient_bytes[: 6 * 8])  # row 0: the unit
+    want = pressure_kpa(t.padc[4, :6], t.tadc[4, :6], chips)
+    assert np.allclose(world.pressure_kpa, want, rtol=0, atol=1e-12)
+    assert world.tcp_pose == arm.tcp_pose and world.contact_wrench == arm.tcp_force
+    assert not (world.in_contact or world.slipping)
