@@ -75,7 +75,8 @@ def find_free_host(first: int = 2, last: int = 254, *, skip: tuple[str, ...] = (
 
 @dataclass(frozen=True, kw_only=True)
 class SimRigConfig:
-    """How to start the rig. ``host=None`` picks a free 127.0.0.x (from 127.0.0.2)."""
+    """How to start the rig. ``host=None`` picks a free 127.0.0.x (from 127.0.0.2). ``replay``
+    serves a recorded trial instead of the world model (docs/hardware.md §7)."""
 
     host: str | None = None
     controller: Generation = "cb3"

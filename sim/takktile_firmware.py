@@ -104,6 +104,7 @@ class EmulatedBoard:
     def __init__(self, config: BoardConfig, source: PressureSource, address: Callable[[], int]) -> None:
         self.config = config
         self._source = source
+        self._timed_source = source if isinstance(source, TimedPressureSource) else None
         self._next_address = address
         self.address = address()
         self._serial = config.board_serial
@@ -473,8 +474,8 @@ class EmulatedBoard:
         try:
             # A source that knows its past (a replay) is asked for the conversion's own time: the
             # emulator may run it a little late; a live world is asked for its latest state.
-            source = self._source
-            sample = source.at(conversion_ns) if isinstance(source, TimedPressureSource) else source.latest()
+            timed = self._timed_source
+            sample = timed.at(conversion_ns) if timed is not None else self._source.latest()
             if sample is not None:
                 self.bank.true_pressures_kpa(sample)  # reject a malformed sample here
         except Exception as exc:
