@@ -28,6 +28,7 @@ from sim.errors import SimError
 from sim.takktile_chips import alive_sensors, coefficient_memory
 
 _E_SERIES_MAJOR = 5
+ADC_COUNTS = 1024  # Padc and Tadc are 10-bit
 
 
 class ReplayTrialError(SimError, ValueError):
@@ -123,6 +124,12 @@ class RecordedTrial:
             )
         robot = _ordered(robot, "sample_ns", "receive_ns")
         raw = _ordered(raw, "sample_ns", "receive_ns")
+        adc = raw.select(p_cols + t_cols).to_numpy()
+        if adc.dtype.kind not in "iu" or adc.size == 0 or adc.min() < 0 or adc.max() >= ADC_COUNTS:
+            raise ReplayTrialError(
+                f"{path}: /takktile/raw holds frames with another alive map or counts outside 0..1023; "
+                "a board sends 10-bit counts for the barometers its scan found"
+            )
 
         def block(frame: pl.DataFrame, name: str) -> npt.NDArray[np.float64]:
             return frame.select([f"{name}_{i}" for i in range(6)]).to_numpy().astype(np.float64)

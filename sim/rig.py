@@ -10,7 +10,7 @@ process: ur-rtde's constructors block holding the GIL (docs/hardware.md §6, pit
 
 With ``--replay TRIAL`` (``--loop``) the world model is replaced by a recorded trial
 (sim/replay_feed.py): the controller serves the trial's arm state, the feed its recorded
-barometer frames, and the controller accepts no program (docs/hardware.md, "The replay rig").
+barometer frames, and the controller accepts no program (docs/hardware.md §7).
 
 It prints one line ``READY <host> <ports...>`` on stdout once every port is bound. It stops on
 SIGTERM/SIGINT, after ``--lifetime-s``, and when its parent dies (PR_SET_PDEATHSIG plus a poll of
