@@ -29,7 +29,7 @@ import time
 import weakref
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Self
+from typing import IO, Any, Self
 
 from schemas.closing import ClosesOnExit
 from sim.controller.controller import Generation
@@ -75,7 +75,8 @@ def find_free_host(first: int = 2, last: int = 254, *, skip: tuple[str, ...] = (
 
 @dataclass(frozen=True, kw_only=True)
 class SimRigConfig:
-    """How to start the rig. ``host=None`` picks a free 127.0.0.x (from 127.0.0.2)."""
+    """How to start the rig. ``host=None`` picks a free 127.0.0.x (from 127.0.0.2). ``replay``
+    serves a recorded trial instead of the world model (docs/hardware.md §7)."""
 
     host: str | None = None
     controller: Generation = "cb3"
@@ -87,6 +88,8 @@ class SimRigConfig:
     capture_script: Path | None = None
     log_level: str = "WARNING"
     ft300_latency_ms: float = 16.0  # the emulated FTDI adapter's latency timer (its default)
+    replay: Path | None = None  # serve this recorded trial instead of the world model
+    loop: bool = False  # with `replay`: start it again after its end (else hold its last state)
 
     def __post_init__(self) -> None:
         if self.host is not None:
@@ -194,12 +197,22 @@ class SimRig(ClosesOnExit):
         """A (not yet connected) client of this rig's world feed."""
         return FeedClient(*self.feed_address)
 
+    def replay_status(self) -> dict[str, Any] | None:
+        """Where a replay rig is in its trial (`finished` once a replay without loop is over);
+        None for a live rig."""
+        replay = self.faults.status().get("replay")
+        return replay if isinstance(replay, dict) else None
+
     # -- lifecycle ------------------------------------------------------------------------
 
     def start(self) -> Self:
         """Spawn the rig and wait until all its ports accept connections."""
         if self._process is not None:
             return self
+        if self.config.replay is not None:
+            from sim.replay_trial import RecordedTrial  # polars: only a replay needs it
+
+            RecordedTrial.load(self.config.replay)  # a trial it cannot serve: refused here, readably
         tried: list[str] = []
         self._ft300_dir = Path(tempfile.mkdtemp(prefix="slipkit-ft300-"))
         for _attempt in range(_BIND_RETRIES):
@@ -226,6 +239,8 @@ class SimRig(ClosesOnExit):
             cmd += ["--version", cfg.version]
         if cfg.capture_script is not None:
             cmd += ["--capture-script", str(cfg.capture_script)]
+        if cfg.replay is not None:
+            cmd += ["--replay", str(cfg.replay.resolve())] + (["--loop"] if cfg.loop else [])
         return cmd
 
     def _spawn(self, host: str) -> int | None:

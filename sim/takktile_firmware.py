@@ -39,7 +39,7 @@ import numpy.typing as npt
 from sim.takktile_chips import SensorBank, alive_sensors
 from sim.takktile_config import TIMER_TICK_NS, BoardConfig
 from sim.takktile_descriptors import MAX_PACKET_BYTES, usb_error
-from sim.takktile_sources import PressureSource, SampleLike
+from sim.takktile_sources import PressureSource, SampleLike, TimedPressureSource
 
 _T = TypeVar("_T")
 
@@ -104,6 +104,7 @@ class EmulatedBoard:
     def __init__(self, config: BoardConfig, source: PressureSource, address: Callable[[], int]) -> None:
         self.config = config
         self._source = source
+        self._timed_source = source if isinstance(source, TimedPressureSource) else None
         self._next_address = address
         self.address = address()
         self._serial = config.board_serial
@@ -115,6 +116,7 @@ class EmulatedBoard:
             ambient_kpa=config.ambient_kpa,
             noise_counts=config.noise_counts,
             temperature_noise_counts=config.temperature_noise_counts,
+            coefficient_bytes=config.coefficient_bytes,
         )
         self.configuration = 1  # the OS configures a device when it enumerates
         self.kernel_driver_active = config.kernel_driver_active
@@ -323,7 +325,8 @@ class EmulatedBoard:
             self._period_ns = self.frame_period_ns(cca)
             session = self._session
             if self.config.hold_one_frame:  # frames are made when the host asks (see read())
-                self._conversion = (time.monotonic_ns(), self._read_source())
+                started = time.monotonic_ns()
+                self._conversion = (started, self._read_source(started))
                 return True
         threading.Thread(
             target=self._produce_queued, args=(session, cca), name=f"takktile-sim-{self.serial}", daemon=True
@@ -373,7 +376,7 @@ class EmulatedBoard:
             self._mark_taken(taken_ns)
             if self.config.hold_one_frame and self._streaming:
                 # The interrupt leaves its wait for the host: the next conversion starts.
-                self._conversion = (taken_ns, self._read_source())
+                self._conversion = (taken_ns, self._read_source(taken_ns))
         return frame
 
     def _mark_taken(self, taken_ns: int) -> None:
@@ -415,7 +418,8 @@ class EmulatedBoard:
         conversion_ns, sample = self._conversion
         self._conversion = None
         if not self.config.convert_ahead:
-            conversion_ns, sample = time.monotonic_ns(), self._read_source()
+            conversion_ns = time.monotonic_ns()
+            sample = self._read_source(conversion_ns)
         self._append(self._frame(sample) if frame is None else frame, conversion_ns, ready_ns, sample)
 
     def _produce_queued(self, session: int, cca: int) -> None:
@@ -434,7 +438,7 @@ class EmulatedBoard:
                     self._hung = True
                     self._wait_session_end(session)
                     return
-            sample = self._read_source()
+            sample = self._read_source(start_ns)
             frame = self._frame(sample)
             with self._cond:
                 blocked = self._push(session, frame)
@@ -457,18 +461,21 @@ class EmulatedBoard:
             self._cond.wait((start_ns - now) / 1e9)
         return None
 
-    def _read_source(self) -> SampleLike | None:
+    def _read_source(self, conversion_ns: int) -> SampleLike | None:
         """The sensors' input now; a failing source (the world went away, a bad sample) leaves
         the board reading what it last could, as a real board keeps streaming regardless."""
         started = time.thread_time_ns()
         try:
-            return self._read_source_now()
+            return self._read_source_now(conversion_ns)
         finally:
             self.emulation_cpu_ns += time.thread_time_ns() - started
 
-    def _read_source_now(self) -> SampleLike | None:
+    def _read_source_now(self, conversion_ns: int) -> SampleLike | None:
         try:
-            sample = self._source.latest()
+            # A source that knows its past (a replay) is asked for the conversion's own time: the
+            # emulator may run it a little late; a live world is asked for its latest state.
+            timed = self._timed_source
+            sample = timed.at(conversion_ns) if timed is not None else self._source.latest()
             if sample is not None:
                 self.bank.true_pressures_kpa(sample)  # reject a malformed sample here
         except Exception as exc:
