@@ -1,13 +1,18 @@
-"""`slipkit replay --view`: the replayed stream in a live Rerun viewer, through `viewer.LiveView`.
+"""`slipkit replay --view` and `slipkit record --view`: the stream in a live Rerun viewer, through
+`viewer.LiveView`.
 
-A replay consumer (`recorder.replayfeed`): each tick's `SyncBatch` becomes one record per sample,
-offered to the live view. It runs on its consumer thread, never on the loop's: when the view's
-queue is full it waits for room (so an as-fast-as-possible replay is shown whole, at the view's
-pace), and at a paced rate the feed in front of it drops ticks rather than slow the loop.
+`ReplayView` is a replay consumer (`recorder.replayfeed`): each tick's `SyncBatch` becomes one
+record per sample, offered to the live view. It runs on its consumer thread, never on the loop's:
+when the view's queue is full it waits for room (so an as-fast-as-possible replay is shown whole,
+at the view's pace), and at a paced rate the feed in front of it drops ticks rather than slow the
+loop. `SessionView` feeds one from a recording session's bounded subscriptions on its own thread
+(a full subscription drops samples, counted by the session; the loop never waits).
 """
 
 from __future__ import annotations
 
+import queue
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -16,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
+from recorder.session import RecordingSession
 from recorder.sync import SyncBatch
 from schemas.detection import DetectorOutputRows
 from schemas.trial import TrialReader
@@ -111,3 +117,35 @@ class ReplayView:
 
     def close(self) -> None:
         self.view.stop()
+
+
+class SessionView:
+    """A recording session's samples and its live detector's answers, shown by a `ReplayView`
+    from a thread of its own. Make it before `session.start()`; `close` ends it and the view."""
+
+    def __init__(self, session: RecordingSession, view: ReplayView) -> None:
+        self.view = view
+        self._samples = session.subscribe()
+        self._answers = session.subscribe_detector()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="record-view", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                batch = self._samples.get(timeout=0.1)
+            except queue.Empty:
+                batch = None
+            if batch is not None:
+                self.view.on_sync_batch(batch)
+            while True:
+                try:
+                    self.view.on_detector_output(self._answers.get_nowait())
+                except queue.Empty:
+                    break
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(5.0)
+        self.view.close()

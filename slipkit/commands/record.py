@@ -26,6 +26,7 @@ if TYPE_CHECKING:  # imported where used: `slipkit --help` and the other command
     from detectors.live import LiveDetector
     from recorder.rigfile import RigConfig
     from recorder.session import RecordingResult, RecordingSession
+    from slipkit.replayview import SessionView
 
 _log = logging.getLogger(__name__)
 #: How a recording without a maneuver decides contact (its `contact` record; issue 14).
@@ -176,6 +177,14 @@ def register(app: typer.Typer) -> None:
             str | None, typer.Option("--detector", metavar="SPEC", help=DETECTOR_HELP)
         ] = None,
         model: Annotated[Path | None, typer.Option("--model", metavar="FILE", help=MODEL_HELP)] = None,
+        view: Annotated[
+            bool,
+            typer.Option(
+                "--view",
+                help="Show the recording live in a Rerun viewer (spawned if none runs); it never slows "
+                "the loop (a view that lags loses samples, the trial none).",
+            ),
+        ] = False,
     ) -> None:
         """Record one trial: every TakkTile frame, every RTDE sample and a 100 Hz /sync/sample stream.
 
@@ -225,7 +234,7 @@ def register(app: typer.Typer) -> None:
                 live = stack.enter_context(live_detector(detector, model))  # checked before the rig
                 if sim:
                     rig = rig.with_overrides(**_start_sim(stack, surface, duration))
-                result = _record(rig, out_dir, info, duration, sim=sim, signals=signals, live=live)
+                result = _record(rig, out_dir, info, duration, sim=sim, signals=signals, live=live, view=view)
         except Interrupted as exc:  # while the rig or the devices were starting
             raise exc.with_message(f"{exc.message} while starting; nothing was recorded") from exc
         if result is None:
@@ -270,6 +279,7 @@ def _record(
     sim: bool,
     signals: _Signals,
     live: LiveDetector | None,
+    view: bool = False,
 ) -> RecordingResult | None:
     from recorder.session import RecorderConfig, RecordingSession
     from slipkit.devices import open_ft300, open_robot, open_takktile
@@ -292,7 +302,21 @@ def _record(
         robot=lambda: open_robot(rig.robot_url, frequency_hz=rig.rtde_frequency_hz),
         wrench=(lambda: open_ft300(rig.force_url, rig.force_mount)) if rig.force_source == "ft300" else None,
     )
+    shown = _live_view(session, rig, info, detector=live is not None) if view else None
     signals.session = session  # acts on the signals once it records
-    session.start()
-    _log.info("%s: %s", info.trial_id, CONTACT.note)
-    return _supervise(session, duration_s=duration, trial=info.trial_id)
+    try:
+        session.start()
+        _log.info("%s: %s", info.trial_id, CONTACT.note)
+        return _supervise(session, duration_s=duration, trial=info.trial_id)
+    finally:
+        if shown is not None:
+            shown.close()
+
+
+def _live_view(session: RecordingSession, rig: RigConfig, info: TrialInfo, *, detector: bool) -> SessionView:
+    """`--view`: a live Rerun view of the session (and its detector's lane), spawned if none runs."""
+    from slipkit.replayview import ReplayView, SessionView
+    from viewer.live import LiveViewConfig
+
+    config = LiveViewConfig(trial=info, sensor_to_tcp=rig.sensor_to_tcp, sink="spawn", detector=detector)
+    return SessionView(session, ReplayView(config))
