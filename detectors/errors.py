@@ -13,3 +13,7 @@ class DetectorSpecError(DetectorError, ValueError):
 
 class ModelFileError(DetectorError, ValueError):
     """A model file is missing, unreadable, of another detector, or for another window or channels."""
+
+
+class EvaluationError(DetectorError):
+    """An evaluation cannot run: a dataset without a test split, trials not found, no windows."""

@@ -33,6 +33,7 @@ COMMAND_MODULES: dict[str, tuple[str, ...]] = {
     "run": ("run",),
     "label": ("label",),
     "export": ("export",),
+    "evaluate": ("evaluate",),
     "view": ("view",),
     "bag": ("import", "export-bag"),
 }
@@ -125,6 +126,7 @@ def _known_errors() -> tuple[type[BaseException], ...]:
         ("maneuvers.errors", "ManeuverError"),
         ("labeller.errors", "LabellerError"),
         ("viewer.errors", "ViewerError"),
+        ("detectors.errors", "DetectorError"),
         ("sim.errors", "SimError"),
     ):
         base = getattr(sys.modules.get(module_name), attr, None)
