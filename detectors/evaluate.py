@@ -132,7 +132,7 @@ class Evaluation:
     def to_dict(self) -> dict[str, Any]:
         """The report.json content (numbers only; nan as null)."""
         overall = self.latency.overall
-        return _finite(
+        out: dict[str, Any] = _finite(
             {
                 "detector": {
                     "name": self.identity.name,
@@ -164,13 +164,16 @@ class Evaluation:
                         | {k: v for k, v in r.to_dict().items() if k != "key"}
                         for r in self.latency.rows
                     ],
-                    "overall": {k: v for k, v in overall.to_dict().items() if k != "key"} if overall else None,
+                    "overall": {k: v for k, v in overall.to_dict().items() if k != "key"}
+                    if overall
+                    else None,
                 },
                 "inference": self.inference.to_dict(),
                 "trace_trial": self.trace.trial_id if self.trace else None,
                 "rules": self.rules,
             }
         )
+        return out
 
 
 def _finite(value: Any) -> Any:
@@ -275,7 +278,9 @@ def predict_all(
         progress.start("scoring", (count + batch - 1) // batch)
     for start in range(0, count, batch):
         stop = min(count, start + batch)
-        out[start:stop] = detector.predict(np.ascontiguousarray(windows(slice(start, stop)), dtype=np.float32))
+        out[start:stop] = detector.predict(
+            np.ascontiguousarray(windows(slice(start, stop)), dtype=np.float32)
+        )
         if progress:
             progress.advance(f"{stop} windows")
     return out
@@ -331,7 +336,8 @@ def condition_keys(
     trial_conditions: dict[int, tuple[str, str]],  # trial -> (speed, curvature)
 ) -> tuple[list[tuple[str, ...]], list[tuple[str, ...]]]:
     """The Table 5.2 keys of each window: as a slip window, and as a static window's group."""
-    slip_keys, static_keys = [], []
+    slip_keys: list[tuple[str, ...]] = []
+    static_keys: list[tuple[str, ...]] = []
     for i in range(labels.shape[0]):
         t = int(trial_index[i])
         speed, curvature = trial_conditions[t]
@@ -525,7 +531,12 @@ def evaluate_trials(
     slip_keys, static_keys = condition_keys(labels, kinds, direction, trial_index, conditions)
     timing = time_inference(detector, _timing_sample(batch_of, windows.shape[0], config), config)
     latency, trace = measure_latency(
-        list(paths), detector, export, outputs=outputs, method=_method(outputs, rate), loaded=loaded,
+        list(paths),
+        detector,
+        export,
+        outputs=outputs,
+        method=_method(outputs, rate),
+        loaded=loaded,
         progress=progress,
     )
     source = {

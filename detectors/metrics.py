@@ -242,7 +242,9 @@ class OutputStream:
     inference_ns: I64
 
     @classmethod
-    def of(cls, stamp_ns: npt.ArrayLike, probability: npt.ArrayLike, inference_ns: npt.ArrayLike) -> OutputStream:
+    def of(
+        cls, stamp_ns: npt.ArrayLike, probability: npt.ArrayLike, inference_ns: npt.ArrayLike
+    ) -> OutputStream:
         """A stream whose `slip` is the detection rule applied to `probability`."""
         prob = np.asarray(probability, dtype=np.float32)
         return cls(

@@ -117,7 +117,9 @@ def register(app: typer.Typer) -> None:
         ],
         detector_spec: Annotated[
             str,
-            typer.Option("--detector", metavar="SPEC", help="A shipped detector (psd, tcn) or module:attribute."),
+            typer.Option(
+                "--detector", metavar="SPEC", help="A shipped detector (psd, tcn) or module:attribute."
+            ),
         ],
         output: Annotated[
             Path, typer.Option("--output", "-o", help="Report directory: report.md, report.json, output.png.")

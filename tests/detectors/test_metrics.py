@@ -48,9 +48,11 @@ def test_shapes_must_agree() -> None:
 def test_per_condition_scores_each_cell_against_its_groups_static_windows() -> None:
     labels = [1, 1, 1, 0, 0, 0]
     guess = [1, 0, 1, 1, 0, 0]
-    slip_keys = [("translation", "5cmps", "primary", "planar")] * 2 + [
-        ("rotation", "1radps", "none", "planar")
-    ] + [("none", "", "none", "")] * 3
+    slip_keys = (
+        [("translation", "5cmps", "primary", "planar")] * 2
+        + [("rotation", "1radps", "none", "planar")]
+        + [("none", "", "none", "")] * 3
+    )
     static_keys = [("", "")] * 3 + [("5cmps", "planar"), ("5cmps", "planar"), ("1radps", "planar")]
     rows = {r.key: r for r in per_condition(labels, guess, slip_keys, static_keys)}
     translation = rows[("translation", "5cmps", "primary", "planar")]

@@ -36,7 +36,8 @@ class VarianceDetector:
 
     def predict(self, windows: F32) -> F32:
         spread = windows[:, -self.tail :, :].std(axis=1).mean(axis=1)
-        return (1.0 - np.exp(-spread / self.scale)).astype(np.float32)
+        out: F32 = (1.0 - np.exp(-spread / self.scale)).astype(np.float32)
+        return out
 
 
 def short_window(model: Path | None) -> VarianceDetector:
