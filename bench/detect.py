@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 ROOT = Path(__file__).resolve().parents[1]
 PLAN = ROOT / "maneuvers" / "example_plans" / "thesis_campaign.toml"
 NOT_AVAILABLE = "not available"
-ATTEMPTS = 3  # runs of the campaign (each resumes the last) before the benchmark gives up
+ATTEMPTS = 3  # tries of a trial before the benchmark leaves it out
 Figures = dict[str, float | int | str]
 
 
@@ -49,8 +49,9 @@ def subset(plan: Plan, count: int) -> Plan:
     return dataclasses.replace(plan, trials=tuple(plan.trials[k] for k in picks))
 
 
-def record(plan_path: Path, count: int, out_dir: Path) -> list[Path]:
-    """The trials recorded on the simulated rig as `slipkit run --sim` does (kept ones reused)."""
+def record(plan_path: Path, count: int, out_dir: Path) -> tuple[list[Path], list[str]]:
+    """The trials recorded on the simulated rig as `slipkit run --sim` does (kept ones reused),
+    and the names of those that did not complete in `ATTEMPTS` tries (left out)."""
     from maneuvers.campaign import CampaignConfig, CampaignRunner, finished_path
     from maneuvers.errors import ManeuverError
     from maneuvers.plan import load_plan
@@ -60,19 +61,28 @@ def record(plan_path: Path, count: int, out_dir: Path) -> list[Path]:
 
     plan = subset(_for_sim(load_plan(plan_path, default_start_pose=SIM_START_POSE)), count)
     config = CampaignConfig(out_dir=out_dir, resume=True, source="simulated", recorder_rig=recorder_rig(plan))
-    for attempt in range(1, ATTEMPTS + 1):
+    tries: dict[str, int] = {}
+    dropped: list[str] = []
+    while True:
         # A loaded 2-core machine can starve the emulated FT300 and stop a trial (the safety rule
-        # the real rig has); `--resume` records such a trial again, as an operator would.
+        # the real rig has); a resumed campaign records it again, as an operator would.
         try:
             reports = CampaignRunner(plan, config, _sim_rigs(plan)).run()
         except (ManeuverError, RecorderError) as exc:
-            print(f"  attempt {attempt}: {exc}")
+            tries["(campaign)"] = tries.get("(campaign)", 0) + 1
+            print(f"  campaign failed: {exc}")
+            if tries["(campaign)"] >= ATTEMPTS:
+                raise SystemExit(f"bench.detect: the campaign failed {ATTEMPTS} times") from exc
             continue
         failed = [r for r in reports if r.status not in ("recorded", "skipped")]
         if not failed:
-            return [finished_path(out_dir, t) for t in plan.trials]
-        print(f"  attempt {attempt}: trial {failed[0].trial.name} did not record: {failed[0].message}")
-    raise SystemExit(f"bench.detect: the campaign did not complete in {ATTEMPTS} attempts")
+            return [finished_path(out_dir, t) for t in plan.trials], dropped
+        name = failed[0].trial.name
+        tries[name] = tries.get(name, 0) + 1
+        print(f"  try {tries[name]}: trial {name} did not record: {failed[0].message}")
+        if tries[name] >= ATTEMPTS:
+            dropped.append(name)
+            plan = dataclasses.replace(plan, trials=tuple(t for t in plan.trials if t.name != name))
 
 
 def _load(spec: str, model: Path | None) -> Detector | None:
@@ -167,13 +177,14 @@ def main() -> None:
         work = Path(tmp)
         trials_dir = args.cache or work / "trials"
         started = time.perf_counter()
-        paths = record(args.plan, args.trials, trials_dir)
+        paths, dropped = record(args.plan, args.trials, trials_dir)
         record_s = time.perf_counter() - started
         dataset = work / "dataset"
         started = time.perf_counter()
         card = export_dataset(paths, dataset, ExportConfig()).card
         figures: Figures = {
             "trials": len(paths),
+            "trials left out (did not complete)": len(dropped),
             "record s": record_s,
             "export s": time.perf_counter() - started,
             "test trials": card["splits"]["test"]["trials"],

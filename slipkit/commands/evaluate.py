@@ -110,7 +110,7 @@ def register(app: typer.Typer) -> None:
         inputs: Annotated[
             list[Path],
             typer.Argument(
-                metavar="DATASET|TRIALS...",
+                metavar="DATASET|TRIAL",
                 help="A dataset directory written by `slipkit export` (its test split), or trial "
                 "files / directories (every valid window, no balancing).",
             ),
