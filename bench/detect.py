@@ -45,7 +45,9 @@ def subset(plan: Plan, count: int) -> Plan:
     total = len(plan.trials)
     if count >= total:
         return plan
-    picks = sorted({math.floor(k * total / count) for k in range(count)})
+    # The middle of each of `count` equal stretches: the plan lists 9 translation then 3 rotation
+    # trials per surface, so the starts of stretches would pick translations only.
+    picks = sorted({math.floor((k + 0.5) * total / count) for k in range(count)})
     return dataclasses.replace(plan, trials=tuple(plan.trials[k] for k in picks))
 
 

@@ -66,7 +66,7 @@ def _source_lines(e: Evaluation) -> list[str]:
     if src["kind"] == "dataset":
         lines.append(
             f"- dataset: `{src['path']}` (card sha256 `{src['dataset_sha256']}`), split {src['split']}, "
-            f"{len(src['trials'])} test trials"
+            f"{len(src['trials'])} test trial(s)"
         )
     else:
         lines.append(f"- trials: {len(src['trials'])} files, every valid window (no balancing)")
@@ -91,7 +91,7 @@ def render_markdown(main: Evaluation, baselines: Sequence[Evaluation] = ()) -> s
     if lat.overall is None:
         out += [f"Latency {lat.skipped}.", ""]
     else:
-        out += [f"Measured on {lat.trials} trials, {lat.method}.", ""]
+        out += [f"Measured on {lat.trials} trial(s), {lat.method}.", ""]
         out += _table(
             ("slip type", "speed", "curvature", "transitions", "missed", "mean ms", "median ms", "p90 ms"),
             [
@@ -142,7 +142,7 @@ def plot_trace(trace: Trace, path: Path, title: str) -> None:
         ax.set_xlabel("time [s]")
         ax.set_ylabel("slip")
         ax.set_title(title, fontsize=10)
-        ax.legend(loc="upper right", fontsize=8, ncols=3)
+        ax.legend(loc="lower right", fontsize=8, ncols=3, framealpha=0.9)
         fig.tight_layout()
         fig.savefig(path, format="png")
     finally:
