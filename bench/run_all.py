@@ -33,9 +33,11 @@ BENCHES: dict[str, list[str]] = {  # name -> flags for --quick
     "durability": ["--kills", "5", "--seconds", "10"],
     "arm_link": ["--repeats", "1"],
     "cli_startup": ["--repeats", "3"],
+    "detect": ["--trials", "8"],
 }
-#: Benchmarks that need longer than `--timeout` (20 recordings of 30 s, one after another).
-MIN_TIMEOUT_S: dict[str, float] = {"durability": 1800.0}
+#: Benchmarks that need longer than `--timeout` (durability: 20 recordings of 30 s, one after
+#: another; detect: the 48-trial campaign recorded on the simulated rig).
+MIN_TIMEOUT_S: dict[str, float] = {"durability": 1800.0, "detect": 2700.0}
 
 
 def run_one(name: str, flags: list[str], timeout_s: float) -> tuple[list[dict[str, Any]], str, float]:
