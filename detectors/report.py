@@ -27,7 +27,7 @@ def _pct(value: float) -> str:
 
 
 def _ms(value: float) -> str:
-    return "–" if math.isnan(value) else f"{value:.0f}"
+    return "–" if math.isnan(value) else f"{value:.1f}"
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> list[str]:
