@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from bench._report import report
+from detectors.errors import DetectorError
 from detectors.evaluate import Evaluation, EvaluationConfig, evaluate_dataset
 from labeller.config import ExportConfig
 from labeller.pipeline import export_dataset
@@ -51,9 +52,10 @@ def subset(plan: Plan, count: int) -> Plan:
     return dataclasses.replace(plan, trials=tuple(plan.trials[k] for k in picks))
 
 
-def record(plan_path: Path, count: int, out_dir: Path) -> tuple[list[Path], list[str]]:
+def record(plan_path: Path, count: int, out_dir: Path) -> tuple[list[Path], list[str], int]:
     """The trials recorded on the simulated rig as `slipkit run --sim` does (kept ones reused),
-    and the names of those that did not complete in `ATTEMPTS` tries (left out)."""
+    the names of those that did not complete in `ATTEMPTS` tries (left out), and how many were
+    recorded in this run."""
     from maneuvers.campaign import CampaignConfig, CampaignRunner, finished_path
     from maneuvers.errors import ManeuverError
     from maneuvers.plan import load_plan
@@ -65,6 +67,7 @@ def record(plan_path: Path, count: int, out_dir: Path) -> tuple[list[Path], list
     config = CampaignConfig(out_dir=out_dir, resume=True, source="simulated", recorder_rig=recorder_rig(plan))
     tries: dict[str, int] = {}
     dropped: list[str] = []
+    fresh = 0
     while True:
         # A loaded 2-core machine can starve the emulated FT300 and stop a trial (the safety rule
         # the real rig has); a resumed campaign records it again, as an operator would.
@@ -76,9 +79,10 @@ def record(plan_path: Path, count: int, out_dir: Path) -> tuple[list[Path], list
             if tries["(campaign)"] >= ATTEMPTS:
                 raise SystemExit(f"bench.detect: the campaign failed {ATTEMPTS} times") from exc
             continue
+        fresh += sum(r.status == "recorded" for r in reports)
         failed = [r for r in reports if r.status not in ("recorded", "skipped")]
         if not failed:
-            return [finished_path(out_dir, t) for t in plan.trials], dropped
+            return [finished_path(out_dir, t) for t in plan.trials], dropped, fresh
         name = failed[0].trial.name
         tries[name] = tries.get(name, 0) + 1
         print(f"  try {tries[name]}: trial {name} did not record: {failed[0].message}")
@@ -118,7 +122,11 @@ def detector_figures(
     """Table 5.1, latency per condition, inference and training time of one shipped detector."""
     model, seconds = train(kind, dataset, work / f"{kind}.npz")
     figures: Figures = {f"{kind} training s": seconds}
-    detector = _load(kind, model) if model is not None or kind == "psd" else None
+    try:
+        detector = _load(kind, model) if model is not None or kind == "psd" else None
+    except DetectorError as exc:  # e.g. a PSD detector that needs the model training would write
+        print(f"  {kind}: {NOT_AVAILABLE} ({exc})")
+        detector = None
     if detector is None:
         figures[f"{kind} F1"] = NOT_AVAILABLE
         return figures, None
@@ -179,7 +187,7 @@ def main() -> None:
         work = Path(tmp)
         trials_dir = args.cache or work / "trials"
         started = time.perf_counter()
-        paths, dropped = record(args.plan, args.trials, trials_dir)
+        paths, dropped, fresh = record(args.plan, args.trials, trials_dir)
         record_s = time.perf_counter() - started
         dataset = work / "dataset"
         started = time.perf_counter()
@@ -187,7 +195,8 @@ def main() -> None:
         figures: Figures = {
             "trials": len(paths),
             "trials left out (did not complete)": len(dropped),
-            "record s": record_s,
+            "trials recorded in this run": fresh,
+            "record s (this run)": record_s,
             "export s": time.perf_counter() - started,
             "test trials": card["splits"]["test"]["trials"],
             "test windows": sum(card["splits"]["test"]["windows"].values()),
