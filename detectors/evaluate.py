@@ -514,7 +514,10 @@ def evaluate_trials(
     parts = [(k, s) for k, s in enumerate(loaded.values()) if s.window_ends.shape[0]]
     if not parts:
         raise EvaluationError(f"no valid window of {width} samples in any of the {len(paths)} trials")
-    windows = np.concatenate([gather(s.counts, s.window_ends, width) for _, s in parts]).astype(np.float32)
+    # The samples once (N x 6), windows cut per batch: memory grows with samples, not x window.
+    counts = np.concatenate([s.counts for s in loaded.values()])
+    offsets = np.cumsum([0, *(s.counts.shape[0] for s in loaded.values())])
+    ends = np.concatenate([s.window_ends + offsets[k] for k, s in parts]).astype(np.int64)
     labels = np.concatenate([s.slip[s.window_ends] for _, s in parts]).astype(np.int8)
     kinds = np.concatenate([s.slip_type[s.window_ends] for _, s in parts]).astype(np.int8)
     direction = [DIRECTION_KINDS[int(d)] for _, s in parts for d in s.direction_kind[s.window_ends]]
@@ -524,12 +527,12 @@ def evaluate_trials(
     conditions = {k: (s.conditions.speed_bin, s.conditions.curvature) for k, s in parts}
 
     def batch_of(index: slice | npt.NDArray[np.int64]) -> F32:
-        return windows[index]
+        return gather(counts, ends[index], width).astype(np.float32)
 
-    probability = predict_all(detector, windows.shape[0], batch_of, config.batch, progress)
+    probability = predict_all(detector, ends.shape[0], batch_of, config.batch, progress)
     guess = predicted(probability)
     slip_keys, static_keys = condition_keys(labels, kinds, direction, trial_index, conditions)
-    timing = time_inference(detector, _timing_sample(batch_of, windows.shape[0], config), config)
+    timing = time_inference(detector, _timing_sample(batch_of, ends.shape[0], config), config)
     latency, trace = measure_latency(
         list(paths),
         detector,
