@@ -35,9 +35,11 @@ BENCHES: dict[str, list[str]] = {  # name -> flags for --quick
     "arm_link": ["--repeats", "1"],
     "cli_startup": ["--repeats", "3"],
     "detect_inference": ["--calls", "500", "--repeats", "5", "--baseline-calls", "10"],
+    "detect": ["--trials", "8"],
 }
-#: Benchmarks that need longer than `--timeout` (20 recordings of 30 s, one after another).
-MIN_TIMEOUT_S: dict[str, float] = {"durability": 1800.0}
+#: Benchmarks that need longer than `--timeout` (durability: 20 recordings of 30 s, one after
+#: another; detect: the 48-trial campaign recorded on the simulated rig).
+MIN_TIMEOUT_S: dict[str, float] = {"durability": 1800.0, "detect": 2700.0}
 
 
 def run_one(name: str, flags: list[str], timeout_s: float) -> tuple[list[dict[str, Any]], str, float]:

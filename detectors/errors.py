@@ -21,3 +21,7 @@ class DatasetError(DetectorError, ValueError):
 
 class TrainingError(DetectorError, RuntimeError):
     """Training cannot run (the optional extra is missing) or did not produce a model."""
+
+
+class EvaluationError(DetectorError):
+    """An evaluation cannot run: a dataset without a test split, trials not found, no windows."""

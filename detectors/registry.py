@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import importlib
 import logging
+import sys
 from collections.abc import Callable
 from pathlib import Path
+from types import ModuleType
 from typing import cast
 
 from detectors.base import N_CHANNELS, Detector
@@ -41,7 +43,7 @@ def _attribute(spec: str) -> Callable[[Path | None], object]:
             f"--detector {spec!r}: not a shipped detector ({', '.join(SHIPPED)}) nor module:attribute"
         )
     try:
-        module = importlib.import_module(module_name)
+        module = _import(module_name)
     except Exception as exc:  # a plug-in may fail to import in any way; the user sees one line
         raise DetectorSpecError(
             f"--detector {spec!r}: cannot import {module_name!r}: {type(exc).__name__}: {exc}"
@@ -54,6 +56,19 @@ def _attribute(spec: str) -> Callable[[Path | None], object]:
     if not callable(target):
         raise DetectorSpecError(f"--detector {spec!r}: {attr!r} is not a class or factory")
     return target
+
+
+def _import(module_name: str) -> ModuleType:
+    """The plug-in's module, found from the current directory too (as `python -m` would): the
+    `slipkit` console script does not put it on the path, and a lab's detector usually lives there."""
+    here = str(Path.cwd())
+    if here in sys.path or "" in sys.path:
+        return importlib.import_module(module_name)
+    sys.path.insert(0, here)
+    try:
+        return importlib.import_module(module_name)
+    finally:
+        sys.path.remove(here)
 
 
 def _check(spec: str, detector: object) -> Detector:

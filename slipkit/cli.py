@@ -34,6 +34,7 @@ COMMAND_MODULES: dict[str, tuple[str, ...]] = {
     "replay": ("replay",),
     "label": ("label",),
     "export": ("export",),
+    "evaluate": ("evaluate",),
     "view": ("view",),
     "train": ("train",),
     "bag": ("import", "export-bag"),
@@ -127,6 +128,7 @@ def _known_errors() -> tuple[type[BaseException], ...]:
         ("maneuvers.errors", "ManeuverError"),
         ("labeller.errors", "LabellerError"),
         ("viewer.errors", "ViewerError"),
+        ("detectors.errors", "DetectorError"),
         ("sim.errors", "SimError"),
         ("detectors.errors", "DetectorError"),
     ):
