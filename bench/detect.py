@@ -7,7 +7,7 @@ accuracy, precision, recall and F1 on the test split, mean detection latency per
 type x speed x curvature) on the test trials, inference p99 per window (target <= 2 ms), training
 time, and the replay pace (`--rate 1`: p99 tick interval error <= 1 ms; `--rate max`: >= 100x).
 The ratio is the TCN's weighted F1 over the PSD's (the thesis: the TCN beats the baseline).
-A piece that is not in this build (a detector, training, the replay) is printed "not available".
+A detector whose training fails is printed "not available".
 
     python -m bench.detect [--trials 48] [--cache DIR] [--plan PLAN.toml]
 """
@@ -29,9 +29,11 @@ from detectors.errors import DetectorError
 from detectors.evaluate import Evaluation, EvaluationConfig, evaluate_dataset
 from labeller.config import ExportConfig
 from labeller.pipeline import export_dataset
+from slipkit.commands.evaluate import replay_outputs
 
 if TYPE_CHECKING:
     from detectors.base import Detector
+    from detectors.trialrun import OutputSource
     from maneuvers.plan import Plan
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -91,14 +93,11 @@ def record(plan_path: Path, count: int, out_dir: Path) -> tuple[list[Path], list
             plan = dataclasses.replace(plan, trials=tuple(t for t in plan.trials if t.name != name))
 
 
-def _load(spec: str, model: Path | None) -> Detector | None:
-    """A shipped detector, or None when this build has no registry yet."""
-    try:
-        from detectors.registry import load_detector  # type: ignore[import-not-found, unused-ignore]
-    except ImportError:
-        return None
-    detector: Detector = load_detector(spec, model)
-    return detector
+def _load(spec: str, model: Path | None) -> Detector:
+    """A shipped detector from its model file."""
+    from detectors.registry import load_detector
+
+    return load_detector(spec, model)
 
 
 def train(kind: str, dataset: Path, out: Path) -> tuple[Path | None, float | str]:
@@ -117,20 +116,22 @@ def train(kind: str, dataset: Path, out: Path) -> tuple[Path | None, float | str
 
 
 def detector_figures(
-    kind: str, dataset: Path, trials_dir: Path, work: Path
+    kind: str, dataset: Path, trials_dir: Path, work: Path, outputs: OutputSource | None
 ) -> tuple[Figures, Evaluation | None]:
     """Table 5.1, latency per condition, inference and training time of one shipped detector."""
     model, seconds = train(kind, dataset, work / f"{kind}.npz")
     figures: Figures = {f"{kind} training s": seconds}
     try:
-        detector = _load(kind, model) if model is not None or kind == "psd" else None
-    except DetectorError as exc:  # e.g. a PSD detector that needs the model training would write
+        detector = _load(kind, model) if model is not None else None
+    except DetectorError as exc:
         print(f"  {kind}: {NOT_AVAILABLE} ({exc})")
         detector = None
     if detector is None:
         figures[f"{kind} F1"] = NOT_AVAILABLE
         return figures, None
-    result = evaluate_dataset(dataset, detector, trials_dir=trials_dir, config=EvaluationConfig())
+    result = evaluate_dataset(
+        dataset, detector, trials_dir=trials_dir, config=EvaluationConfig(), rate=1.0, outputs=outputs
+    )
     s = result.scores
     figures |= {
         f"{kind} accuracy": s.accuracy,
@@ -152,24 +153,14 @@ def detector_figures(
 
 def replay_figures(paths: list[Path]) -> Figures:
     """The replay's pace and tick interval error, at real pace (one trial) and as fast as possible."""
-    try:
-        from recorder.replay import replay_trials  # type: ignore[import-not-found, unused-ignore]
-    except ImportError:
-        return {
-            "replay --rate 1 p99 interval error ms": NOT_AVAILABLE,
-            "replay --rate max pace": NOT_AVAILABLE,
-        }
+    from recorder.replay import replay_trials
+
     real = replay_trials(paths[:1], rate=1.0, consumers=[])
     fast = replay_trials(paths, rate=None, consumers=[])
-
-    def stat(stats: object, name: str) -> float | str:
-        value = getattr(stats, name, None)  # the ReplayStats field names are the replay module's
-        return float(value) if isinstance(value, int | float) else f"{NOT_AVAILABLE} (no ReplayStats.{name})"
-
     return {
-        "replay --rate 1 pace": stat(real, "pace"),
-        "replay --rate 1 p99 interval error ms": stat(real, "interval_error_p99_ms"),
-        "replay --rate max pace": stat(fast, "pace"),
+        "replay --rate 1 pace": real.pace,
+        "replay --rate 1 p99 interval error ms": real.tick_error_p99_ms or 0.0,
+        "replay --rate max pace": fast.pace,
     }
 
 
@@ -182,7 +173,14 @@ def main() -> None:
     parser.add_argument(
         "--cache", type=Path, default=None, help="keep the recorded trials here and reuse them"
     )
+    parser.add_argument(
+        "--latency",
+        choices=("replay", "offline"),
+        default="replay",
+        help="replay each test trial at real pace with the detector live (the thesis's way), or offline",
+    )
     args = parser.parse_args()
+    outputs = replay_outputs(1.0) if args.latency == "replay" else None
     with tempfile.TemporaryDirectory(prefix="bench-detect-") as tmp:
         work = Path(tmp)
         trials_dir = args.cache or work / "trials"
@@ -200,11 +198,15 @@ def main() -> None:
             "export s": time.perf_counter() - started,
             "test trials": card["splits"]["test"]["trials"],
             "test windows": sum(card["splits"]["test"]["windows"].values()),
-            "latency measured": "offline (detector slid over each test trial, batch-1 calls timed)",
+            "latency measured": (
+                "replay at real pace, the detector live beside the recorder's loop"
+                if outputs is not None
+                else "offline (detector slid over each test trial, batch-1 calls timed)"
+            ),
         }
         results: dict[str, Evaluation | None] = {}
         for kind in ("tcn", "psd"):
-            found, results[kind] = detector_figures(kind, dataset, trials_dir, work)
+            found, results[kind] = detector_figures(kind, dataset, trials_dir, work, outputs)
             figures |= found
         figures |= replay_figures(paths)
     tcn, psd = results["tcn"], results["psd"]

@@ -1,6 +1,6 @@
 """One trial as an evaluation sees it: its labelled samples, and a detector's outputs over it.
 
-The samples are labelled by the labeller's own path (`labeller.samples.label_trial`, as the export
+The samples are labelled by the labeller's own path (`labeller.index.label_loaded`, as the export
 does), so the windows, labels and slip types are the dataset's. `offline_outputs` runs a detector
 over a trial in sample order, one window ending at every sample, each call timed: what a live
 runner does at the loop's pace, computed as fast as the detector allows. A real-pace replay
@@ -26,7 +26,7 @@ from labeller.annotate import DIRECTION_KINDS, TrialConditions
 from labeller.config import ExportConfig
 from labeller.errors import LabellerError
 from labeller.frames import vector_columns
-from labeller.samples import label_trial
+from labeller.index import label_loaded
 from labeller.sources import load_trial, sha256_file
 
 log = logging.getLogger(__name__)
@@ -53,18 +53,7 @@ class TrialSamples:
 def load_samples(path: Path, config: ExportConfig) -> TrialSamples:
     """Label one trial file as the export does with `config`."""
     try:
-        loaded = load_trial(path, skip_damaged=True)
-        labelled = label_trial(
-            loaded.samples,
-            trial=loaded.trial,
-            rig=loaded.rig,
-            maneuver=loaded.maneuver,
-            label=config.label,
-            window=config.window,
-            resample_hz=config.resample_hz,
-            contact=loaded.contact,
-            tare_noise_counts=loaded.tare_noise_counts,
-        )
+        labelled = label_loaded(load_trial(path, skip_damaged=True), config)
     except LabellerError as exc:
         raise EvaluationError(f"{path}: {exc}") from exc
     frame = labelled.frame

@@ -45,7 +45,32 @@ import numpy as np
 import numpy.typing as npt
 
 
-class NpyStreamWriter:
+class _NpyFile:
+    """One .npy file being written: `with` opens it, and closes it (checked) unless the block
+    raised, when it is only closed."""
+
+    _file: BinaryIO | None = None
+
+    def open(self) -> Self:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        return self.open()
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        if exc_type is None:
+            self.close()
+        elif self._file is not None:
+            self._file.close()
+            self._file = None
+
+
+class NpyStreamWriter(_NpyFile):
     """Writes a C-order .npy file of known shape in consecutive row batches."""
 
     def __init__(self, path: Path, shape: tuple[int, ...], dtype: npt.DTypeLike) -> None:
@@ -87,20 +112,8 @@ class NpyStreamWriter:
         if self.rows_written != self.shape[0]:
             raise ValueError(f"{self.path}: wrote {self.rows_written} of {self.shape[0]} rows")
 
-    def __enter__(self) -> Self:
-        return self.open()
 
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        if exc_type is None:
-            self.close()
-        elif self._file is not None:
-            self._file.close()
-            self._file = None
-
-
-class NpyAppendWriter:
+class NpyAppendWriter(_NpyFile):
     """Writes a C-order .npy file whose row count is known only at the end (rows of `tail`).
 
     The header is written with room for any row count and rewritten, padded to the same length,
@@ -156,18 +169,6 @@ class NpyAppendWriter:
         self._file.write(self._header(self.rows_written))
         self._file.close()
         self._file = None
-
-    def __enter__(self) -> Self:
-        return self.open()
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        if exc_type is None:
-            self.close()
-        elif self._file is not None:
-            self._file.close()
-            self._file = None
 
 
 def covered_rows(ends: npt.NDArray[np.int64], length: int, rows: int) -> npt.NDArray[np.bool_]:

@@ -22,8 +22,8 @@ from labeller.config import ExportConfig
 from labeller.contact import ContactCheck
 from labeller.errors import FrameError, UnusableTrialError
 from labeller.label import STATUSES
-from labeller.samples import label_trial
-from labeller.sources import load_trial, sha256_file
+from labeller.samples import LabelledTrial, label_trial
+from labeller.sources import LoadedTrial, load_trial, sha256_file
 
 log = logging.getLogger(__name__)
 
@@ -63,11 +63,10 @@ class TrialIndex:
     contact: ContactCheck = field(default_factory=lambda: ContactCheck(rule="unrecorded"))
 
 
-def index_trial(path: Path, staged: Path, config: ExportConfig) -> TrialIndex:
-    """Load, label and window one trial; write its samples table to `staged`."""
-    loaded = load_trial(path, skip_damaged=True)
+def label_loaded(loaded: LoadedTrial, config: ExportConfig) -> LabelledTrial:
+    """Label and window a loaded trial as the export does with `config`."""
     try:
-        labelled = label_trial(
+        return label_trial(
             loaded.samples,
             trial=loaded.trial,
             rig=loaded.rig,
@@ -79,7 +78,13 @@ def index_trial(path: Path, staged: Path, config: ExportConfig) -> TrialIndex:
             tare_noise_counts=loaded.tare_noise_counts,
         )
     except FrameError as exc:
-        raise UnusableTrialError(f"{path.name}: {exc}") from exc
+        raise UnusableTrialError(f"{loaded.path.name}: {exc}") from exc
+
+
+def index_trial(path: Path, staged: Path, config: ExportConfig) -> TrialIndex:
+    """Load, label and window one trial; write its samples table to `staged`."""
+    loaded = load_trial(path, skip_damaged=True)
+    labelled = label_loaded(loaded, config)
     export_parquet.write_table(labelled.frame, staged)
     frame = labelled.frame
     slip = int(labelled.window_labels.sum())

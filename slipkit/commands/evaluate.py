@@ -215,9 +215,14 @@ def register(app: typer.Typer) -> None:
         lat = results[0].latency
         if lat.overall is not None:
             o = lat.overall
+            found = (
+                f"mean {o.mean_ms:.0f} ms over {o.detected} detected transitions"
+                if o.detected
+                else "no transition detected"
+            )
             console.print(
-                f"detection latency: mean {o.mean_ms:.0f} ms over {o.detected} transitions, "
-                f"{o.missed} missed; inference p99 {results[0].inference.p99_ms:.3f} ms per window"
+                f"detection latency: {found}, {o.missed} of {o.transitions} missed; "
+                f"inference p99 {results[0].inference.p99_ms:.3f} ms per window"
             )
         else:
             console.print(f"detection latency {lat.skipped}")

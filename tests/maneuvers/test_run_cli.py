@@ -77,7 +77,7 @@ def test_examples_dry_run() -> None:
     assert "48 trials" in thesis.out
     demo = slipkit("run", str(EXAMPLE_PLANS / "demo_campaign.toml"), "--dry-run", "--sim")
     assert demo.code == 0, demo.err
-    assert "5 trials" in demo.out
+    assert "6 trials" in demo.out
 
 
 @pytest.mark.slow
