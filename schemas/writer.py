@@ -224,8 +224,10 @@ class TrialWriter:
         if self._file is not None:
             try:
                 self._file.close()
-            except OSError as exc:
-                log.warning("closing %s failed: %s", self.partial, exc)
+            except OSError as exc:  # after a failed write, expected: the same error, said once
+                (log.debug if self._failed is not None else log.warning)(
+                    "closing %s failed: %s", self.partial, exc
+                )
         self._file = None
         self._writer = None
 

@@ -10,6 +10,8 @@ from tests.cli import ROOT
 #: `docs/hardware.md`, `hardware.md §2`, `trial-format.md`: a Markdown file named in text.
 CITED = re.compile(r"(?<![\w/.-])((?:[\w-]+/)*[\w-]+\.md)\b")
 SECTION = re.compile(r"hardware\.md §(\d+)")
+#: Markdown files slipkit writes (not documents of the repository): the evaluation's report.
+WRITTEN = {"report.md"}
 
 
 def _tracked(*suffixes: str) -> list[str]:
@@ -22,6 +24,8 @@ def test_every_cited_document_exists() -> None:
     for name in _tracked(".py", ".md", ".toml"):
         path = ROOT / name
         for cited in CITED.findall(path.read_text(encoding="utf-8")):
+            if cited.rsplit("/", 1)[-1] in WRITTEN:
+                continue
             candidates = (ROOT / cited, ROOT / "docs" / cited, path.parent / cited)
             if not any(c.is_file() for c in candidates):
                 missing.add(f"{name}: {cited}")
