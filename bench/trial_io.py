@@ -1,7 +1,8 @@
 """Benchmark: write and read back N minutes of 100 Hz synchronised samples.
 
-Prints the write time, the file size and the read-to-DataFrame time of the vectorised path and of
-the per-message rosbags path, with their ratio (medians over repeats, measured in the same run).
+Prints the write time, the file size and the read-to-DataFrame time (a fresh reader each time,
+so no chunk is read from an earlier read's cache) of the vectorised path and of the per-message
+rosbags path, with their ratio (medians over repeats, measured in the same run).
 """
 
 from __future__ import annotations
@@ -10,6 +11,8 @@ import argparse
 import tempfile
 import time
 from pathlib import Path
+
+import polars as pl
 
 from bench._report import median_time, report
 from schemas.reader import TrialReader
@@ -27,11 +30,16 @@ def main() -> None:
         start = time.perf_counter()
         write_synthetic_trial(path, SyntheticTrial(duration_s=args.minutes * 60))
         write_s = time.perf_counter() - start
-        with TrialReader(path) as reader:
-            n = reader.frame(SYNC_SAMPLE).height
-            fast = median_time(lambda: reader.frame(SYNC_SAMPLE), args.repeats)
-            slow = median_time(lambda: reader.frame(SYNC_SAMPLE, vectorised=False), max(1, args.repeats // 2))
-            assert reader.frame(SYNC_SAMPLE).equals(reader.frame(SYNC_SAMPLE, vectorised=False))
+
+        def read(vectorised: bool) -> pl.DataFrame:
+            # a fresh reader each time: an open reader keeps the chunks it decompressed
+            with TrialReader(path) as reader:
+                return reader.frame(SYNC_SAMPLE, vectorised=vectorised)
+
+        n = read(True).height
+        fast = median_time(lambda: read(True), args.repeats)
+        slow = median_time(lambda: read(False), max(1, args.repeats // 2))
+        assert read(True).equals(read(False))
         size_mb = path.stat().st_size / 1e6
     report(
         "trial_io",
