@@ -258,21 +258,34 @@ class UrArm(ConnectsOnEnter):
         try:
             if int(receive.getRuntimeState()) != _RUNTIME_PLAYING and not self._safety_stopped(receive):
                 _log.info("the control program is not running: uploading it again")
-                control.reuploadScript()
-                deadline = time.monotonic() + _START_TIMEOUT_S
-                # The control interface's own state stream must see it too: its commands check it.
-                while not control.isProgramRunning():
-                    if time.monotonic() > deadline:
-                        raise ArmConnectionError(
-                            f"The control program on {self.host} did not start within "
-                            f"{_START_TIMEOUT_S:.0f} s; check the teach pendant."
-                        )
-                    time.sleep(0.005)
+                self._start_program(control)
             if self.watchdog_hz is not None and not control.setWatchdog(self.watchdog_hz):
-                raise ArmConnectionError(f"The controller at {self.host} refused to arm the RTDE watchdog.")
+                # The program was stopping as we looked (the RTDE runtime state lags a stop, e.g.
+                # the watchdog's between trials): start it again once; then it must arm.
+                if self._safety_stopped(receive):
+                    raise ArmConnectionError(f"The controller at {self.host} is in a protective stop.")
+                _log.info("the watchdog did not arm: the control program had stopped; uploading it again")
+                self._start_program(control)
+                if not control.setWatchdog(self.watchdog_hz):
+                    raise ArmConnectionError(
+                        f"The controller at {self.host} refused to arm the RTDE watchdog."
+                    )
         except RuntimeError as exc:
             raise ArmConnectionError(f"Preparing the arm at {self.host} failed: {exc}.") from exc
         self._wrote()
+
+    def _start_program(self, control: Any) -> None:
+        """Upload the control program and wait until the control interface sees it running."""
+        control.reuploadScript()
+        deadline = time.monotonic() + _START_TIMEOUT_S
+        # The control interface's own state stream must see it too: its commands check it.
+        while not control.isProgramRunning():
+            if time.monotonic() > deadline:
+                raise ArmConnectionError(
+                    f"The control program on {self.host} did not start within "
+                    f"{_START_TIMEOUT_S:.0f} s; check the teach pendant."
+                )
+            time.sleep(0.005)
 
     @staticmethod
     def _safety_stopped(receive: Any) -> bool:

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from maneuvers.arm import ArmState
+from maneuvers.arm import ArmState, UrArm, dashboard_stop
 from maneuvers.arm_link import ArmLink, ArmLinkConfig
 from maneuvers.errors import ArmConnectionError
 from sim.launcher import SimRig
@@ -56,3 +56,22 @@ def test_an_unreachable_controller_is_one_clear_error() -> None:
 def test_config_is_validated() -> None:
     with pytest.raises(ArmConnectionError, match="call_timeout_s"):
         ArmLinkConfig(host="h", call_timeout_s=0)
+
+
+@pytest.mark.slow
+def test_preparing_right_after_a_dashboard_stop_restarts_the_program_and_arms_the_watchdog(
+    sim_rig: SimRig,
+) -> None:
+    """Between trials the program stops (the watchdog, or the dashboard as here) while RTDE's
+    runtime state may still say it plays: preparing must bring it back, never fail on the stale
+    state (a campaign once ended a trial with "refused to arm the RTDE watchdog")."""
+    arm = UrArm(sim_rig.robot_host)
+    arm.connect()
+    try:
+        for _ in range(5):
+            assert dashboard_stop(sim_rig.robot_host, 2.0)
+            arm.prepare()  # at once: the runtime state may not have caught up yet
+            assert sim_rig.faults.status()["runtime_state"] == 2  # playing again
+            assert arm.speed([0.0] * 6, 1.0)
+    finally:
+        arm.close()
