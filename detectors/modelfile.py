@@ -14,11 +14,12 @@ import zipfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar, Self
 
 import numpy as np
 import numpy.typing as npt
 
+from detectors.base import N_CHANNELS, DetectorIdentity, DetectorInput
 from detectors.errors import ModelFileError
 
 FORMAT = 1
@@ -145,3 +146,27 @@ def load_model(
             f"{path}: a model for {len(got_channels)} channels {got_channels}, not {len(wanted)} {wanted}"
         )
     return ModelFile(path=path, sha256=_sha256(path), meta=meta, arrays=arrays)
+
+
+class FromModelFile:
+    """What the shipped detectors share: made from their model file (`load`, refused for another
+    kind, window or channels), they answer `input` and `identity` from it."""
+
+    KIND: ClassVar[str]
+    _input: DetectorInput
+    _identity: DetectorIdentity
+
+    def __init__(self, model: ModelFile) -> None:
+        raise NotImplementedError
+
+    @classmethod
+    def load(cls, path: Path, *, window: int | None = None) -> Self:
+        return cls(load_model(path, cls.KIND, window=window, channels=range(N_CHANNELS)))
+
+    @property
+    def input(self) -> DetectorInput:
+        return self._input
+
+    @property
+    def identity(self) -> DetectorIdentity:
+        return self._identity

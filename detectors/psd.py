@@ -28,7 +28,7 @@ from scipy import signal
 from detectors.base import F32, N_CHANNELS, DetectorIdentity, DetectorInput
 from detectors.dataset import SplitWindows, TrainingData, dataset_sha256
 from detectors.errors import ModelFileError
-from detectors.modelfile import ModelFile, load_model, save_model
+from detectors.modelfile import FromModelFile, ModelFile, save_model
 
 F64 = npt.NDArray[np.float64]
 KIND = "psd"
@@ -164,8 +164,10 @@ def train_psd(data: TrainingData, output: Path, config: PsdConfig) -> dict[str, 
     return card
 
 
-class PsdDetector:
+class PsdDetector(FromModelFile):
     """The PSD threshold detector of a model file (`slipkit train --detector psd`)."""
+
+    KIND = KIND
 
     def __init__(self, model: ModelFile) -> None:
         self._threshold = float(model.array("threshold"))
@@ -182,18 +184,6 @@ class PsdDetector:
             model_sha256=model.sha256,
             details={"threshold": f"{self._threshold:.6g}", "band_hz": f"{band[0]:g}-{band[1]:g}"},
         )
-
-    @classmethod
-    def load(cls, path: Path, *, window: int | None = None) -> PsdDetector:
-        return cls(load_model(path, KIND, window=window, channels=range(N_CHANNELS)))
-
-    @property
-    def input(self) -> DetectorInput:
-        return self._input
-
-    @property
-    def identity(self) -> DetectorIdentity:
-        return self._identity
 
     @property
     def threshold(self) -> float:

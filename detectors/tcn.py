@@ -19,7 +19,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -27,7 +26,7 @@ import numpy.typing as npt
 
 from detectors.base import F32, N_CHANNELS, DetectorIdentity, DetectorInput
 from detectors.errors import ModelFileError
-from detectors.modelfile import ModelFile, load_model
+from detectors.modelfile import FromModelFile, ModelFile
 
 KIND = "tcn"
 Weights = dict[str, npt.NDArray[np.float32]]
@@ -177,8 +176,10 @@ def slip_probability(logit: F32) -> F32:
     return out
 
 
-class TcnDetector:
+class TcnDetector(FromModelFile):
     """The TCN of a model file (`slipkit train`), run in NumPy."""
+
+    KIND = KIND
 
     def __init__(self, model: ModelFile) -> None:
         try:
@@ -214,18 +215,6 @@ class TcnDetector:
                 "receptive_field": str(self.shape.receptive_field),
             },
         )
-
-    @classmethod
-    def load(cls, path: Path, *, window: int | None = None) -> TcnDetector:
-        return cls(load_model(path, KIND, window=window, channels=range(N_CHANNELS)))
-
-    @property
-    def input(self) -> DetectorInput:
-        return self._input
-
-    @property
-    def identity(self) -> DetectorIdentity:
-        return self._identity
 
     def predict(self, windows: F32) -> F32:
         x = np.asarray(windows, dtype=np.float32)

@@ -9,6 +9,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from slipkit.commands.replay import parse_rate
 from slipkit.errors import CliError
 
 if TYPE_CHECKING:  # imported where used: `slipkit --help` skips numpy and the detectors
@@ -17,8 +18,6 @@ if TYPE_CHECKING:  # imported where used: `slipkit --help` skips numpy and the d
     from detectors.metrics import OutputStream
     from detectors.trialrun import OutputSource, TrialSamples
 
-#: The detectors slipkit ships (`--detector NAME`); anything else is `module:attribute`.
-SHIPPED = ("psd", "tcn")
 
 _err = Console(stderr=True, highlight=False)
 
@@ -65,21 +64,10 @@ def replay_outputs(rate: float | None) -> OutputSource:
     return outputs
 
 
-def parse_rate(text: str) -> float | None:
-    """`1` (real pace), `2.5`, or `max` (None: as fast as possible)."""
-    if text.strip().lower() == "max":
-        return None
-    try:
-        rate = float(text)
-    except ValueError:
-        rate = float("nan")
-    if not rate > 0 or rate == float("inf"):
-        raise CliError(f"--rate takes a positive speed-up such as 1, or max, got {text!r}", exit_code=2)
-    return rate
-
-
 def parse_baseline(text: str) -> tuple[str, Path | None]:
     """`psd`, `psd:MODEL`, `module:attr` or `module:attr:MODEL`."""
+    from detectors.registry import SHIPPED
+
     parts = text.split(":")
     head = 1 if parts[0] in SHIPPED else 2
     spec = ":".join(parts[:head])
