@@ -192,18 +192,23 @@ def channel_bytes(
     chunk_indexes: Sequence[Any],
     channel_id: int,
     on_damage: OnDamage | None = None,
+    *,
     payloads: dict[int, bytes] | None = None,
+    joined: dict[tuple[int, ...], npt.NDArray[np.uint8]] | None = None,
 ) -> ChannelBytes:
     """All messages of `channel_id`, in file order. Raises VariableLength or IndexReadError.
 
     Every chunk read is checked against its CRC; a damaged one is passed to `on_damage` and left
     out (without `on_damage` the ChunkDamagedError is raised). `payloads` (chunk offset -> checked
-    records) is reused and filled, so reading several channels decompresses each chunk once. The
+    records) is reused and filled, so reading several channels decompresses each chunk once;
+    `joined` keeps the last concatenation of chunks, which the next channel reuses when its
+    messages lie in the same chunks (a trial's sample and state streams share every chunk). The
     chunks are only decompressed one by one; the messages of all of them are then checked and
     gathered in one pass, since a recording closes a chunk every few samples and per-chunk array
     work would dominate.
     """
     chunks: list[bytes] = []
+    chunk_offsets: list[int] = []
     indexes: list[memoryview] = []  # each chunk's (log time, offset) pairs, as bytes
     for index in sorted(chunk_indexes, key=lambda c: c.chunk_start_offset):
         index_offset = index.message_index_offsets.get(channel_id)
@@ -224,6 +229,7 @@ def channel_bytes(
             if payloads is not None:
                 payloads[index.chunk_start_offset] = found
         chunks.append(found)
+        chunk_offsets.append(index.chunk_start_offset)
         indexes.append(buf[start : start + length])
     if not chunks:
         return ChannelBytes(np.empty(0, np.int64), np.empty((0, 0), np.uint8))
@@ -236,7 +242,13 @@ def channel_bytes(
     offsets = pairs[:, 1].astype(np.int64) + np.repeat(chunk_end - sizes, counts)
     if np.any(pairs[:, 1] > np.uint64(2**62)) or np.any(offsets + MESSAGE_DATA_OFFSET > ends):
         raise IndexReadError("message index points outside its chunk")
-    records = np.frombuffer(b"".join(chunks), dtype=np.uint8)
+    key = tuple(chunk_offsets)
+    records = None if joined is None else joined.get(key)
+    if records is None:
+        records = np.frombuffer(b"".join(chunks), dtype=np.uint8)
+        if joined is not None:
+            joined.clear()  # only the last: it is as large as the chunks themselves
+            joined[key] = records
     if np.any(records[offsets] != MESSAGE_OPCODE):
         raise IndexReadError("message index points outside its chunk")
     record_lengths = records[offsets[:, None] + np.arange(1, 9)].copy().view("<u8").ravel()

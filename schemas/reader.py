@@ -20,6 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Self, TypeVar
 
+import numpy as np
+import numpy.typing as npt
 import polars as pl
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Header, Metadata, Schema
@@ -85,6 +87,7 @@ class TrialReader(ClosesOnExit):
         self._file: Any = None
         self._bytes: bytes | None = None
         self._payloads: dict[int, bytes] = {}  # checked chunk records, while open (each read once)
+        self._joined: dict[tuple[int, ...], npt.NDArray[np.uint8]] = {}  # see channel_bytes
         self.finished = False
         self.profile = ""
         self.channels: dict[str, ChannelInfo] = {}
@@ -125,6 +128,7 @@ class TrialReader(ClosesOnExit):
     def close(self) -> None:
         self._bytes = None
         self._payloads = {}
+        self._joined = {}
         if self._file is not None:
             self._file.close()
             self._file = None
@@ -405,7 +409,12 @@ class TrialReader(ClosesOnExit):
         if view is not None:
             try:
                 data = channel_bytes(
-                    view[0], view[1].chunk_indexes, info.channel_id, self._on_damage, self._payloads
+                    view[0],
+                    view[1].chunk_indexes,
+                    info.channel_id,
+                    self._on_damage,
+                    payloads=self._payloads,
+                    joined=self._joined,
                 )
                 if len(data.log_time_ns) == 0:
                     return pl.DataFrame({"log_time_ns": pl.Series([], dtype=pl.Int64)})

@@ -108,14 +108,22 @@ def test_linear_scan_validates_crcs_and_indexes_point_at_messages(tmp_path: Path
     with path.open("rb") as f:
         summary = make_reader(f).get_summary()
     assert summary is not None
-    for channel in summary.channels.values():
+    # the caches one reader shares across its channels (chunks decompressed and joined once)
+    payloads: dict[int, bytes] = {}
+    joined: dict[tuple[int, ...], np.ndarray] = {}
+    for channel in [c for c in summary.channels.values() for _ in range(2)]:  # a miss, then a hit
         expected = [w for w in written if w[0] == channel.topic]
         sizes = {len(w[3]) for w in expected}
         if len(sizes) != 1:
             continue
-        gathered = channel_bytes(memoryview(data), summary.chunk_indexes, channel.id)
-        assert gathered.log_time_ns.tolist() == [w[2] for w in expected]
-        assert [bytes(r) for r in gathered.rows] == [w[3] for w in expected]
+        fresh = channel_bytes(memoryview(data), summary.chunk_indexes, channel.id)
+        cached = channel_bytes(
+            memoryview(data), summary.chunk_indexes, channel.id, payloads=payloads, joined=joined
+        )
+        for gathered in (fresh, cached):
+            assert gathered.log_time_ns.tolist() == [w[2] for w in expected]
+            assert [bytes(r) for r in gathered.rows] == [w[3] for w in expected]
+    assert payloads and len(joined) == 1
 
 
 def test_bad_batches_are_refused(tmp_path: Path) -> None:
