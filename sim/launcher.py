@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import random
 import selectors
 import shutil
 import signal
@@ -43,7 +44,8 @@ from sim.world_geometry import SURFACES
 
 _EXIT_BIND_FAILED = 3
 _STDERR_TAIL_CHARS = 2000
-_BIND_RETRIES = 4
+_BIND_RETRIES = 8
+_HOST_SPREAD = 48  # where find_free_host starts looking: 127.0.0.2 .. .49 by default
 
 
 def _address_free(host: str, ports: tuple[int, ...]) -> bool:
@@ -62,9 +64,16 @@ def _address_free(host: str, ports: tuple[int, ...]) -> bool:
 
 
 def find_free_host(first: int = 2, last: int = 254, *, skip: tuple[str, ...] = ()) -> str:
-    """The first 127.0.0.x (x from `first`) where every rig port is free."""
-    for last_octet in range(first, last + 1):
-        host = f"127.0.0.{last_octet}"
+    """A 127.0.0.x (first <= x <= last) where every rig port is free.
+
+    The scan starts at a random one of the range's first `_HOST_SPREAD` addresses and wraps:
+    processes starting rigs at once (two test runs, side-by-side recordings) would otherwise all
+    race for the lowest free address, and the losers again for the next one.
+    """
+    span = last - first + 1
+    start = random.randrange(min(span, _HOST_SPREAD)) if span > 0 else 0
+    for i in range(span):
+        host = f"127.0.0.{first + (start + i) % span}"
         if host not in skip and _address_free(host, ALL_PORTS):
             return host
     raise SimStartError(
@@ -75,7 +84,7 @@ def find_free_host(first: int = 2, last: int = 254, *, skip: tuple[str, ...] = (
 
 @dataclass(frozen=True, kw_only=True)
 class SimRigConfig:
-    """How to start the rig. ``host=None`` picks a free 127.0.0.x (from 127.0.0.2). ``replay``
+    """How to start the rig. ``host=None`` picks a free 127.0.0.x (see `find_free_host`). ``replay``
     serves a recorded trial instead of the world model (docs/hardware.md §7)."""
 
     host: str | None = None

@@ -79,17 +79,23 @@ def test_recipes_follow_the_controller_rules(sim_rig: SimRig) -> None:
 
 
 def test_feed_streams_the_world_state(sim_rig_eseries: SimRig) -> None:
+    overruns_before = int(sim_rig_eseries.faults.status()["overruns"])
     with FeedClient(*sim_rig_eseries.feed_address) as feed:
         start_ns = time.monotonic_ns()
         time.sleep(0.3)
         assert feed.connected
         sample = feed.latest()
         history = feed.history(start_ns)
+    overruns = int(sim_rig_eseries.faults.status()["overruns"]) - overruns_before
     assert sample is not None
     assert 0.1 * 500 < len(history) <= 0.35 * 500
     seqs = [s.seq for s in history]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # one packet per step, none lost
-    assert all(b.stamp_ns - a.stamp_ns == 2_000_000 for a, b in itertools.pairwise(history))  # fmt: skip
+    # On the controller's 2 ms grid; a wider gap only where a CPU-starved rig skipped output
+    # packages (as a real controller does), which it counts as an overrun.
+    gaps = [b.stamp_ns - a.stamp_ns for a, b in itertools.pairwise(history)]
+    assert all(g > 0 and g % 2_000_000 == 0 for g in gaps), gaps
+    assert sum(g > 2_000_000 for g in gaps) <= overruns, (gaps, overruns)
     assert abs(sample.stamp_ns - time.monotonic_ns()) < 1e9  # same clock as ours
     assert len(sample.pressure_kpa) == 6
     assert all(95.0 < p < 110.0 for p in sample.pressure_kpa)

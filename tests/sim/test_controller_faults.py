@@ -128,7 +128,7 @@ def test_rig_dies_with_its_parent() -> None:
 
 
 def test_taken_ports_give_a_clear_error(make_sim_rig: Callable[..., SimRig]) -> None:
-    rig = make_sim_rig(host=find_free_host())
+    rig = make_sim_rig()  # any free address (a concurrent run may take the one we would name)
     with pytest.raises(SimStartError, match=r"cannot bind the rig's ports .* Another rig"):
         SimRig(SimRigConfig(host=rig.host)).start()
     assert rig.alive  # the first rig is untouched
@@ -136,7 +136,11 @@ def test_taken_ports_give_a_clear_error(make_sim_rig: Callable[..., SimRig]) -> 
 
 def test_free_host_skips_a_busy_address(make_sim_rig: Callable[..., SimRig]) -> None:
     rig = make_sim_rig()
-    assert find_free_host() != rig.host
+    octet = int(rig.host.rsplit(".", 1)[1])
+    with pytest.raises(SimStartError, match="No free loopback address"):
+        find_free_host(first=octet, last=octet)  # the only address it may pick is busy
+    for _ in range(20):  # wherever its random start falls
+        assert find_free_host(first=octet, last=octet + 4) != rig.host
 
 
 def test_non_loopback_hosts_are_refused() -> None:
