@@ -32,6 +32,7 @@ from slipkit.recordview import render_status
 from tests.conftest import SimRigPool
 
 MS = 1_000_000
+RAMP_ACCEL = 0.5  # m/s², the speedL ramps of the `moving` recording
 
 
 def make_session(rig: SimRig, out_dir: Path, name: str, **rig_overrides: Any) -> RecordingSession:
@@ -71,7 +72,7 @@ def moving(sim_rig_pool: SimRigPool, tmp_path_factory: pytest.TempPathFactory) -
             session.start()
             time.sleep(0.3)
             for twist, seconds in (([0.05, 0, 0, 0, 0, 0], 1.0), ([-0.03, 0.02, 0, 0, 0, 0.4], 0.8)):
-                ctrl.speedL(twist, 0.5)
+                ctrl.speedL(twist, RAMP_ACCEL)
                 end = time.monotonic() + seconds
                 while time.monotonic() < end:
                     latest = session.latest_robot(max_age_ns=50 * MS)
@@ -178,7 +179,15 @@ def test_interpolated_state_matches_ground_truth(moving: Recording) -> None:
     assert np.abs(got_vel[:, 5]).max() > 0.35  # and turn at 0.4 rad/s, near rx = π
     # Errors of a ~1 ms timing mistake: 5 cm/s → 50 µm; 0.5 m/s² ramps → 0.5 mm/s; 0.4 rad/s → 0.4 mrad
     assert np.abs(got_pos - pos).max() < 1e-4
-    assert np.abs(got_vel[:, :3] - vel[:, :3]).max() < 3e-3  # a missed package at a ramp's corner
+    # Across a ramp's corner a straight line between the two robot samples around a frame is off by
+    # up to accel × gap / 4: 1 mm/s at the CB3's 8 ms, more where ur-rtde (which keeps only the
+    # newest package) lost some on a starved machine; so the bound follows each frame's own gap.
+    robot_t = np.sort(read(moving.result.path, topics.ROBOT_STATE)["sample_ns"].to_numpy())
+    after = np.clip(np.searchsorted(robot_t, t, side="right"), 1, robot_t.size - 1)
+    gap_s = (robot_t[after] - robot_t[after - 1]) / 1e9
+    bound = np.maximum(3e-3, RAMP_ACCEL * gap_s / 4 + 1e-3)  # 3 mm/s: a missed package at a corner
+    speed_error = np.abs(got_vel[:, :3] - vel[:, :3]).max(axis=1)
+    assert np.all(speed_error < bound), (speed_error.max(), gap_s[np.argmax(speed_error - bound)])
     assert np.median(np.abs(got_vel[:, :3] - vel[:, :3])) < 2e-4
     assert (got_rot.inv() * rot).magnitude().max() < 1e-3
 
