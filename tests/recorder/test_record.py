@@ -166,6 +166,20 @@ def _truth_at(truth: list[WorldSample], t_ns: np.ndarray) -> tuple[np.ndarray, n
     return pos, vel, rot
 
 
+def _robot_times_and_lateness(moving: Recording) -> tuple[np.ndarray, np.ndarray]:
+    """The recorded robot sample times (ns, ascending) and how late (s) each lies against the rig's
+    own time of that controller cycle (the feed's stamp of the same controller timestamp)."""
+    robot = read(moving.result.path, topics.ROBOT_STATE).sort("sample_ns")
+    recorded_t = robot["sample_ns"].to_numpy()
+    recorded_us = np.round(robot["controller_time_s"].to_numpy() * 1e6).astype(np.int64)
+    truth_us = np.round(np.array([s.controller_time_s for s in moving.truth]) * 1e6).astype(np.int64)
+    truth_t = np.array([s.stamp_ns for s in moving.truth], dtype=np.int64)
+    _, i, j = np.intersect1d(recorded_us, truth_us, return_indices=True)
+    assert i.size > 100  # most cycles seen by both
+    late = np.interp(np.arange(recorded_t.size), i, (recorded_t[i] - truth_t[j]) / 1e9)
+    return recorded_t, late
+
+
 def test_interpolated_state_matches_ground_truth(moving: Recording) -> None:
     sync = read(moving.result.path, topics.SYNC_SAMPLE)
     t = sync["stamp_ns"].to_numpy().astype(np.float64)
@@ -180,14 +194,19 @@ def test_interpolated_state_matches_ground_truth(moving: Recording) -> None:
     # Errors of a ~1 ms timing mistake: 5 cm/s → 50 µm; 0.5 m/s² ramps → 0.5 mm/s; 0.4 rad/s → 0.4 mrad
     assert np.abs(got_pos - pos).max() < 1e-4
     # Across a ramp's corner a straight line between the two robot samples around a frame is off by
-    # up to accel × gap / 4: 1 mm/s at the CB3's 8 ms, more where ur-rtde (which keeps only the
-    # newest package) lost some on a starved machine; so the bound follows each frame's own gap.
-    robot_t = np.sort(read(moving.result.path, topics.ROBOT_STATE)["sample_ns"].to_numpy())
+    # up to accel × gap / 4 (1 mm/s at the CB3's 8 ms; more where ur-rtde, which keeps only the
+    # newest package, lost some), and a sample placed δ late on the host clock by accel × δ. δ is
+    # measured against the rig's own clock: it is the transport delay the clock model has not yet
+    # seen the minimum of, small on a quiet machine, a few ms on a starved one (a 2.5 s recording).
+    robot_t, late_s = _robot_times_and_lateness(moving)
+    assert np.abs(late_s).max() < 0.02  # beyond any transport delay: the clock model is wrong
     after = np.clip(np.searchsorted(robot_t, t, side="right"), 1, robot_t.size - 1)
     gap_s = (robot_t[after] - robot_t[after - 1]) / 1e9
-    bound = np.maximum(3e-3, RAMP_ACCEL * gap_s / 4 + 1e-3)  # 3 mm/s: a missed package at a corner
+    late = np.maximum(np.abs(late_s[after]), np.abs(late_s[after - 1]))
+    bound = np.maximum(3e-3, RAMP_ACCEL * (gap_s / 4 + late) + 1e-3)  # 3 mm/s: a quiet machine's
     speed_error = np.abs(got_vel[:, :3] - vel[:, :3]).max(axis=1)
-    assert np.all(speed_error < bound), (speed_error.max(), gap_s[np.argmax(speed_error - bound)])
+    worst = int(np.argmax(speed_error - bound))
+    assert np.all(speed_error < bound), (speed_error[worst], gap_s[worst], late[worst])
     assert np.median(np.abs(got_vel[:, :3] - vel[:, :3])) < 2e-4
     assert (got_rot.inv() * rot).magnitude().max() < 1e-3
 
