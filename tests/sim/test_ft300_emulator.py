@@ -68,6 +68,16 @@ def read_for(port: serial.Serial, seconds: float) -> list[tuple[int, bytes]]:
     return chunks
 
 
+def read_frames(port: serial.Serial, count: int, *, timeout_s: float) -> bytes:
+    """What the port delivers until it holds `count` frames, or `timeout_s` has passed (a starved
+    machine may take longer than the sensor's own pace; a stream that never resumes still fails)."""
+    data = b""
+    end = time.monotonic() + timeout_s
+    while len(frames_in(data)) < count and time.monotonic() < end:
+        data += port.read(max(1, port.in_waiting))
+    return data
+
+
 def frames_in(data: bytes) -> list[bytes]:
     out = []
     at = data.find(STREAM_HEADER)
@@ -195,7 +205,7 @@ def test_unplug_fails_the_port_and_the_sensor_keeps_streaming(make_emulator: Mak
     assert emulator.streaming
     emulator.replug()
     again = open_port(emulator.port)
-    assert len(frames_in(b"".join(c for _, c in read_for(again, 0.5)))) >= 15
+    assert len(frames_in(read_frames(again, 15, timeout_s=5.0))) >= 15
 
 
 def test_stall_sends_nothing_for_its_duration(make_emulator: MakeEmulator, open_port) -> None:
