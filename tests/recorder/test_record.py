@@ -32,7 +32,7 @@ from slipkit.recordview import render_status
 from tests.conftest import SimRigPool
 
 MS = 1_000_000
-RAMP_ACCEL = 0.5  # m/s², the speedL ramps of the `moving` recording
+RAMP_ACCEL = 0.5  # m/s², the speedL ramps and the speedStop of the `moving` recording
 
 
 def make_session(rig: SimRig, out_dir: Path, name: str, **rig_overrides: Any) -> RecordingSession:
@@ -82,7 +82,7 @@ def moving(sim_rig_pool: SimRigPool, tmp_path_factory: pytest.TempPathFactory) -
                     )
                     states += 1
                     time.sleep(0.02)
-            ctrl.speedStop()
+            ctrl.speedStop(RAMP_ACCEL)  # ur-rtde's default is 10 m/s²: a 4 ms corner no bound below holds
             Console(file=panel, width=100).print(render_status(session.status(), trial="moving"))
             time.sleep(0.3)
             session.write("/notes", message_class("std_msgs/msg/String")(data="a free-form stream"))
