@@ -41,3 +41,7 @@ class DatasetSplitError(LabellerError, FileNotFoundError):
 
 class DatasetFileError(LabellerError, ValueError):
     """A dataset's npy files are missing, malformed, or disagree with each other."""
+
+
+class CatalogError(LabellerError, ValueError):
+    """A catalogue cannot be read or written, a filter is invalid, or a row no longer matches its file."""

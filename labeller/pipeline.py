@@ -53,7 +53,7 @@ class ExportResult:
     card: dict[str, Any]
     skipped: tuple[tuple[str, str], ...]
     seconds: dict[str, float]  # wall time per phase (not written into the dataset)
-    set_aside: tuple[Path, ...] = ()  # trials left out: in aborted/ or rejected/ of an input directory
+    set_aside: tuple[Path | str, ...] = ()  # trials left out: in aborted/ or rejected/ of an input directory
 
 
 def _check_output(output: Path) -> None:
@@ -186,7 +186,7 @@ def _pass_two(
 
 
 def export_dataset(
-    inputs: Sequence[Path],
+    inputs: Sequence[Path | str],
     output: Path,
     config: ExportConfig | None = None,
     progress: ProgressHook | None = None,

@@ -19,6 +19,7 @@ import polars as pl
 from labeller.errors import UnusableTrialError
 from schemas.errors import MetadataError, TrialError
 from schemas.metadata import Calibration, ContactInfo, RigInfo, TrialInfo
+from schemas.remote import RemoteConfig, RemoteFile, fetch, is_url, list_trials, local_path
 from schemas.topics import MANEUVER_STATE, SYNC_SAMPLE
 from schemas.trial import PARTIAL_SUFFIX, TrialReader
 
@@ -54,8 +55,17 @@ def is_trial_name(path: Path) -> bool:
 class Found:
     """The trial files of some inputs, and those left out because they sit in a set-aside folder."""
 
-    paths: list[Path]
-    set_aside: list[Path]
+    paths: list[Path]  # local files; a trial named by URL is its cached local copy (schemas.remote)
+    set_aside: list[Path | str]  # a remote one by its URL
+
+
+@dataclass(frozen=True)
+class Listing:
+    """The trial files of some inputs before anything is read: local paths and remote objects."""
+
+    local: list[Path]
+    remote: list[RemoteFile]
+    set_aside: list[Path | str]
 
 
 def _set_aside(path: Path, root: Path) -> bool:
@@ -67,16 +77,21 @@ def _order(path: Path) -> tuple[str, str]:
     return str(path.resolve()), str(path)
 
 
-def find_trials(inputs: Iterable[Path], *, include_set_aside: bool = False) -> Found:
-    """Trial files named directly or found under directories (recursively), sorted, unique.
-
-    Files under an `aborted/` or `rejected/` folder of a directory given are left out (listed in
-    `set_aside`) unless `include_set_aside`; a file named directly is always kept. Paths that do
-    not exist are kept, so loading reports them like any other unusable trial.
-    """
+def list_trials_in(
+    inputs: Iterable[Path | str], *, include_set_aside: bool = False, remote: RemoteConfig | None = None
+) -> Listing:
+    """The trial files named by `inputs` (see `find_trials`), remote ones listed, not downloaded."""
     found: set[Path] = set()
     aside: set[Path] = set()
-    for entry in inputs:
+    remote_found: dict[str, RemoteFile] = {}
+    remote_aside: list[str] = []
+    for item in inputs:
+        if is_url(item):
+            kept, left = list_trials(str(item), () if include_set_aside else SET_ASIDE_DIRS, remote)
+            remote_found.update((f.url, f) for f in kept)
+            remote_aside += [f.url for f in left]
+            continue
+        entry = local_path(str(item))
         if entry.is_dir():
             for p in entry.rglob("*"):
                 if not (p.is_file() and is_trial_name(p)):
@@ -84,10 +99,29 @@ def find_trials(inputs: Iterable[Path], *, include_set_aside: bool = False) -> F
                 (aside if not include_set_aside and _set_aside(p, entry) else found).add(p)
         else:
             found.add(entry)
-    return Found(sorted(found, key=_order), sorted(aside - found, key=_order))
+    return Listing(
+        sorted(found, key=_order),
+        [remote_found[url] for url in sorted(remote_found)],
+        [*sorted(aside - found, key=_order), *sorted(set(remote_aside) - remote_found.keys())],
+    )
 
 
-def discover(inputs: Iterable[Path], *, include_set_aside: bool = False) -> list[Path]:
+def find_trials(
+    inputs: Iterable[Path | str], *, include_set_aside: bool = False, remote: RemoteConfig | None = None
+) -> Found:
+    """Trial files named directly or found under directories (recursively), sorted, unique.
+
+    Files under an `aborted/` or `rejected/` folder of a directory given are left out (listed in
+    `set_aside`) unless `include_set_aside`; a file named directly is always kept. Paths that do
+    not exist are kept, so loading reports them like any other unusable trial. A URL (s3://…)
+    names a remote file or folder the same way; its trials are downloaded into the local cache
+    and read there (RemoteError when the store cannot be read).
+    """
+    listing = list_trials_in(inputs, include_set_aside=include_set_aside, remote=remote)
+    return Found(listing.local + [fetch(f, remote) for f in listing.remote], listing.set_aside)
+
+
+def discover(inputs: Iterable[Path | str], *, include_set_aside: bool = False) -> list[Path]:
     """The trial files of `inputs` (see `find_trials`)."""
     return find_trials(inputs, include_set_aside=include_set_aside).paths
 

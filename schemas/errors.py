@@ -29,3 +29,7 @@ class SchemaMismatchError(TrialError, TypeError):
 
 class ExportError(TrialError, OSError):
     """A trial cannot be written as a ROS 2 bag."""
+
+
+class RemoteError(TrialError, OSError):
+    """A store named by URL cannot be reached, listed, read or written (schemas.remote)."""

@@ -34,6 +34,7 @@ COMMAND_MODULES: dict[str, tuple[str, ...]] = {
     "replay": ("replay",),
     "label": ("label",),
     "export": ("export",),
+    "catalog": ("catalog",),
     "evaluate": ("evaluate",),
     "view": ("view",),
     "train": ("train",),
@@ -130,7 +131,6 @@ def _known_errors() -> tuple[type[BaseException], ...]:
         ("viewer.errors", "ViewerError"),
         ("detectors.errors", "DetectorError"),
         ("sim.errors", "SimError"),
-        ("detectors.errors", "DetectorError"),
     ):
         base = getattr(sys.modules.get(module_name), attr, None)
         if isinstance(base, type) and issubclass(base, BaseException):

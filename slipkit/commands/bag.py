@@ -25,6 +25,7 @@ from schemas.bagexport import export_trial
 from schemas.vocabulary import radii_text
 from slipkit.errors import CliError
 from slipkit.outdir import output_directory
+from slipkit.trialfiles import local_files
 from slipkit.version import git_revision
 
 _MAP_HELP = (
@@ -191,7 +192,10 @@ def register(app: typer.Typer) -> None:
 
     @app.command("export-bag")
     def export_bag_command(
-        trials: Annotated[list[Path], typer.Argument(help="Trial files (NAME.mcap).")],
+        names: Annotated[
+            list[str],
+            typer.Argument(metavar="TRIALS...", help="Trial files (NAME.mcap), as paths or fsspec URLs."),
+        ],
         out_dir: Annotated[
             Path, typer.Option("-o", "--out-dir", help="Directory for the bags (created if missing).")
         ],
@@ -206,7 +210,7 @@ def register(app: typer.Typer) -> None:
         console = Console(stderr=True, highlight=False)
         with _progress(console) as progress:
             bar = _Bar(progress)
-            for trial in trials:
+            for trial in local_files(names):
                 bar.phase(f"exporting {trial.name}", 1)
                 result = export_trial(trial, out_dir, compress=compress)
                 bar.advance(1)

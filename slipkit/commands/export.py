@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import shutil
+import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import Annotated, Self
 
+import polars as pl
 import typer
 from rich.console import Console
 from rich.progress import (
@@ -90,9 +94,9 @@ class RichProgress:
             self._progress.update(self._task, advance=1, item=item)
 
 
-def render(result: ExportResult, console: Console) -> None:
-    """The per-split counts of an export."""
-    table = Table(title=f"dataset {result.root}", show_edge=False, header_style="bold")
+def render(result: ExportResult, console: Console, where: str | None = None) -> None:
+    """The per-split counts of an export (written to `where`: its directory, or the URL uploaded to)."""
+    table = Table(title=f"dataset {where or result.root}", show_edge=False, header_style="bold")
     for column in ("split", "trials", "no slip", "slip", "fraction of windows", "fraction of trials"):
         table.add_column(column, justify="left" if column == "split" else "right")
     for split, stats in result.card["splits"].items():
@@ -115,20 +119,96 @@ def render(result: ExportResult, console: Console) -> None:
     )
 
 
+@dataclass(frozen=True)
+class Selection:
+    """The trials an export reads: its inputs, or a catalogue's rows (checked against their files)."""
+
+    inputs: list[str]
+    rows: pl.DataFrame | None = None
+
+
+def select_inputs(inputs: list[str], catalog: Path | None, where: str | None) -> Selection:
+    """TRIALS as given, or the catalogue's rows matching --where (refused if a file changed since)."""
+    if catalog is None:
+        if where is not None:
+            raise CliError("--where filters a catalogue: give --catalog FILE too", exit_code=2)
+        if not inputs:
+            raise CliError("give trial files or folders, or --catalog FILE", exit_code=2)
+        return Selection(inputs)
+    if inputs:
+        raise CliError("give either TRIALS or --catalog, not both", exit_code=2)
+    from labeller.catalog import check_unchanged, query, read_catalog
+
+    rows = query(read_catalog(catalog), where)
+    if rows.height == 0:
+        raise CliError(f"no catalogued trial matches {where!r}" if where else f"{catalog} lists no trials")
+    return Selection(check_unchanged(rows), rows)
+
+
+def export_to(chosen: Selection, output: str, config: ExportConfig, progress: RichProgress) -> ExportResult:
+    """Export locally, or into a scratch folder then upload it to a URL (the card last)."""
+    from labeller.catalog import check_hashes
+    from labeller.errors import CatalogError
+    from schemas.remote import is_empty_destination, is_url, local_path, upload_dataset
+
+    def exported(target: Path) -> ExportResult:
+        result = export_dataset(chosen.inputs, target, config, progress)
+        if chosen.rows is not None:
+            try:
+                check_hashes(chosen.rows, ((t["file"], t["sha256"]) for t in result.card["trials"]))
+            except CatalogError:
+                shutil.rmtree(target, ignore_errors=True)  # never leave a dataset of unverified rows
+                raise
+        return result
+
+    if not is_url(output):
+        return exported(local_path(output))
+    if not is_empty_destination(output):
+        raise CliError(f"{output} already holds files; choose a new dataset location or remove the old one")
+    with tempfile.TemporaryDirectory(prefix="slipkit-export-") as scratch:
+        result = exported(Path(scratch) / "dataset")
+        upload_dataset(result.root, output, last="card.json")
+    return result
+
+
 def register(app: typer.Typer) -> None:
     @app.command("export")
     def export(
         inputs: Annotated[
-            list[Path],
+            list[str] | None,
             typer.Argument(
+                metavar="[TRIALS]...",
                 help="Trial files (.mcap) or directories searched recursively (but for their "
-                "aborted/ and rejected/ folders; see --include-aborted)."
+                "aborted/ and rejected/ folders; see --include-aborted), as paths or fsspec URLs "
+                "(s3://bucket/prefix). Or none, with --catalog.",
+            ),
+        ] = None,
+        *,
+        output: Annotated[
+            str,
+            typer.Option(
+                "--output",
+                "-o",
+                help="Dataset directory to create (must be new or empty), or a URL (s3://…) it is "
+                "uploaded to (card.json last: a dataset without it is incomplete).",
             ),
         ],
-        output: Annotated[
-            Path, typer.Option("--output", "-o", help="Dataset directory to create (must be new or empty).")
-        ],
-        *,
+        catalog: Annotated[
+            Path | None,
+            typer.Option(
+                "--catalog",
+                help="Take the trials from a catalogue (`slipkit catalog`) instead of TRIALS; a row "
+                "whose file changed since it was catalogued is refused.",
+            ),
+        ] = None,
+        where: Annotated[
+            str | None,
+            typer.Option(
+                "--where",
+                help="With --catalog: an SQL condition on its columns, e.g. "
+                "\"surface = 'sphere' and speed_mps >= 0.075 and healthy\".",
+            ),
+        ] = None,
         window: Annotated[int, typer.Option(help="Window length in samples (100 = 1 s at 100 Hz).")] = 100,
         balance: Annotated[
             Balance,
@@ -214,8 +294,9 @@ def register(app: typer.Typer) -> None:
             include_aborted=include_aborted,
         )
         status = Console(stderr=True, highlight=False)
+        chosen = select_inputs(inputs or [], catalog, where)
         with RichProgress(status) as progress:
-            result = export_dataset(inputs, output, config, progress)
+            result = export_to(chosen, output, config, progress)
         if result.set_aside:
             status.print(
                 f"left out {len(result.set_aside)} trials in aborted/ or rejected/ folders "
@@ -225,4 +306,4 @@ def register(app: typer.Typer) -> None:
             )
         for name, reason in result.skipped:
             status.print(f"skipped {name}: {reason}", markup=False, soft_wrap=True)
-        render(result, Console(highlight=False))
+        render(result, Console(highlight=False), output)

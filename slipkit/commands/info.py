@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
@@ -97,7 +96,9 @@ def problems(summaries: list[TrialSummary]) -> str:
 def register(app: typer.Typer) -> None:
     @app.command("info")
     def info(
-        trials: Annotated[list[Path], typer.Argument(help="Trial files (.mcap or .mcap.partial).")],
+        trials: Annotated[
+            list[str], typer.Argument(help="Trial files (.mcap or .mcap.partial), as paths or fsspec URLs.")
+        ],
         as_json: Annotated[
             bool, typer.Option("--json", help="Print one JSON object per trial (a list).")
         ] = False,
@@ -108,8 +109,9 @@ def register(app: typer.Typer) -> None:
         Exit status 1 when a chunk fails its CRC or a metadata record is invalid (after the report).
         """
         from schemas.summary import summarize  # the reader (polars): not at start-up
+        from slipkit.trialfiles import local_files
 
-        summaries = [summarize(path, check_crc=not no_crc) for path in trials]
+        summaries = [summarize(path, check_crc=not no_crc) for path in local_files(trials)]
         warn = Console(stderr=True, highlight=False, soft_wrap=True)
         for summary in summaries:
             for line in summary.metadata_warnings:

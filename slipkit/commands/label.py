@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Annotated
 
 import typer
@@ -114,10 +113,10 @@ def register(app: typer.Typer) -> None:
     @app.command("label")
     def label(
         trials: Annotated[
-            list[Path],
+            list[str],
             typer.Argument(
                 help="Trial files (.mcap) or directories searched recursively (but for their "
-                "aborted/ and rejected/ folders; see --include-aborted)."
+                "aborted/ and rejected/ folders; see --include-aborted), as paths or fsspec URLs."
             ),
         ],
         *,

@@ -18,6 +18,7 @@ from slipkit.detection import MODEL_HELP, detector_summary, live_detector
 from slipkit.errors import CliError
 from slipkit.interrupts import INTERRUPTS, Interrupted
 from slipkit.outdir import output_directory
+from slipkit.trialfiles import local_files
 
 if TYPE_CHECKING:
     from detectors.live import LiveDetector
@@ -155,9 +156,11 @@ class _Replay:
 def register(app: typer.Typer) -> None:
     @app.command("replay")
     def replay_command(  # noqa: PLR0917  # one parameter per command-line option
-        trials: Annotated[
-            list[Path],
-            typer.Argument(metavar="TRIAL", help="Finished trial files (.mcap), played in order."),
+        names: Annotated[
+            list[str],
+            typer.Argument(
+                metavar="TRIAL", help="Finished trial files (.mcap), played in order; paths or fsspec URLs."
+            ),
         ],
         rate: Annotated[
             str,
@@ -193,9 +196,10 @@ def register(app: typer.Typer) -> None:
         pace = parse_rate(rate)
         if out_dir is not None:
             output_directory(out_dir, "--out")
+        trials = local_files(names)
         with contextlib.ExitStack() as stack:
             live = stack.enter_context(live_detector(detector, model))  # its process: the main thread's
-            stats = _run(_Replay(list(trials), rate=pace, out_dir=out_dir, view=view, detector=live))
+            stats = _run(_Replay(trials, rate=pace, out_dir=out_dir, view=view, detector=live))
         for line in [*summary_lines(stats), *detector_summary(live)]:
             typer.echo(line)
 

@@ -48,9 +48,12 @@ def _check_modes(save: Path | None, spawn: bool, serve: bool, port: int | None) 
 def register(app: typer.Typer) -> None:
     @app.command("view")
     def view(
-        trials: Annotated[
-            list[Path],
-            typer.Argument(metavar="TRIAL", help="Trial files (.mcap, or an unfinished .mcap.partial)."),
+        names: Annotated[
+            list[str],
+            typer.Argument(
+                metavar="TRIAL",
+                help="Trial files (.mcap, or an unfinished .mcap.partial), as paths or fsspec URLs.",
+            ),
         ],
         *,
         save: Annotated[
@@ -102,11 +105,13 @@ def register(app: typer.Typer) -> None:
         """
         _check_modes(save, spawn, serve_web_viewer, port)
         # Rerun (~0.5 s to import): only `view` loads it.
+        from slipkit.trialfiles import local_files
         from viewer.errors import ViewerConnectionError
         from viewer.output import WebServer, outputs_for, save_trial, send_to_viewer, serve_web
         from viewer.process import LOOPBACK, port_open, spawn_viewer
         from viewer.trial_log import LogOptions, check_trials
 
+        trials = local_files(names)
         check_trials(trials)  # a bad path fails before anything is written or spawned
         options = LogOptions(raw_counts=raw_counts, raw=raw)
         status = Console(stderr=True, highlight=False)

@@ -1,0 +1,155 @@
+"""Trials and datasets in object storage: s3:// URLs through s3fs against a real S3 API on loopback.
+
+The server is moto's standalone S3 server in its own process (tests.s3server); the commands run as
+subprocesses configured only by the AWS variables a user would set (AWS_ENDPOINT_URL et al.).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+
+import fsspec
+import polars as pl
+import pytest
+
+from schemas.errors import RemoteError
+from schemas.remote import RemoteConfig, fetch, stat
+from tests.cli import Result, slipkit
+from tests.s3server import S3Server, s3_server
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def _one_error(proc: Result, match: str) -> None:
+    assert proc.code != 0, proc
+    assert "Traceback" not in proc.err + proc.out
+    errors = [line for line in proc.err.splitlines() if line.startswith("error: ")]
+    assert len(errors) == 1 and match in errors[0], proc.err
+
+
+@pytest.fixture(scope="module")
+def s3(tmp_path_factory: pytest.TempPathFactory) -> Iterator[S3Server]:
+    with s3_server("127.0.0.1") as server, pytest.MonkeyPatch.context() as env:
+        for name, value in server.environment().items():
+            env.setenv(name, value)  # this process (fsspec below) and the slipkit subprocesses
+        env.setenv("SLIPKIT_CACHE", str(tmp_path_factory.mktemp("cache")))
+        yield server
+
+
+@pytest.fixture(scope="module")
+def bucket(s3: S3Server, good_trials: list[Path]) -> str:
+    """s3://lab-trials/campaign/ with the six good trials, and one more under aborted/."""
+    fs = fsspec.filesystem("s3", skip_instance_cache=True)
+    fs.mkdir("lab-trials")
+    fs.mkdir("datasets-bucket")
+    for path in good_trials:
+        fs.put_file(str(path), f"lab-trials/campaign/{path.name}")
+    fs.put_file(str(good_trials[0]), "lab-trials/campaign/aborted/cut.mcap")
+    return "s3://lab-trials/campaign"
+
+
+def test_info_and_label_read_a_trial_in_the_bucket(bucket: str, good_trials: list[Path]) -> None:
+    proc = slipkit("info", f"{bucket}/trial_2.mcap", "--json")
+    assert proc.code == 0, proc
+    (summary,) = json.loads(proc.out)
+    local = json.loads(slipkit("info", str(good_trials[2]), "--json").out)[0]
+    assert summary["metadata"] == local["metadata"] and summary["topics"] == local["topics"]
+    assert summary["size_bytes"] == good_trials[2].stat().st_size
+    label = slipkit("label", bucket)
+    assert label.code == 0, label
+    assert "left out 1 trials" in label.err and all(f"trial_{i}" in label.out for i in range(6))
+
+
+def test_export_bag_reads_a_trial_in_the_bucket(bucket: str, tmp_path: Path) -> None:
+    proc = slipkit("export-bag", f"{bucket}/trial_0.mcap", "-o", str(tmp_path))
+    assert proc.code == 0, proc
+    assert (tmp_path / "trial_0" / "metadata.yaml").is_file()
+
+
+def test_export_from_and_to_the_bucket_equals_the_local_export(
+    bucket: str, good_trials: list[Path], tmp_path: Path
+) -> None:
+    local = tmp_path / "local"
+    assert slipkit("export", *map(str, good_trials), "-o", str(local)).code == 0
+    proc = slipkit("export", bucket, "-o", "s3://datasets-bucket/slip/v1")
+    assert proc.code == 0, proc
+    assert "dataset s3://datasets-bucket/slip/v1" in proc.out
+    fs = fsspec.filesystem("s3", skip_instance_cache=True)
+    fs.get("datasets-bucket/slip/v1/", str(tmp_path / "remote"), recursive=True)
+    assert _files(tmp_path / "remote") == _files(local)  # byte-identical, card included
+    _one_error(slipkit("export", bucket, "-o", "s3://datasets-bucket/slip/v1"), "already holds files")
+    _one_error(
+        slipkit("export", bucket, "-o", "s3://no-bucket-here/v1"), "bucket 'no-bucket-here' does not exist"
+    )
+
+
+def test_a_cached_copy_is_reused_until_the_object_changes(s3: S3Server, bucket: str, tmp_path: Path) -> None:
+    config = RemoteConfig(cache_dir=tmp_path / "cache")
+    url = f"{bucket}/trial_3.mcap"
+    first = fetch(url, config)
+    stamp = first.stat().st_mtime_ns
+    assert fetch(url, config) == first and first.stat().st_mtime_ns == stamp  # not downloaded again
+    fs = fsspec.filesystem("s3", skip_instance_cache=True)
+    fs.pipe_file("lab-trials/scratch/t.mcap", b"x" * 10)
+    copy = fetch("s3://lab-trials/scratch/t.mcap", config)
+    assert copy.read_bytes() == b"x" * 10
+    fs.pipe_file("lab-trials/scratch/t.mcap", b"y" * 10)  # same size, another ETag
+    assert stat("s3://lab-trials/scratch/t.mcap", config).version != ""
+    assert fetch("s3://lab-trials/scratch/t.mcap", config).read_bytes() == b"y" * 10
+
+
+def test_catalogue_of_the_bucket_and_export_by_query(
+    bucket: str, good_trials: list[Path], tmp_path: Path
+) -> None:
+    catalog = tmp_path / "catalog.parquet"
+    proc = slipkit("catalog", bucket, "-o", str(catalog))
+    assert proc.code == 0, proc
+    rows = pl.read_parquet(catalog)
+    assert sorted(rows["url"]) == [f"{bucket}/{p.name}" for p in good_trials]
+    again = slipkit("catalog", bucket, "-o", str(catalog))
+    assert "read 0, unchanged 6" in again.out, again
+    out = tmp_path / "sphere"
+    assert (
+        slipkit("export", "--catalog", str(catalog), "--where", "surface = 'sphere'", "-o", str(out)).code
+        == 0
+    )
+    card = json.loads((out / "card.json").read_text())
+    assert sorted(t["trial_id"] for t in card["trials"]) == ["trial_1", "trial_4"]
+    fs = fsspec.filesystem("s3", skip_instance_cache=True)
+    fs.put_file(str(good_trials[0]), "lab-trials/campaign/trial_1.mcap")  # replaced since
+    _one_error(
+        slipkit(
+            "export", "--catalog", str(catalog), "--where", "surface = 'sphere'", "-o", str(tmp_path / "x")
+        ),
+        f"{bucket}/trial_1.mcap",
+    )
+    assert not (tmp_path / "x").exists()
+    fs.put_file(str(good_trials[1]), "lab-trials/campaign/trial_1.mcap")  # put back for the other tests
+
+
+def test_store_errors_are_one_line(s3: S3Server, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    out = str(tmp_path / "ds")
+    _one_error(slipkit("export", "s3://no-such-bucket/trials", "-o", out), "s3://no-such-bucket/trials")
+    _one_error(slipkit("info", "s3://lab-trials/campaign/missing.mcap"), "not found")
+    with pytest.raises(RemoteError, match="not found"):
+        stat("s3://lab-trials/campaign/missing.mcap")
+    monkeypatch.setenv("AWS_ENDPOINT_URL", "http://127.0.0.1:9")  # nothing listens: unreachable
+    _one_error(slipkit("label", "s3://lab-trials/campaign", timeout=120), "Could not connect")
+    assert not (tmp_path / "ds").exists()
+
+
+def test_an_unauthorised_client_is_refused(
+    good_trials: list[Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    with s3_server("127.0.0.1", check_auth=True) as guarded:
+        for name, value in guarded.environment().items():
+            monkeypatch.setenv(name, value)  # keys the server does not know
+        _one_error(
+            slipkit("catalog", "s3://lab-trials/campaign", "-o", str(tmp_path / "c.parquet")), "access denied"
+        )
+        _one_error(slipkit("export", str(good_trials[0]), "-o", "s3://datasets/x"), "access denied")
+    assert not (tmp_path / "c.parquet").exists()
