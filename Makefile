@@ -25,7 +25,7 @@ export WRITE_LOCK
 $(STAMP): pyproject.toml $(LOCK)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	PIP_CONSTRAINT=$(LOCK) $(BIN)/python -m pip install --quiet "pip==$$(sed -n 's/^pip==//p' $(LOCK))"
-	PIP_CONSTRAINT=$(LOCK) $(BIN)/python -m pip install --quiet -e ".[test,lint,train,cloud]"
+	PIP_CONSTRAINT=$(LOCK) $(BIN)/python -m pip install --quiet -e ".[test,lint,train,cloud,cluster]"
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -45,7 +45,7 @@ bench: $(STAMP)
 
 # Resolve pyproject.toml's dependencies afresh (newest allowed versions) into requirements.lock.
 lock:
-	$(PYTHON) -m pip install --quiet --dry-run --ignore-installed --report /tmp/slipkit-lock.json -e ".[test,lint,train,cloud]"
+	$(PYTHON) -m pip install --quiet --dry-run --ignore-installed --report /tmp/slipkit-lock.json -e ".[test,lint,train,cloud,cluster]"
 	$(PYTHON) -c "$$WRITE_LOCK" /tmp/slipkit-lock.json $(LOCK)
 
 clean:

@@ -45,3 +45,7 @@ class DatasetFileError(LabellerError, ValueError):
 
 class CatalogError(LabellerError, ValueError):
     """A catalogue cannot be read or written, a filter is invalid, or a row no longer matches its file."""
+
+
+class ClusterError(LabellerError, RuntimeError):
+    """`--cluster`: Dask is not installed, no scheduler answers, or the cluster failed the export."""

@@ -6,10 +6,11 @@ input order, so at most that many trials are in memory at once.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 from collections import deque
 from collections.abc import Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
@@ -110,9 +111,17 @@ def index_trial(path: Path, staged: Path, config: ExportConfig) -> TrialIndex:
 
 
 def index_trials(
-    paths: Sequence[Path], staging: Path, config: ExportConfig, progress: ProgressHook | None
+    paths: Sequence[Path],
+    staging: Path,
+    config: ExportConfig,
+    progress: ProgressHook | None,
+    executor: Executor | None = None,
 ) -> tuple[list[TrialIndex], list[tuple[str, str]]]:
-    """Index every trial (sorted by trial id); unusable ones are returned as (file, reason)."""
+    """Index every trial (sorted by trial id); unusable ones are returned as (file, reason).
+
+    `executor` (labeller.cluster) runs the trials elsewhere, all submitted at once; by default
+    `config.threads` run here at a time.
+    """
     indexed: list[TrialIndex] = []
     skipped: list[tuple[str, str]] = []
     seen: dict[str, str] = {}
@@ -120,7 +129,11 @@ def index_trials(
         progress.start("labelling", len(paths))
     todo = iter(enumerate(paths))
     pending: deque[tuple[Path, Future[TrialIndex]]] = deque()
-    with ThreadPoolExecutor(max_workers=config.threads, thread_name_prefix="label") as pool:
+    in_flight = config.threads if executor is None else max(len(paths), 1)
+    with contextlib.ExitStack() as stack:
+        pool = executor or stack.enter_context(
+            ThreadPoolExecutor(max_workers=config.threads, thread_name_prefix="label")
+        )
 
         def submit_next() -> None:
             nxt = next(todo, None)
@@ -128,7 +141,7 @@ def index_trials(
                 k, path = nxt
                 pending.append((path, pool.submit(index_trial, path, staging / f"{k:06d}.parquet", config)))
 
-        for _ in range(config.threads):
+        for _ in range(in_flight):
             submit_next()
         while pending:
             path, future = pending.popleft()

@@ -14,6 +14,7 @@ import logging
 import shutil
 import time
 from collections.abc import Sequence
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -190,8 +191,12 @@ def export_dataset(
     output: Path,
     config: ExportConfig | None = None,
     progress: ProgressHook | None = None,
+    executor: Executor | None = None,
 ) -> ExportResult:
-    """Export the trials found in `inputs` (files or directories) as a dataset in `output`."""
+    """Export the trials found in `inputs` (files or directories) as a dataset in `output`.
+
+    `executor` runs the per-trial pass elsewhere (labeller.cluster); the output does not change.
+    """
     config = config or ExportConfig()
     found = find_trials(inputs, include_set_aside=config.include_aborted)
     paths = found.paths
@@ -217,7 +222,7 @@ def export_dataset(
         raise DatasetWriteError(f"{output}: cannot create the dataset: {exc.strerror or exc}") from exc
     try:
         started = time.perf_counter()
-        indexed, skipped = index_trials(paths, build / STAGING, config, progress)
+        indexed, skipped = index_trials(paths, build / STAGING, config, progress, executor)
         seconds = {"label": time.perf_counter() - started}
         damaged = [(i.file, line) for i in indexed for line in i.damage]
         _check_indexed(indexed, skipped, damaged, paths, config)

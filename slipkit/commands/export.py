@@ -22,6 +22,7 @@ from rich.progress import (
 )
 from rich.table import Table
 
+from labeller.cluster import ClusterConfig
 from labeller.config import Balance, ExportConfig, Format, Holdout, NpyLayout, WindowConfig
 from labeller.pipeline import ExportResult, export_dataset
 from slipkit.commands.label_options import (
@@ -145,14 +146,27 @@ def select_inputs(inputs: list[str], catalog: Path | None, where: str | None) ->
     return Selection(check_unchanged(rows), rows)
 
 
-def export_to(chosen: Selection, output: str, config: ExportConfig, progress: RichProgress) -> ExportResult:
-    """Export locally, or into a scratch folder then upload it to a URL (the card last)."""
+def export_to(
+    chosen: Selection,
+    output: str,
+    config: ExportConfig,
+    progress: RichProgress,
+    cluster: ClusterConfig | None = None,
+) -> ExportResult:
+    """Export locally, or into a scratch folder then upload it to a URL (the card last); the
+    per-trial pass on a Dask cluster when one is given."""
     from labeller.catalog import check_hashes
     from labeller.errors import CatalogError
     from schemas.remote import is_empty_destination, is_url, local_path, upload_dataset
 
     def exported(target: Path) -> ExportResult:
-        result = export_dataset(chosen.inputs, target, config, progress)
+        if cluster is None:
+            result = export_dataset(chosen.inputs, target, config, progress)
+        else:
+            from labeller.cluster import cluster_executor
+
+            with cluster_executor(cluster) as executor:
+                result = export_dataset(chosen.inputs, target, config, progress, executor)
         if chosen.rows is not None:
             try:
                 check_hashes(chosen.rows, ((t["file"], t["sha256"]) for t in result.card["trials"]))
@@ -199,6 +213,15 @@ def register(app: typer.Typer) -> None:
                 "--catalog",
                 help="Take the trials from a catalogue (`slipkit catalog`) instead of TRIALS; a row "
                 "whose file changed since it was catalogued is refused.",
+            ),
+        ] = None,
+        cluster: Annotated[
+            str | None,
+            typer.Option(
+                "--cluster",
+                metavar="local[:N]|tcp://HOST:PORT",
+                help="Run the per-trial pass as Dask tasks: N local worker processes (default 2), "
+                "or on a running scheduler (its workers must see the same paths). Same output.",
             ),
         ] = None,
         where: Annotated[
@@ -295,8 +318,9 @@ def register(app: typer.Typer) -> None:
         )
         status = Console(stderr=True, highlight=False)
         chosen = select_inputs(inputs or [], catalog, where)
+        on = ClusterConfig.parse(cluster) if cluster is not None else None
         with RichProgress(status) as progress:
-            result = export_to(chosen, output, config, progress)
+            result = export_to(chosen, output, config, progress, on)
         if result.set_aside:
             status.print(
                 f"left out {len(result.set_aside)} trials in aborted/ or rejected/ folders "
