@@ -29,6 +29,7 @@ BENCHES: dict[str, list[str]] = {  # name -> flags for --quick
     "force": ["--quick"],
     "force_modes": ["--quick"],
     "export": ["--hours", "0.25"],
+    "scale": ["--catalog-trials", "100", "--hours", "1"],
     "view": ["--minutes", "2"],
     "import": ["--seconds", "120"],
     "durability": ["--kills", "5", "--seconds", "10"],

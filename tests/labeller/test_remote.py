@@ -17,7 +17,7 @@ import pytest
 from schemas.errors import RemoteError
 from schemas.remote import RemoteConfig, fetch, stat
 from tests.cli import Result, slipkit
-from tests.s3server import S3Server, s3_server
+from bench.s3server import S3Server, s3_server
 
 
 def _files(root: Path) -> dict[str, bytes]:

@@ -1,6 +1,6 @@
-"""A real S3 API on loopback for the s3:// tests: moto's standalone server in a child process.
+"""A real S3 API on loopback for the s3:// tests and bench.scale: moto's standalone server in a child process.
 
-`python -m tests.s3server HOST` prints the port it listens on, serves until its stdin closes (the
+`python -m bench.s3server HOST` prints the port it listens on, serves until its stdin closes (the
 test process ended, however it ended) and exits: it never outlives the tests. With
 INITIAL_NO_AUTH_ACTION_COUNT=0 in its environment moto checks credentials, so unknown keys get
 403 (the unauthorised-bucket test).
@@ -14,6 +14,7 @@ import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from pathlib import Path
 
 
 @dataclass(frozen=True)
@@ -40,12 +41,13 @@ def s3_server(host: str = "127.0.0.1", *, check_auth: bool = False) -> Iterator[
     if check_auth:
         env["INITIAL_NO_AUTH_ACTION_COUNT"] = "0"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "tests.s3server", host],
+        [sys.executable, "-m", "bench.s3server", host],
         stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,  # werkzeug's request log
         text=True,
         env=env,
+        cwd=Path(__file__).resolve().parents[1],  # `bench` importable wherever the caller runs
     )
     try:
         assert proc.stdout is not None
