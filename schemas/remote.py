@@ -203,8 +203,11 @@ def is_empty_destination(url: str, config: RemoteConfig | None = None) -> bool:
     fs, path = filesystem(url, config)
     with _store_errors(url, "check the destination"):
         bucket = path.split("/", 1)[0]
-        if url.split("://", 1)[0] in _BUCKET_STORES and not fs.exists(bucket):
-            raise RemoteError(f"{url}: the bucket {bucket!r} does not exist (create it first)")
+        if url.split("://", 1)[0] in _BUCKET_STORES:
+            try:
+                fs.info(bucket)  # exists() says False for a bucket we may not see: access denied
+            except FileNotFoundError:
+                raise RemoteError(f"{url}: the bucket {bucket!r} does not exist (create it first)") from None
         if fs.isfile(path):
             return False
         return not fs.exists(path) or not fs.find(path)

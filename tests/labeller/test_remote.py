@@ -14,10 +14,10 @@ import fsspec
 import polars as pl
 import pytest
 
+from bench.s3server import S3Server, s3_server
 from schemas.errors import RemoteError
 from schemas.remote import RemoteConfig, fetch, stat
 from tests.cli import Result, slipkit
-from bench.s3server import S3Server, s3_server
 
 
 def _files(root: Path) -> dict[str, bytes]:

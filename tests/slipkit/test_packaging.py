@@ -15,6 +15,8 @@ ROOT = Path(__file__).resolve().parents[2]
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
 PACKAGES: list[str] = PYPROJECT["tool"]["setuptools"]["packages"]
 #: Extension modules whose distribution's metadata does not name them (ur-rtde ships bare .so files).
+#: The extras `make` installs (the Makefile's pip install line).
+EXTRAS = ("test", "lint", "train", "cloud", "cluster")
 OWNERS = {"rtde_receive": ["ur-rtde"], "rtde_control": ["ur-rtde"], "rtde_io": ["ur-rtde"]}
 
 
@@ -52,12 +54,13 @@ def _undeclared(folders: list[str], declared: dict[str, Requirement]) -> set[str
 
 def test_every_package_imported_by_the_library_is_a_dependency() -> None:
     # The `train` extra (JAX, optax) is imported by detectors.train_tcn only, which
-    # detectors.train imports only after checking the extra is installed.
-    assert _undeclared(PACKAGES, _requirements("train")) == set()
+    # detectors.train imports only after checking the extra is installed; the `cluster` extra
+    # (distributed) by labeller.cluster only, which says how to install it when it is missing.
+    assert _undeclared(PACKAGES, _requirements("train", "cluster")) == set()
 
 
 def test_every_package_imported_by_tests_and_bench_is_declared() -> None:
-    assert _undeclared(["tests", "bench"], _requirements("test", "lint", "train")) == set()
+    assert _undeclared(["tests", "bench"], _requirements(*EXTRAS)) == set()
 
 
 def _lock() -> dict[str, str]:
@@ -68,7 +71,7 @@ def _lock() -> dict[str, str]:
 
 def test_the_lock_pins_every_requirement_within_its_range() -> None:
     lock = _lock()
-    for name, requirement in _requirements("test", "lint", "train").items():
+    for name, requirement in _requirements(*EXTRAS).items():
         assert name in lock, f"{name} is not in requirements.lock: run `make lock`"
         assert requirement.specifier.contains(lock[name], prereleases=True), (
             f"requirements.lock pins {name}=={lock[name]}, outside {requirement}: run `make lock`"
@@ -78,3 +81,12 @@ def test_the_lock_pins_every_requirement_within_its_range() -> None:
 def test_the_installed_versions_are_the_locked_ones() -> None:
     drift = {name: (pinned, version(name)) for name, pinned in _lock().items() if version(name) != pinned}
     assert drift == {}, "installed versions differ from requirements.lock (lock, installed)"
+
+
+def test_make_installs_every_extra_the_tests_declare() -> None:
+    makefile = (ROOT / "Makefile").read_text(encoding="utf-8")
+    installs = {
+        line.split('-e ".[', 1)[1].split("]", 1)[0] for line in makefile.splitlines() if '-e ".[' in line
+    }
+    assert installs == {",".join(EXTRAS)}  # the install and the lock lines name the same extras
+    assert set(EXTRAS) == set(PYPROJECT["project"]["optional-dependencies"])
