@@ -150,7 +150,9 @@ def test_a_typo_in_the_rig_files_safety_key_is_one_error_with_a_suggestion(tmp_p
 @pytest.mark.slow
 def test_a_sim_run_records_the_merged_rig_in_the_trial(tmp_path: Path) -> None:
     plan, rig = tmp_path / "p.toml", tmp_path / "rig.toml"
-    plan.write_text(PLAN + "\n[rig.safety]\nmax_force_n = 8.0\n")  # the plan's beats the file's 9 N
+    # the plan's beats the file's 9 N; 10 N (the ceiling), clear of the 5 N target's overshoot on a starved
+    # machine (8.8 N once beside two other test runs): this test is about the merge, not the limit
+    plan.write_text(PLAN + "\n[rig.safety]\nmax_force_n = 10.0\n")
     rig.write_text(RIG)
     out = tmp_path / "out"
     result = slipkit("run", str(plan), "--rig", str(rig), "--sim", "--out", str(out))
@@ -159,7 +161,7 @@ def test_a_sim_run_records_the_merged_rig_in_the_trial(tmp_path: Path) -> None:
         software, info = reader.software, reader.rig
     assert software is not None and info is not None
     stored = software.configuration["rig"]
-    assert stored["limits"]["max_force_n"] == 8.0  # the plan's
+    assert stored["limits"]["max_force_n"] == 10.0  # the plan's
     assert stored["limits"]["max_speed_mps"] == 0.08 and stored["limits"]["max_angular_speed_radps"] == 0.8
     assert stored["limits"]["workspace_min_m"] == [-1.3, -1.3, 0.0]  # neither sets it: the default
     assert stored["source"] == str(rig)
