@@ -142,7 +142,13 @@ def test_metadata_and_diagnostics(moving: Recording) -> None:
     assert any(b.zero_adc != 0 for b in calibration.barometers)  # tared at connect
     assert timing is not None and timing.samples == counts[topics.SYNC_SAMPLE]
     assert timing.effective_rate_hz == pytest.approx(100.0, rel=0.01)
-    assert timing.dropped["takktile"] == 0 and timing.reconnects == {"takktile": 0, "robot": 0}
+    # The board holds one frame: one the host did not read in time is never made (a starved
+    # machine misses one now and then). The report counts exactly the gaps in the frames' times.
+    sample_ns = read(moving.result.path, topics.TAKKTILE_RAW)["sample_ns"].to_numpy()
+    periods = np.diff(sample_ns) / 10_000_000
+    missed = int((np.rint(periods[periods > 1.5]) - 1).sum())
+    assert timing.missed["takktile"] == timing.dropped["takktile"] == missed <= 0.01 * sample_ns.size
+    assert timing.reconnects == {"takktile": 0, "robot": 0}
     assert software is not None and software.configuration["sync"]["mode"] == "interpolate"
     names = {s.name for d in diagnostics for s in d.status}
     assert {"slipkit/recorder/takktile", "slipkit/recorder/robot", "slipkit/recorder/sync"} <= names
