@@ -121,6 +121,7 @@ class EmulatedFt300:
         self._wire = _Wire(byte_ns=round(BITS_PER_BYTE * 1e9 / self.config.baud))
         self._master: int | None = None
         self._slave: int | None = None
+        self._pty_generation = 0  # +1 per open and close: an fd number the loop holds may be reused
         self._slave_path = ""
         self._epoch_ns = 0
         self._tick_origin_ns = 0  # the latency timer restarts whenever the adapter sends
@@ -209,6 +210,7 @@ class EmulatedFt300:
         tty.setraw(slave)  # no echo, no line editing before the driver configures it
         fcntl.fcntl(master, fcntl.F_SETFL, fcntl.fcntl(master, fcntl.F_GETFL) | os.O_NONBLOCK)
         self._master, self._slave = master, slave  # keeping the slave open: no EIO between clients
+        self._pty_generation += 1
         self._slave_path = os.ttyname(slave)
         self._wire.queue.clear()
         link = self.config.link
@@ -225,6 +227,7 @@ class EmulatedFt300:
                 with contextlib.suppress(OSError):
                     os.close(fd)
         self._master = self._slave = None
+        self._pty_generation += 1
         if self.config.link is not None:
             with contextlib.suppress(FileNotFoundError):
                 self.config.link.unlink()
@@ -244,7 +247,7 @@ class EmulatedFt300:
                 now = time.monotonic_ns()
                 self._produce(now)
                 self._flush(now)
-                master = self._master
+                master, generation = self._master, self._pty_generation
                 wake = self._next_wake(now)
             timeout = max(0.0, (wake - time.monotonic_ns()) / 1e9)
             if master is None:
@@ -255,7 +258,7 @@ class EmulatedFt300:
             except (OSError, ValueError):
                 continue  # closed by unplug() meanwhile
             if ready:
-                self._receive(master)
+                self._receive(master, generation)
 
     def _next_wake(self, now: int) -> int:
         wake = self._next_frame_ns if self._streaming else now + 50_000_000
@@ -316,12 +319,17 @@ class EmulatedFt300:
         self.overruns += len(data) - written
 
     # -- from the host ---------------------------------------------------------------------
-    def _receive(self, master: int) -> None:
-        try:
-            data = os.read(master, 4096)
-        except OSError:
-            return
+    def _receive(self, master: int, generation: int) -> None:
         with self._lock:
+            # After an unplug and a replug the number may name the new pty's master (or anything
+            # else) and a read on it block for good: read only the pty the select was given,
+            # under the lock, so the master is the non-blocking one _open_pty published.
+            if generation != self._pty_generation:
+                return
+            try:
+                data = os.read(master, 4096)
+            except OSError:
+                return
             now = time.monotonic_ns()
             if now < self._stall_until_ns:
                 return
