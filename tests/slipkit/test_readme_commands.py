@@ -1,8 +1,9 @@
 """Every `slipkit` command the README prints runs as printed in an empty folder set up by `slipkit init`.
 
 The commands run through a shell in the README's order, so each finds what the ones before it
-made (globs included). There is no robot and no display here: the commands that need one must end
-with one clean `error:` line (or succeed), never a traceback; every other command must succeed.
+made (globs included). There is no robot, no display and no object store here: the commands that
+need one must end with one clean `error:` line (or succeed), never a traceback; every other
+command must succeed.
 """
 
 from __future__ import annotations
@@ -34,9 +35,9 @@ def readme_commands() -> list[str]:
 
 
 def needs_the_bench(command: str) -> bool:
-    """A robot (a plan or rig file's arm) or a display."""
+    """A robot (a plan or rig file's arm), a display or an object store (an s3:// URL)."""
     words = command.split("#", 1)[0].split()
-    if "--spawn" in words:
+    if "--spawn" in words or any(w.startswith("s3://") for w in words):
         return True
     if "--sim" in words or "--dry-run" in words:
         return False
@@ -81,5 +82,8 @@ def test_every_readme_command_runs_as_printed_in_an_empty_folder(tmp_path: Path)
         "trials/plastic-01.rrd",
         "dataset/card.json",
         "dataset-holdout/card.json",
+        "catalog.parquet",
+        "dataset-sphere/card.json",
+        "dataset-cluster/card.json",
     ):
         assert (tmp_path / made).exists(), made
