@@ -25,6 +25,7 @@ from labeller.errors import FrameError, UnusableTrialError
 from labeller.label import STATUSES
 from labeller.samples import LabelledTrial, label_trial
 from labeller.sources import LoadedTrial, load_trial, sha256_file
+from schemas.remote import RemoteFile, fetch
 
 log = logging.getLogger(__name__)
 
@@ -82,8 +83,10 @@ def label_loaded(loaded: LoadedTrial, config: ExportConfig) -> LabelledTrial:
         raise UnusableTrialError(f"{loaded.path.name}: {exc}") from exc
 
 
-def index_trial(path: Path, staged: Path, config: ExportConfig) -> TrialIndex:
-    """Load, label and window one trial; write its samples table to `staged`."""
+def index_trial(source: Path | RemoteFile, staged: Path, config: ExportConfig) -> TrialIndex:
+    """Load, label and window one trial (a remote one downloaded first); write its samples table
+    to `staged`."""
+    path = fetch(source) if isinstance(source, RemoteFile) else source
     loaded = load_trial(path, skip_damaged=True)
     labelled = label_loaded(loaded, config)
     export_parquet.write_table(labelled.frame, staged)
@@ -110,8 +113,12 @@ def index_trial(path: Path, staged: Path, config: ExportConfig) -> TrialIndex:
     )
 
 
+def _name(source: Path | RemoteFile) -> str:
+    return source.name if isinstance(source, Path) else source.url.rstrip("/").rsplit("/", 1)[-1]
+
+
 def index_trials(
-    paths: Sequence[Path],
+    paths: Sequence[Path | RemoteFile],
     staging: Path,
     config: ExportConfig,
     progress: ProgressHook | None,
@@ -128,7 +135,7 @@ def index_trials(
     if progress:
         progress.start("labelling", len(paths))
     todo = iter(enumerate(paths))
-    pending: deque[tuple[Path, Future[TrialIndex]]] = deque()
+    pending: deque[tuple[str, Future[TrialIndex]]] = deque()
     in_flight = config.threads if executor is None else max(len(paths), 1)
     with contextlib.ExitStack() as stack:
         pool = executor or stack.enter_context(
@@ -139,26 +146,27 @@ def index_trials(
             nxt = next(todo, None)
             if nxt is not None:
                 k, path = nxt
-                pending.append((path, pool.submit(index_trial, path, staging / f"{k:06d}.parquet", config)))
+                name = _name(path)
+                pending.append((name, pool.submit(index_trial, path, staging / f"{k:06d}.parquet", config)))
 
         for _ in range(in_flight):
             submit_next()
         while pending:
-            path, future = pending.popleft()
+            name, future = pending.popleft()
             submit_next()
             try:
                 item = future.result()
                 if item.trial_id in seen:
                     item.staged.unlink()
                     raise UnusableTrialError(
-                        f"{path.name} has trial id {item.trial_id!r}, already used by "
+                        f"{name} has trial id {item.trial_id!r}, already used by "
                         f"{seen[item.trial_id]}; trial ids must be unique in a dataset."
                     )
                 seen[item.trial_id] = item.file
                 indexed.append(item)
             except UnusableTrialError as exc:
-                log.info("skipping %s: %s", path, exc)
-                skipped.append((path.name, str(exc)))
+                log.info("skipping %s: %s", name, exc)
+                skipped.append((name, str(exc)))
             if progress:
-                progress.advance(path.name)
+                progress.advance(name)
     return sorted(indexed, key=lambda i: i.trial_id), skipped

@@ -35,10 +35,11 @@ from labeller.errors import (
 )
 from labeller.index import ProgressHook, TrialIndex, index_trials
 from labeller.rates import check_rates
-from labeller.sources import SET_ASIDE_DIRS, find_trials
+from labeller.sources import SET_ASIDE_DIRS, list_trials_in
 from labeller.split import SplitItem, assign_splits
 from labeller.validity import describe
 from labeller.writers import DatasetWriters, file_notes, trial_entries
+from schemas.remote import RemoteFile
 
 log = logging.getLogger(__name__)
 
@@ -90,7 +91,7 @@ def _check_indexed(
     indexed: list[TrialIndex],
     skipped: list[tuple[str, str]],
     damaged: list[tuple[str, str]],
-    paths: list[Path],
+    paths: Sequence[Path | RemoteFile],
     config: ExportConfig,
 ) -> None:
     """Refuse what pass one found unusable: skipped trials, damaged chunks or invalid samples in
@@ -198,8 +199,9 @@ def export_dataset(
     `executor` runs the per-trial pass elsewhere (labeller.cluster); the output does not change.
     """
     config = config or ExportConfig()
-    found = find_trials(inputs, include_set_aside=config.include_aborted)
-    paths = found.paths
+    # Remote trials are downloaded by their own task (in parallel, and on the workers of a cluster)
+    found = list_trials_in(inputs, include_set_aside=config.include_aborted)
+    paths: list[Path | RemoteFile] = [*found.local, *found.remote]
     if not paths:
         aside = (
             f" ({len(found.set_aside)} set aside in {' or '.join(f'{d}/' for d in SET_ASIDE_DIRS)}; "

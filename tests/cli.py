@@ -88,3 +88,13 @@ def assert_clean_error(result: Result, match: str) -> str:
     assert len(lines) == 1 and lines[0].startswith("error: "), result
     assert match in lines[0], lines[0]
     return lines[0]
+
+
+def assert_error_line(result: Result, match: str) -> str:
+    """Like `assert_clean_error`, for commands that print progress first: a non-zero exit, no
+    traceback, exactly one `error: …` line on stderr, holding `match`; returns it."""
+    assert result.code != 0, result
+    assert "Traceback" not in result.err + result.out, result
+    errors = [line for line in result.err.splitlines() if line.startswith("error: ")]
+    assert len(errors) == 1 and match in errors[0], result.err
+    return errors[0]

@@ -15,6 +15,11 @@ from schemas.trial import TrialWriter
 from sim.synthetic_phases import TrialSpec, rotate, slide, static, write_trial
 
 
+def dataset_files(root: Path) -> dict[str, bytes]:
+    """Every file of a dataset (or any tree) by its relative path: equal trees, equal bytes."""
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
 def sample_frame(
     *,
     speed: Sequence[Sequence[float]],

@@ -13,19 +13,8 @@ import pytest
 
 from labeller.catalog import build_catalog
 from sim.synthetic_phases import write_trial
-from tests.cli import Result, slipkit
-from tests.labeller.conftest import standard_specs
-
-
-def _files(root: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
-
-
-def _one_error(proc: Result, match: str) -> None:
-    assert proc.code != 0, proc
-    assert "Traceback" not in proc.err + proc.out
-    errors = [line for line in proc.err.splitlines() if line.startswith("error: ")]
-    assert len(errors) == 1 and match in errors[0], proc.err
+from tests.cli import assert_error_line, slipkit
+from tests.labeller.conftest import dataset_files, standard_specs
 
 
 @pytest.fixture
@@ -98,7 +87,7 @@ def test_export_from_a_catalogue_equals_the_export_of_its_files(collection: Path
     names = [f"trial_{i}.mcap" for i in (0, 1, 3, 4)]  # planar and sphere
     by_files = slipkit("export", *(str(collection / n) for n in names), "-o", str(tmp_path / "b"))
     assert by_files.code == 0, by_files
-    assert _files(tmp_path / "a") == _files(tmp_path / "b")
+    assert dataset_files(tmp_path / "a") == dataset_files(tmp_path / "b")
 
 
 def test_a_changed_file_is_refused_not_used(collection: Path, tmp_path: Path) -> None:
@@ -106,7 +95,7 @@ def test_a_changed_file_is_refused_not_used(collection: Path, tmp_path: Path) ->
     assert slipkit("catalog", str(collection), "-o", str(catalog)).code == 0
     with (collection / "trial_1.mcap").open("ab") as f:
         f.write(b"\0")  # grown since
-    _one_error(
+    assert_error_line(
         slipkit("export", "--catalog", str(catalog), "--where", "healthy", "-o", str(tmp_path / "a")),
         "changed since they were catalogued: " + str((collection / "trial_1.mcap").resolve()),
     )
@@ -118,7 +107,7 @@ def test_a_changed_file_is_refused_not_used(collection: Path, tmp_path: Path) ->
     assert b"trial_4" in data
     path.write_bytes(bytes(data).replace(b"trial_4", b"trial_Z"))  # its metadata, uncompressed
     os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns))
-    _one_error(
+    assert_error_line(
         slipkit(
             "export", "--catalog", str(catalog), "--where", "trial_id = 'trial_4'", "-o", str(tmp_path / "b")
         ),
@@ -131,19 +120,23 @@ def test_bad_catalogue_input_is_one_error_line(collection: Path, tmp_path: Path)
     catalog = tmp_path / "catalog.parquet"
     assert slipkit("catalog", str(collection), "-o", str(catalog)).code == 0
     out = str(tmp_path / "ds")
-    _one_error(
+    assert_error_line(
         slipkit("export", "--catalog", str(catalog), "--where", "colour = 'red'", "-o", out), '"colour"'
     )
-    _one_error(slipkit("export", "--catalog", str(catalog), "--where", "surface =", "-o", out), "not a valid")
-    _one_error(
+    assert_error_line(
+        slipkit("export", "--catalog", str(catalog), "--where", "surface =", "-o", out), "not a valid"
+    )
+    assert_error_line(
         slipkit("export", "--catalog", str(catalog), "--where", "repeat > 99", "-o", out), "no catalogued"
     )
-    _one_error(slipkit("export", str(collection), "--catalog", str(catalog), "-o", out), "not both")
-    _one_error(slipkit("export", "--where", "healthy", "-o", out), "give --catalog")
+    assert_error_line(slipkit("export", str(collection), "--catalog", str(catalog), "-o", out), "not both")
+    assert_error_line(slipkit("export", "--where", "healthy", "-o", out), "give --catalog")
     (tmp_path / "junk.parquet").write_bytes(b"not parquet")
-    _one_error(slipkit("export", "--catalog", str(tmp_path / "junk.parquet"), "-o", out), "not a readable")
-    _one_error(slipkit("catalog", str(collection), "-o", str(tmp_path / "c.csv")), ".parquet")
+    assert_error_line(
+        slipkit("export", "--catalog", str(tmp_path / "junk.parquet"), "-o", out), "not a readable"
+    )
+    assert_error_line(slipkit("catalog", str(collection), "-o", str(tmp_path / "c.csv")), ".parquet")
     empty = tmp_path / "empty"
     empty.mkdir()
-    _one_error(slipkit("catalog", str(empty), "-o", str(tmp_path / "e.parquet")), "no trial files")
+    assert_error_line(slipkit("catalog", str(empty), "-o", str(tmp_path / "e.parquet")), "no trial files")
     assert not (tmp_path / "ds").exists() and not (tmp_path / "e.parquet").exists()

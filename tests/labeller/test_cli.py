@@ -8,15 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from labeller.windowview import open_split
-from tests.cli import Result, slipkit
-
-
-def _one_error_line(proc: Result, match: str) -> None:
-    """Progress lines may come first; exactly one `error: …` line."""
-    assert proc.code != 0, proc
-    assert "Traceback" not in proc.err + proc.out
-    errors = [line for line in proc.err.splitlines() if line.startswith("error: ")]
-    assert len(errors) == 1 and match in errors[0], proc.err
+from tests.cli import assert_error_line, slipkit
 
 
 def test_export_then_strict_failure(trial_dir: Path, tmp_path: Path) -> None:
@@ -49,7 +41,7 @@ def test_export_then_strict_failure(trial_dir: Path, tmp_path: Path) -> None:
     ]
     assert (out / "npy" / "train" / "samples_counts.npy").exists()
     assert not (out / "npy" / "train" / "pressure_counts.npy").exists()
-    _one_error_line(
+    assert_error_line(
         slipkit("export", str(trial_dir), "-o", str(tmp_path / "strict"), "--strict"),
         "3 of 9 trials are unusable",
     )
@@ -57,15 +49,15 @@ def test_export_then_strict_failure(trial_dir: Path, tmp_path: Path) -> None:
 
 
 def test_export_rejects_bad_options(trial_dir: Path, tmp_path: Path) -> None:
-    _one_error_line(
+    assert_error_line(
         slipkit("export", str(trial_dir), "-o", str(tmp_path / "a"), "--split", "0.8,0.2"),
         "--split takes three fractions",
     )
-    _one_error_line(
+    assert_error_line(
         slipkit("export", str(trial_dir), "-o", str(tmp_path / "b"), "--format", "hdf5"),
         "unknown format 'hdf5'",
     )
-    _one_error_line(
+    assert_error_line(
         slipkit("export", str(trial_dir), "-o", str(tmp_path / "c"), "--holdout", "colour=red"),
         "holdout key must be one of",
     )
@@ -90,4 +82,6 @@ def test_label_prints_summaries(trial_dir: Path) -> None:
     assert "per stroke (2)" in proc.out  # trial_0 has /maneuver/state
     assert "slip segments (3)" in proc.out  # trial_1 has none
     assert "47.8% of labelled" in proc.out  # 550 of 1150
-    _one_error_line(slipkit("label", str(trial_dir / "corrupt.mcap")), "1 of 1 trials could not be labelled")
+    assert_error_line(
+        slipkit("label", str(trial_dir / "corrupt.mcap")), "1 of 1 trials could not be labelled"
+    )

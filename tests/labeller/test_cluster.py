@@ -15,18 +15,8 @@ import pytest
 from distributed import Client, LocalCluster
 
 from sim.synthetic_phases import TrialSpec, rotate, slide, static, write_trial
-from tests.cli import Result, slipkit, slipkit_popen
-
-
-def _files(root: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
-
-
-def _one_error(proc: Result, match: str) -> None:
-    assert proc.code != 0, proc
-    assert "Traceback" not in proc.err + proc.out
-    errors = [line for line in proc.err.splitlines() if line.startswith("error: ")]
-    assert len(errors) == 1 and match in errors[0], proc.err
+from tests.cli import assert_error_line, slipkit, slipkit_popen
+from tests.labeller.conftest import dataset_files
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +72,7 @@ def test_a_local_cluster_gives_the_same_bytes(
 ) -> None:
     proc = slipkit("export", str(long_trials), "-o", str(tmp_path / "ds"), "--cluster", "local:2")
     assert proc.code == 0, proc
-    assert _files(tmp_path / "ds") == _files(single_process)
+    assert dataset_files(tmp_path / "ds") == dataset_files(single_process)
 
 
 def test_a_killed_worker_changes_nothing(
@@ -105,7 +95,7 @@ def test_a_killed_worker_changes_nothing(
     assert export.returncode == 0, err
     assert victim not in client.scheduler_info()["workers"]  # it did die (a new worker replaced it)
     assert client.run_on_scheduler(_rerun_tasks), "no task was run again"
-    assert _files(tmp_path / "ds") == _files(single_process)
+    assert dataset_files(tmp_path / "ds") == dataset_files(single_process)
 
 
 def test_cluster_errors_are_one_line(long_trials: Path, tmp_path: Path) -> None:
@@ -113,12 +103,12 @@ def test_cluster_errors_are_one_line(long_trials: Path, tmp_path: Path) -> None:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     out = str(tmp_path / "ds")
-    _one_error(
+    assert_error_line(
         slipkit("export", str(long_trials), "-o", out, "--cluster", f"tcp://127.0.0.1:{port}"),
         "no Dask scheduler",
     )
-    _one_error(
+    assert_error_line(
         slipkit("export", str(long_trials), "-o", out, "--cluster", "everywhere"), "use local, local:N"
     )
-    _one_error(slipkit("export", str(long_trials), "-o", out, "--cluster", "local:0"), "1..256")
+    assert_error_line(slipkit("export", str(long_trials), "-o", out, "--cluster", "local:0"), "1..256")
     assert not (tmp_path / "ds").exists()

@@ -15,6 +15,7 @@ from labeller.config import SPLITS, Balance, ExportConfig, Format, Holdout, Labe
 from labeller.errors import DatasetExistsError, LabelConfigError, UnusableTrialError
 from labeller.pipeline import ExportResult, export_dataset
 from labeller.windowview import open_split
+from tests.labeller.conftest import dataset_files
 
 ALL = (Format.PARQUET, Format.NPY, Format.MAT)
 W = 100
@@ -27,10 +28,6 @@ def _export(inputs: list[Path], out: Path, **kwargs: object) -> ExportResult:
 @pytest.fixture(scope="module")
 def dataset(trial_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> ExportResult:
     return _export([trial_dir], tmp_path_factory.mktemp("export") / "ds")
-
-
-def _files(root: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
 
 
 def _scan(root: Path, table: str) -> pl.DataFrame:
@@ -163,7 +160,7 @@ def test_card_records_hashes_thresholds_and_the_table(dataset: ExportResult, tri
 def test_same_inputs_give_identical_bytes(dataset: ExportResult, trial_dir: Path, tmp_path: Path) -> None:
     files = sorted(trial_dir.iterdir(), reverse=True)  # another input order, files not a folder
     again = _export(files, tmp_path / "again")
-    assert _files(again.root) == _files(dataset.root)
+    assert dataset_files(again.root) == dataset_files(dataset.root)
 
 
 def test_seed_and_thresholds_change_the_dataset(

@@ -17,18 +17,8 @@ import pytest
 from bench.s3server import S3Server, s3_server
 from schemas.errors import RemoteError
 from schemas.remote import RemoteConfig, fetch, stat
-from tests.cli import Result, slipkit
-
-
-def _files(root: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
-
-
-def _one_error(proc: Result, match: str) -> None:
-    assert proc.code != 0, proc
-    assert "Traceback" not in proc.err + proc.out
-    errors = [line for line in proc.err.splitlines() if line.startswith("error: ")]
-    assert len(errors) == 1 and match in errors[0], proc.err
+from tests.cli import assert_error_line, slipkit
+from tests.labeller.conftest import dataset_files
 
 
 @pytest.fixture(scope="module")
@@ -80,9 +70,9 @@ def test_export_from_and_to_the_bucket_equals_the_local_export(
     assert "dataset s3://datasets-bucket/slip/v1" in proc.out
     fs = fsspec.filesystem("s3", skip_instance_cache=True)
     fs.get("datasets-bucket/slip/v1/", str(tmp_path / "remote"), recursive=True)
-    assert _files(tmp_path / "remote") == _files(local)  # byte-identical, card included
-    _one_error(slipkit("export", bucket, "-o", "s3://datasets-bucket/slip/v1"), "already holds files")
-    _one_error(
+    assert dataset_files(tmp_path / "remote") == dataset_files(local)  # byte-identical, card included
+    assert_error_line(slipkit("export", bucket, "-o", "s3://datasets-bucket/slip/v1"), "already holds files")
+    assert_error_line(
         slipkit("export", bucket, "-o", "s3://no-bucket-here/v1"), "bucket 'no-bucket-here' does not exist"
     )
 
@@ -121,7 +111,7 @@ def test_catalogue_of_the_bucket_and_export_by_query(
     assert sorted(t["trial_id"] for t in card["trials"]) == ["trial_1", "trial_4"]
     fs = fsspec.filesystem("s3", skip_instance_cache=True)
     fs.put_file(str(good_trials[0]), "lab-trials/campaign/trial_1.mcap")  # replaced since
-    _one_error(
+    assert_error_line(
         slipkit(
             "export", "--catalog", str(catalog), "--where", "surface = 'sphere'", "-o", str(tmp_path / "x")
         ),
@@ -133,12 +123,14 @@ def test_catalogue_of_the_bucket_and_export_by_query(
 
 def test_store_errors_are_one_line(s3: S3Server, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     out = str(tmp_path / "ds")
-    _one_error(slipkit("export", "s3://no-such-bucket/trials", "-o", out), "s3://no-such-bucket/trials")
-    _one_error(slipkit("info", "s3://lab-trials/campaign/missing.mcap"), "not found")
+    assert_error_line(
+        slipkit("export", "s3://no-such-bucket/trials", "-o", out), "s3://no-such-bucket/trials"
+    )
+    assert_error_line(slipkit("info", "s3://lab-trials/campaign/missing.mcap"), "not found")
     with pytest.raises(RemoteError, match="not found"):
         stat("s3://lab-trials/campaign/missing.mcap")
     monkeypatch.setenv("AWS_ENDPOINT_URL", "http://127.0.0.1:9")  # nothing listens: unreachable
-    _one_error(slipkit("label", "s3://lab-trials/campaign", timeout=120), "Could not connect")
+    assert_error_line(slipkit("label", "s3://lab-trials/campaign", timeout=120), "Could not connect")
     assert not (tmp_path / "ds").exists()
 
 
@@ -148,8 +140,8 @@ def test_an_unauthorised_client_is_refused(
     with s3_server("127.0.0.1", check_auth=True) as guarded:
         for name, value in guarded.environment().items():
             monkeypatch.setenv(name, value)  # keys the server does not know
-        _one_error(
+        assert_error_line(
             slipkit("catalog", "s3://lab-trials/campaign", "-o", str(tmp_path / "c.parquet")), "access denied"
         )
-        _one_error(slipkit("export", str(good_trials[0]), "-o", "s3://datasets/x"), "access denied")
+        assert_error_line(slipkit("export", str(good_trials[0]), "-o", "s3://datasets/x"), "access denied")
     assert not (tmp_path / "c.parquet").exists()
