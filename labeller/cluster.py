@@ -62,6 +62,11 @@ def cluster_executor(config: ClusterConfig) -> Iterator[Executor]:
         from distributed.scheduler import KilledWorker
     except ImportError as exc:
         raise ClusterError("--cluster needs Dask: pip install 'slipkit[cluster]'") from exc
+    quiet = not logging.getLogger().isEnabledFor(logging.INFO)
+    if quiet:
+        # Dask logs to stderr itself (INFO on start and close, with tracebacks of benign races
+        # at shutdown); without -v the export's own progress and error line are what a user sees
+        logging.getLogger("distributed").setLevel(logging.ERROR)
     cluster = None
     try:
         if config.address is None:
@@ -71,7 +76,7 @@ def cluster_executor(config: ClusterConfig) -> Iterator[Executor]:
                 processes=True,
                 host="127.0.0.1",
                 dashboard_address=None,
-                silence_logs=logging.WARNING,
+                silence_logs=logging.ERROR if quiet else logging.INFO,
             )
         client = Client(cluster if cluster is not None else config.address, timeout=CONNECT_TIMEOUT_S)
     except (OSError, TimeoutError) as exc:

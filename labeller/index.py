@@ -113,6 +113,17 @@ def index_trial(source: Path | RemoteFile, staged: Path, config: ExportConfig) -
     )
 
 
+def index_or_reason(
+    source: Path | RemoteFile, staged: Path, config: ExportConfig
+) -> TrialIndex | UnusableTrialError:
+    """`index_trial`, an unusable trial returned rather than raised: an expected outcome, which a
+    cluster's worker would otherwise log as a failed task."""
+    try:
+        return index_trial(source, staged, config)
+    except UnusableTrialError as exc:
+        return exc
+
+
 def _name(source: Path | RemoteFile) -> str:
     return source.name if isinstance(source, Path) else source.url.rstrip("/").rsplit("/", 1)[-1]
 
@@ -135,7 +146,7 @@ def index_trials(
     if progress:
         progress.start("labelling", len(paths))
     todo = iter(enumerate(paths))
-    pending: deque[tuple[str, Future[TrialIndex]]] = deque()
+    pending: deque[tuple[str, Future[TrialIndex | UnusableTrialError]]] = deque()
     in_flight = config.threads if executor is None else max(len(paths), 1)
     with contextlib.ExitStack() as stack:
         pool = executor or stack.enter_context(
@@ -147,7 +158,9 @@ def index_trials(
             if nxt is not None:
                 k, path = nxt
                 name = _name(path)
-                pending.append((name, pool.submit(index_trial, path, staging / f"{k:06d}.parquet", config)))
+                pending.append(
+                    (name, pool.submit(index_or_reason, path, staging / f"{k:06d}.parquet", config))
+                )
 
         for _ in range(in_flight):
             submit_next()
@@ -156,6 +169,8 @@ def index_trials(
             submit_next()
             try:
                 item = future.result()
+                if isinstance(item, UnusableTrialError):
+                    raise item
                 if item.trial_id in seen:
                     item.staged.unlink()
                     raise UnusableTrialError(
