@@ -114,7 +114,9 @@ def main() -> None:
         files = [write_trial(trials, campaign_spec(k, args.trial_minutes)) for k in range(n_trials)]
         generate_s = time.perf_counter() - start
         trial_mb = sum(p.stat().st_size for p in files) / 1e6
-        single, cluster, remote = [], [], []
+        single: list[float] = []
+        cluster: list[float] = []
+        remote: list[float] = []
         digests: dict[str, set[str]] = {"single": set(), "cluster": set(), "s3": set()}
         with s3_server() as server:
             env = server.environment()
