@@ -194,7 +194,7 @@ def register(app: typer.Typer) -> None:
     def export_bag_command(
         names: Annotated[
             list[str],
-            typer.Argument(metavar="TRIALS...", help="Trial files (NAME.mcap), as paths or fsspec URLs."),
+            typer.Argument(metavar="TRIALS", help="Trial files (NAME.mcap), as paths or fsspec URLs."),
         ],
         out_dir: Annotated[
             Path, typer.Option("-o", "--out-dir", help="Directory for the bags (created if missing).")

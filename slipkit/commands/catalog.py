@@ -19,7 +19,7 @@ def register(app: typer.Typer) -> None:
         inputs: Annotated[
             list[str],
             typer.Argument(
-                metavar="TRIALS...",
+                metavar="TRIALS",
                 help="Trial files or folders (searched recursively, but for their aborted/ and "
                 "rejected/ folders), as paths or fsspec URLs (s3://bucket/prefix).",
             ),

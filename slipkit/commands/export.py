@@ -191,7 +191,7 @@ def register(app: typer.Typer) -> None:
         inputs: Annotated[
             list[str] | None,
             typer.Argument(
-                metavar="[TRIALS]...",
+                metavar="TRIALS",
                 help="Trial files (.mcap) or directories searched recursively (but for their "
                 "aborted/ and rejected/ folders; see --include-aborted), as paths or fsspec URLs "
                 "(s3://bucket/prefix). Or none, with --catalog.",
