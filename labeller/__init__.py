@@ -43,6 +43,7 @@ from labeller.errors import (
     InvalidSamplesError,
     LabelConfigError,
     LabellerError,
+    MarkedBadError,
     MixedRateError,
     UnusableTrialError,
 )
@@ -96,6 +97,7 @@ __all__ = [
     "LabelledTrial",
     "LabellerError",
     "LoadedTrial",
+    "MarkedBadError",
     "MixedRateError",
     "NpyLayout",
     "ProgressHook",

@@ -55,6 +55,7 @@ class CardInputs:
     files: Mapping[str, str]  # format -> layout description
     damaged: Sequence[tuple[str, str]] = ()  # (file, damaged chunk whose messages were left out)
     mat_dropped: Sequence[tuple[str, str]] = ()  # (trial id, why its data.mat was not written)
+    marked_bad: Sequence[tuple[str, str]] = ()  # (file, review note): left out, marked bad
 
 
 def _split_stats(trials: Sequence[TrialEntry]) -> dict[str, Any]:
@@ -185,6 +186,7 @@ def build_card(inputs: CardInputs) -> dict[str, Any]:
             for t in trials
         ],
         "skipped": [{"file": f, "reason": r} for f, r in sorted(inputs.skipped)],
+        "marked_bad": [{"file": f, "note": n} for f, n in sorted(inputs.marked_bad)],
         "damaged_chunks": [{"file": f, "chunk": c} for f, c in sorted(inputs.damaged)],
         "files": dict(sorted(inputs.files.items())),
     }
@@ -313,6 +315,9 @@ def render_readme(card: Mapping[str, Any]) -> str:
     if card["skipped"]:
         out += ["", "## Skipped trials", ""]
         out += [f"- {s['file']}: {s['reason']}" for s in card["skipped"]]
+    if card.get("marked_bad"):
+        out += ["", "## Trials marked bad (left out)", ""]
+        out += [f"- {b['file']}" + (f": {b['note']}" if b["note"] else "") for b in card["marked_bad"]]
     if card.get("damaged_chunks"):
         out += ["", "## Damaged chunks left out (they fail their CRC)", ""]
         out += [f"- {d['file']}: {d['chunk']}" for d in card["damaged_chunks"]]

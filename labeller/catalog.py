@@ -4,7 +4,8 @@ A row holds where the file is (`url`: an absolute local path or a store URL), it
 (local: modification time in ns; a store: its ETag), SHA-256 and health, the message count and
 duration of each stream, and every field of the trial's `trial`, `rig` and `timing` metadata:
 trial fields under their own names (`surface`, `speed_mps`, …), the others prefixed (`rig_unit`,
-`timing_effective_rate_hz`, `timing_dropped_robot`, …). Lists are kept as JSON text.
+`timing_effective_rate_hz`, `timing_dropped_robot`, …), and the operator's `verdict` (`good`,
+`bad`, or "" for a trial never marked). Lists are kept as JSON text.
 
 Building it again over the same inputs reads only files that are new or whose size or version
 changed; rows of files that are gone from a folder catalogued again are dropped. A selection
@@ -88,13 +89,14 @@ def describe_trial(path: Path, *, url: str, version: str) -> dict[str, Any]:
         summary = summarize(path, check_crc=True)
     except (TrialError, OSError) as exc:
         reason = str(exc).replace(f"{path}: ", "").replace(str(path), row["file_name"])
-        return {**row, "health": "unreadable", "healthy": False, "problems": reason}
+        return {**row, "health": "unreadable", "healthy": False, "problems": reason, "verdict": ""}
     row |= {
         "health": summary.health,
         "crc": summary.crc,
         "healthy": summary.health != "partial" and not summary.problems and not summary.torn_tail,
         "problems": "; ".join(summary.problems),
         "duration_s": max((t.duration_s for t in summary.topics), default=0.0),
+        "verdict": _verdict(summary.metadata.get("review", {})),
     }
     for t in summary.topics:
         row[f"messages_{_slug(t.topic)}"] = t.messages
@@ -102,6 +104,12 @@ def describe_trial(path: Path, *, url: str, version: str) -> dict[str, Any]:
     for name in ("trial", "rig", "timing"):
         row |= _flatten(name, summary.metadata.get(name, {}))
     return row
+
+
+def _verdict(review: dict[str, Any]) -> str:
+    """The review's verdict ("" when unmarked), so `--where "verdict != 'bad'"` keeps those too."""
+    verdict = review.get("verdict", "")
+    return verdict if isinstance(verdict, str) else ""
 
 
 def _local_version(path: Path) -> tuple[str, int, str]:
@@ -152,7 +160,10 @@ def build_catalog(
     read = reused = 0
     for k, (url, size, version, source) in enumerate(items):
         old = known.get(url)
-        if old is not None and old["size_bytes"] == size and old["version"] == version:
+        # a row from before the verdict column is read again: a null verdict would fail every
+        # `verdict != 'bad'` (SQL's null is neither equal nor unequal)
+        unchanged = old is not None and (old["size_bytes"], old["version"]) == (size, version)
+        if old is not None and unchanged and old.get("verdict") is not None:
             rows.append(old)
             reused += 1
         else:

@@ -153,6 +153,7 @@ class ExportConfig:
     npy_layout: NpyLayout = NpyLayout.SAMPLES
     resample_hz: float | None = None  # resample every trial onto this frame rate first
     include_aborted: bool = False  # also read the aborted/ and rejected/ folders of input directories
+    include_bad: bool = False  # also export the trials marked bad (`slipkit mark --bad`)
     windows_per_batch: int = 4096
     threads: int = 2  # trials labelled concurrently; never changes the output
 
@@ -198,4 +199,5 @@ class ExportConfig:
             "npy_layout": str(self.npy_layout),
             "resample_hz": self.resample_hz,
             "include_aborted": self.include_aborted,
+            "include_bad": self.include_bad,
         }

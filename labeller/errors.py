@@ -19,6 +19,16 @@ class UnusableTrialError(LabellerError, ValueError):
     """A trial cannot go into a dataset: partial, corrupt, without /sync/sample or metadata."""
 
 
+class MarkedBadError(UnusableTrialError):
+    """The operator marked the trial bad (`slipkit mark --bad`): exports leave it out unless asked.
+
+    `note` is the review's note (an attribute: it travels with the error to a cluster's client)."""
+
+    def __init__(self, message: str, note: str = "") -> None:
+        super().__init__(message)
+        self.note = note
+
+
 class MixedRateError(LabellerError, ValueError):
     """The trials of one export have different frame rates (and no common rate was asked for)."""
 

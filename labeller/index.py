@@ -21,7 +21,7 @@ from labeller import export_parquet
 from labeller.annotate import TrialConditions
 from labeller.config import ExportConfig
 from labeller.contact import ContactCheck
-from labeller.errors import FrameError, UnusableTrialError
+from labeller.errors import FrameError, MarkedBadError, UnusableTrialError
 from labeller.label import STATUSES
 from labeller.samples import LabelledTrial, label_trial
 from labeller.sources import LoadedTrial, load_trial, sha256_file
@@ -65,6 +65,16 @@ class TrialIndex:
     contact: ContactCheck = field(default_factory=lambda: ContactCheck(rule="unrecorded"))
 
 
+@dataclass(frozen=True)
+class Indexed:
+    """Pass one's result: the usable trials (sorted by trial id), the unusable ones as (file,
+    reason), and those marked bad as (file, note), left out (ExportConfig.include_bad)."""
+
+    indexed: list[TrialIndex]
+    skipped: list[tuple[str, str]]
+    bad: list[tuple[str, str]]
+
+
 def label_loaded(loaded: LoadedTrial, config: ExportConfig) -> LabelledTrial:
     """Label and window a loaded trial as the export does with `config`."""
     try:
@@ -87,7 +97,7 @@ def index_trial(source: Path | RemoteFile, staged: Path, config: ExportConfig) -
     """Load, label and window one trial (a remote one downloaded first); write its samples table
     to `staged`."""
     path = fetch(source) if isinstance(source, RemoteFile) else source
-    loaded = load_trial(path, skip_damaged=True)
+    loaded = load_trial(path, skip_damaged=True, refuse_bad=not config.include_bad)
     labelled = label_loaded(loaded, config)
     export_parquet.write_table(labelled.frame, staged)
     frame = labelled.frame
@@ -134,7 +144,7 @@ def index_trials(
     config: ExportConfig,
     progress: ProgressHook | None,
     executor: Executor | None = None,
-) -> tuple[list[TrialIndex], list[tuple[str, str]]]:
+) -> Indexed:
     """Index every trial (sorted by trial id); unusable ones are returned as (file, reason).
 
     `executor` (labeller.cluster) runs the trials elsewhere, all submitted at once; by default
@@ -142,6 +152,7 @@ def index_trials(
     """
     indexed: list[TrialIndex] = []
     skipped: list[tuple[str, str]] = []
+    bad: list[tuple[str, str]] = []
     seen: dict[str, str] = {}
     if progress:
         progress.start("labelling", len(paths))
@@ -179,9 +190,12 @@ def index_trials(
                     )
                 seen[item.trial_id] = item.file
                 indexed.append(item)
+            except MarkedBadError as exc:  # the operator's choice, not a fault (strict mode allows it)
+                log.info("leaving out %s: %s", name, exc)
+                bad.append((name, exc.note))
             except UnusableTrialError as exc:
                 log.info("skipping %s: %s", name, exc)
                 skipped.append((name, str(exc)))
             if progress:
                 progress.advance(name)
-    return sorted(indexed, key=lambda i: i.trial_id), skipped
+    return Indexed(sorted(indexed, key=lambda i: i.trial_id), skipped, bad)

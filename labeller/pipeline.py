@@ -56,6 +56,7 @@ class ExportResult:
     skipped: tuple[tuple[str, str], ...]
     seconds: dict[str, float]  # wall time per phase (not written into the dataset)
     set_aside: tuple[Path | str, ...] = ()  # trials left out: in aborted/ or rejected/ of an input directory
+    marked_bad: tuple[tuple[str, str], ...] = ()  # trials left out as marked bad: (file, note)
 
 
 def _check_output(output: Path) -> None:
@@ -93,6 +94,8 @@ def _check_indexed(
     damaged: list[tuple[str, str]],
     paths: Sequence[Path | RemoteFile],
     config: ExportConfig,
+    *,
+    bad: Sequence[tuple[str, str]] = (),
 ) -> None:
     """Refuse what pass one found unusable: skipped trials, damaged chunks or invalid samples in
     strict mode, nothing usable, mixed frame rates, no window anywhere."""
@@ -106,7 +109,9 @@ def _check_indexed(
         raise UnusableTrialError(f"{len(damaged)} chunk(s) fail their CRC and strict mode is on: {listing}")
     if not indexed:
         listing = " ".join(reason for _, reason in skipped)
-        raise UnusableTrialError(f"none of the {len(paths)} trials is usable: {listing}")
+        if bad:
+            listing += f" {len(bad)} marked bad: {', '.join(f for f, _ in bad)} (--include-bad exports them)."
+        raise UnusableTrialError(f"none of the {len(paths)} trials is usable: {listing.strip()}")
     if config.resample_hz is None:
         check_rates([(i.file, i.frame_rate_hz) for i in indexed], config.window.length)
     invalid = [i for i in indexed if i.invalid.get("total", 0)]
@@ -224,10 +229,13 @@ def export_dataset(
         raise DatasetWriteError(f"{output}: cannot create the dataset: {exc.strerror or exc}") from exc
     try:
         started = time.perf_counter()
-        indexed, skipped = index_trials(paths, build / STAGING, config, progress, executor)
+        found_trials = index_trials(paths, build / STAGING, config, progress, executor)
+        indexed, skipped, bad = found_trials.indexed, found_trials.skipped, found_trials.bad
         seconds = {"label": time.perf_counter() - started}
         damaged = [(i.file, line) for i in indexed for line in i.damage]
-        _check_indexed(indexed, skipped, damaged, paths, config)
+        if bad:
+            log.info("left out %d trials marked bad: %s", len(bad), ", ".join(f for f, _ in bad))
+        _check_indexed(indexed, skipped, damaged, paths, config, bad=bad)
         _assign(indexed, config)
         _balance(indexed, config)
         started = time.perf_counter()
@@ -241,6 +249,7 @@ def export_dataset(
                 table=writers.table,
                 files=file_notes(config),
                 mat_dropped=writers.mat_dropped,
+                marked_bad=bad,
             )
         )
         (build / "card.json").write_text(card_json(card), encoding="utf-8")
@@ -260,5 +269,10 @@ def export_dataset(
         shutil.rmtree(build, ignore_errors=True)
         raise
     return ExportResult(
-        root=output, card=card, skipped=tuple(skipped), seconds=seconds, set_aside=tuple(found.set_aside)
+        root=output,
+        card=card,
+        skipped=tuple(skipped),
+        seconds=seconds,
+        set_aside=tuple(found.set_aside),
+        marked_bad=tuple(bad),
     )

@@ -1,7 +1,8 @@
 """Finding trial files and loading the frames the labeller needs (the only I/O on trials).
 
 Unfinished (`.mcap.partial`), unreadable, incomplete or metadata-less trials raise
-UnusableTrialError with a reason a user can act on; the exporter lists them and skips them.
+UnusableTrialError with a reason a user can act on; the exporter lists them and skips them. A
+trial the operator marked bad (its `review` record) is refused with MarkedBadError when asked.
 Directories are searched recursively, except the folders a campaign sets interrupted or refused
 trials aside in (`aborted/`, `rejected/`): those are read only when asked, or named directly.
 """
@@ -16,9 +17,9 @@ from pathlib import Path
 
 import polars as pl
 
-from labeller.errors import UnusableTrialError
+from labeller.errors import MarkedBadError, UnusableTrialError
 from schemas.errors import MetadataError, TrialError
-from schemas.metadata import Calibration, ContactInfo, RigInfo, TrialInfo
+from schemas.metadata import Calibration, ContactInfo, Review, RigInfo, TrialInfo
 from schemas.remote import RemoteConfig, RemoteFile, fetch, is_url, list_trials, local_path
 from schemas.topics import MANEUVER_STATE, SYNC_SAMPLE
 from schemas.trial import PARTIAL_SUFFIX, TrialReader
@@ -44,6 +45,7 @@ class LoadedTrial:
     damage: tuple[str, ...] = ()  # damaged chunks left out (with skip_damaged), one line each
     contact: ContactInfo | None = None  # how its contact is decided (None: a trial without the record)
     tare_noise_counts: float | None = None  # the unit's mean Padc noise at its tare (None: unknown)
+    review: Review | None = None  # the operator's verdict (None: never marked)
 
 
 def is_trial_name(path: Path) -> bool:
@@ -151,11 +153,12 @@ def _check_calibration(reader: TrialReader) -> Calibration | None:
         return None
 
 
-def load_trial(path: Path, *, skip_damaged: bool = False) -> LoadedTrial:
+def load_trial(path: Path, *, skip_damaged: bool = False, refuse_bad: bool = False) -> LoadedTrial:
     """Metadata, /sync/sample and (if recorded) /maneuver/state of a finished trial.
 
     A chunk failing its CRC makes the trial unusable, or with `skip_damaged` its messages are
-    left out and `damage` says so.
+    left out and `damage` says so. With `refuse_bad`, a trial marked bad raises MarkedBadError
+    before its streams are read.
     """
     if path.name.endswith(PARTIAL_SUFFIX):
         raise UnusableTrialError(
@@ -168,7 +171,9 @@ def load_trial(path: Path, *, skip_damaged: bool = False) -> LoadedTrial:
                     f"{path.name} is incomplete (no index or a damaged tail); "
                     f"run `slipkit recover` on it first."
                 )
-            trial, rig, contact = reader.trial, reader.rig, reader.contact
+            trial, rig, contact, review = reader.trial, reader.rig, reader.contact, reader.review
+            if refuse_bad and review is not None and review.bad:
+                raise marked_bad(path, review)
             calibration = _check_calibration(reader)
             if rig is None:
                 raise UnusableTrialError(
@@ -196,7 +201,14 @@ def load_trial(path: Path, *, skip_damaged: bool = False) -> LoadedTrial:
         damage=damage,
         contact=contact,
         tare_noise_counts=unit_tare_noise(calibration, rig.unit),
+        review=review,
     )
+
+
+def marked_bad(path: Path, review: Review) -> MarkedBadError:
+    """The error naming a trial marked bad, and why."""
+    why = f": {review.note}" if review.note else ""
+    return MarkedBadError(f"{path.name} is marked bad{why}", note=review.note)
 
 
 def unit_tare_noise(calibration: Calibration | None, unit: int) -> float | None:

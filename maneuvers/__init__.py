@@ -9,7 +9,7 @@
 * `executor`: one maneuver on an arm, one `CycleRecord` per control cycle.
 * `plan` (with `planfile`, typed TOML reads): campaign TOML → validated trial specs;
   `planrig`: a rig file under the plan's `[rig]` (`slipkit run --rig`);
-  `campaign`: runs and records them.
+  `campaign`: runs and records them; `review`: what is recorded, marked bad and left.
 """
 
 from maneuvers.arm import Arm, ArmState, UrArm, normal_force_n, sensor_to_base
@@ -20,6 +20,8 @@ from maneuvers.campaign import (
     RigProvider,
     TrialReport,
     check_outputs,
+    select_trials,
+    trial_status,
 )
 from maneuvers.errors import (
     ArmConnectionError,
@@ -50,6 +52,7 @@ from maneuvers.paths import (
     static_hold,
 )
 from maneuvers.plan import Plan, RigSettings, SurfaceSpec, TrialEstimate, TrialSpec, load_plan, parse_plan
+from maneuvers.review import CampaignProgress, campaign_progress, next_trial
 from maneuvers.safety import SafetyEnvelope, SafetyLimits, SafetyStatus, Violation, ViolationKind
 from maneuvers.surfaces import SurfaceModel, surface_model
 from schemas.vocabulary import Phase
@@ -60,6 +63,7 @@ __all__ = [
     "ArmState",
     "AsteriskSpec",
     "CampaignConfig",
+    "CampaignProgress",
     "CampaignRunner",
     "ContactPhase",
     "CycleRecord",
@@ -98,13 +102,17 @@ __all__ = [
     "ViolationKind",
     "asterisk",
     "build_profile",
+    "campaign_progress",
     "check_maneuver",
     "check_outputs",
     "load_plan",
+    "next_trial",
     "normal_force_n",
     "parse_plan",
     "pendulum",
+    "select_trials",
     "sensor_to_base",
     "static_hold",
     "surface_model",
+    "trial_status",
 ]

@@ -18,6 +18,12 @@ where possible (else left ``.partial``, recoverable), moved to ``OUT/aborted/``,
 campaign. ``resume`` skips the recorded trials and records the others again: a stray
 ``OUT/NAME.mcap`` without a completed outcome is moved to ``OUT/aborted/`` first, with a warning.
 
+A trial whose file the operator marked bad (its `review` record, `slipkit mark --bad`) does not
+count as recorded either: recording it again (``resume``, or a selection of trials, `only`) moves
+its file to ``OUT/rejected/``, review and all, never over another file. A selection runs just the
+named trials; the plan's other trials, recorded or not, are no concern of it, and files the named
+ones left are set aside as ``resume`` would.
+
 A stop signal must not land in the middle of a write in the main thread (it would tear the
 record being serialised), of a call to the arm, nor while a trial is being finished or set
 aside: the runner's `maneuvers.interrupts.InterruptGate` holds it there and raises it when that
@@ -28,6 +34,7 @@ for a trial to finish and leaves its ``.partial`` (in ``OUT/aborted/``).
 from __future__ import annotations
 
 import contextlib
+import difflib
 import logging
 import shutil
 import time
@@ -35,7 +42,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 from maneuvers.arm import Arm
 from maneuvers.errors import ManeuverError, PlanError
@@ -55,9 +62,19 @@ from recorder.trialsink import diagnostic_array
 from schemas import topics
 from schemas.writer import partial_path
 
+if TYPE_CHECKING:
+    from schemas.metadata import Review
+    from schemas.reader import TrialReader
+
 _log = logging.getLogger(__name__)
 
 ABORTED_DIR = "aborted"
+REJECTED_DIR = "rejected"  # where a trial marked bad goes once it is recorded again
+#: What `trial_status` finds for a trial in OUT/: recorded (maneuver completed, not marked bad),
+#: bad (marked bad), unfinished (a file without a completed maneuver), partial (only the
+#: interrupted recording's .partial), missing (no file).
+TRIAL_STATUSES = ("recorded", "bad", "unfinished", "partial", "missing")
+_CLOSEST = 3  # names suggested for an unknown trial name
 MANEUVER_DIAGNOSTIC = "maneuver"  # the /diagnostics entry naming a trial's outcome
 COMPLETED = "completed"  # its `outcome` value when the maneuver ran to its end
 FINISH_TIMEOUT_S = 30.0  # for the recording loop to finish a trial's file
@@ -99,6 +116,11 @@ class CampaignConfig:
     recorder_rig: RigConfig = field(default_factory=RigConfig)
     git_revision: str = ""
     detector: SideConsumer | None = None  # a live detector beside every trial (its owner closes it)
+    only: tuple[str, ...] | None = None  # run just these trials of the plan (None: every pending one)
+
+    def __post_init__(self) -> None:
+        if self.only is not None and not self.only:
+            raise ManeuverError("CampaignConfig.only: name at least one trial (None runs them all)")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -128,27 +150,69 @@ def finished_path(out_dir: Path, trial: TrialSpec) -> Path:
 def maneuver_outcome(path: Path) -> str | None:
     """The maneuver outcome a trial file records (``completed``, ``force_limit``, ...), or None
     when it records none or cannot be read."""
+    return _read_trial(path)[0]
+
+
+def review_of(path: Path) -> Review | None:
+    """The operator's review of a trial file (None: never marked, or unreadable)."""
+    return _read_trial(path)[1]
+
+
+def _read_trial(path: Path) -> tuple[str | None, Review | None]:
+    """A trial file's maneuver outcome and review, in one read."""
     from schemas.reader import TrialReader  # polars: only a run that meets a trial file reads one
 
-    outcome: str | None = None
     try:
         with TrialReader(path) as reader:
-            if topics.DIAGNOSTICS not in reader.channels:
-                return None
-            for _, array in reader.messages(topics.DIAGNOSTICS):
-                for status in array.status:
-                    if status.name == MANEUVER_DIAGNOSTIC:
-                        outcome = {kv.key: kv.value for kv in status.values}.get("outcome")
+            return _outcome(reader), _review(reader)
     except Exception as exc:  # a damaged or foreign file records no outcome we can trust
         _log.info("%s: no maneuver outcome read (%s)", path, exc)
+        return None, None
+
+
+def _outcome(reader: TrialReader) -> str | None:
+    outcome: str | None = None
+    if topics.DIAGNOSTICS not in reader.channels:
         return None
+    for _, array in reader.messages(topics.DIAGNOSTICS):
+        for status in array.status:
+            if status.name == MANEUVER_DIAGNOSTIC:
+                outcome = {kv.key: kv.value for kv in status.values}.get("outcome")
     return outcome
 
 
-def is_recorded(out_dir: Path, trial: TrialSpec) -> bool:
-    """Whether `trial` is recorded: its file is in `out_dir` and its maneuver completed."""
+def _review(reader: TrialReader) -> Review | None:
+    from schemas.errors import MetadataError
+
+    try:
+        return reader.review
+    except MetadataError as exc:  # unreadable: as if unmarked (`slipkit info` names the fault)
+        _log.warning("%s: ignoring its review: %s", reader.path, exc)
+        return None
+
+
+def trial_status(out_dir: Path, trial: TrialSpec) -> str:
+    """What `out_dir` holds of `trial`: one of TRIAL_STATUSES (reads its file once)."""
     path = finished_path(out_dir, trial)
-    return path.is_file() and maneuver_outcome(path) == COMPLETED
+    if path.is_file():
+        outcome, review = _read_trial(path)
+        if review is not None and review.bad:
+            return "bad"
+        return "recorded" if outcome == COMPLETED else "unfinished"
+    if path.exists():  # a directory in the trial's place: not recorded
+        return "unfinished"
+    return "partial" if partial_path(path).exists() else "missing"
+
+
+def is_recorded(out_dir: Path, trial: TrialSpec) -> bool:
+    """Whether `trial` is recorded: its file is in `out_dir`, its maneuver completed and it is not
+    marked bad."""
+    return trial_status(out_dir, trial) == "recorded"
+
+
+def is_marked_bad(out_dir: Path, trial: TrialSpec) -> bool:
+    """Whether `trial`'s file in `out_dir` is marked bad (`slipkit mark --bad`)."""
+    return trial_status(out_dir, trial) == "bad"
 
 
 def recorded(out_dir: Path, plan: Plan) -> list[TrialSpec]:
@@ -156,12 +220,37 @@ def recorded(out_dir: Path, plan: Plan) -> list[TrialSpec]:
     return [t for t in plan.trials if is_recorded(out_dir, t)]
 
 
-def check_outputs(plan: Plan, out_dir: Path, *, resume: bool) -> list[TrialSpec]:
-    """The trials to run; raise if earlier results would be silently overwritten or mixed."""
-    done = recorded(out_dir, plan)
-    names = {t.name for t in done}
-    todo = [t for t in plan.trials if t.name not in names]
-    stray = [t for t in todo if finished_path(out_dir, t).exists()]
+def select_trials(plan: Plan, names: tuple[str, ...]) -> list[TrialSpec]:
+    """The plan's trials named (a trailing `.mcap` allowed), in plan order; PlanError naming the
+    closest names for one the plan lacks."""
+    by_name = {t.name: t for t in plan.trials}
+    wanted = {n.removesuffix(".mcap") for n in names}
+    unknown = sorted(wanted - by_name.keys())
+    if unknown:
+        closest = difflib.get_close_matches(unknown[0], list(by_name), n=_CLOSEST, cutoff=0.0)
+        raise PlanError(
+            f"plan {plan.name} has no trial {unknown[0]!r}; the closest: {', '.join(closest) or 'none'} "
+            "(`slipkit run PLAN --dry-run` lists them all)"
+        )
+    return [t for t in plan.trials if t.name in wanted]
+
+
+def check_outputs(
+    plan: Plan, out_dir: Path, *, resume: bool, only: tuple[str, ...] | None = None
+) -> list[TrialSpec]:
+    """The trials to run; raise if earlier results would be silently overwritten or mixed.
+
+    With `only`, just those trials (none of them may be recorded already); their files in OUT/ are
+    set aside by the run, as with `resume`."""
+    if only is not None:
+        return _check_selection(plan, out_dir, only)
+    status = {t.name: trial_status(out_dir, t) for t in plan.trials}
+    done = [t for t in plan.trials if status[t.name] == "recorded"]
+    todo = [t for t in plan.trials if status[t.name] != "recorded"]
+    bad = [t for t in todo if status[t.name] == "bad"]
+    stray = [t for t in todo if status[t.name] == "unfinished"]
+    if bad and not resume:
+        raise ManeuverError(_marked_bad_line(out_dir, bad[0], len(bad)))
     if done and not resume:
         raise ManeuverError(
             f"{len(done)} of {len(plan.trials)} trials are already recorded in {out_dir} "
@@ -184,6 +273,31 @@ def check_outputs(plan: Plan, out_dir: Path, *, resume: bool) -> list[TrialSpec]
     return todo
 
 
+def _marked_bad_line(out_dir: Path, trial: TrialSpec, count: int) -> str:
+    path = finished_path(out_dir, trial)
+    review = review_of(path)
+    note = f" ({review.note})" if review is not None and review.note else ""
+    others = f" (and {count - 1} more)" if count > 1 else ""
+    return (
+        f"{path} is marked bad{note}{others}; record it again with --resume (every trial not "
+        f"recorded) or --only {trial.name}, which move the old file to {out_dir / REJECTED_DIR}, "
+        f"or keep it: `slipkit mark {path} --good`."
+    )
+
+
+def _check_selection(plan: Plan, out_dir: Path, only: tuple[str, ...]) -> list[TrialSpec]:
+    """The selected trials; ManeuverError if one of them is recorded (and not marked bad)."""
+    chosen = select_trials(plan, only)
+    for trial in chosen:
+        if is_recorded(out_dir, trial):
+            path = finished_path(out_dir, trial)
+            raise ManeuverError(
+                f"{trial.name} is already recorded in {out_dir}; `slipkit mark {path} --bad` it to "
+                "record it again."
+            )
+    return chosen
+
+
 def _set_trial_aside(out_dir: Path, trial: TrialSpec) -> Path | None:
     """Move whatever file `trial` left in `out_dir` (finished or `.partial`) to OUT/aborted/;
     where the first one is now (None: there was none)."""
@@ -201,9 +315,9 @@ def _set_trial_aside(out_dir: Path, trial: TrialSpec) -> Path | None:
     return kept
 
 
-def _set_aside(path: Path) -> Path:
-    """Move a file into OUT/aborted/ under a free name."""
-    folder = path.parent / ABORTED_DIR
+def _set_aside(path: Path, into: str = ABORTED_DIR) -> Path:
+    """Move a file into OUT/aborted/ (or `into`) under a free name."""
+    folder = path.parent / into
     folder.mkdir(exist_ok=True)
     target = folder / path.name
     stem, mcap, rest = path.name.rpartition(".mcap")  # trial names hold dots (2.5N)
@@ -216,8 +330,9 @@ def _set_aside(path: Path) -> Path:
 
 
 class CampaignRunner:
-    """Runs the pending trials of `plan`; `on_trial` hears of each one as it ends (`reports`
-    holds them all, also when `run` raises)."""
+    """Runs the pending trials of `plan` (or those `config.only` selects); `on_trial` hears of each
+    one as it ends (`reports` holds them all, also when `run` raises; a selection reports no
+    skipped trials)."""
 
     def __init__(
         self,
@@ -235,9 +350,19 @@ class CampaignRunner:
         self.on_trial = on_trial
         self.reports: list[TrialReport] = []
         self.gate = InterruptGate()
+        #: The running trial's recording and the executor's newest cycle, for a live display
+        #: (the operator's console reads them from its own thread; each is one reference).
+        self.recording: _Recording | None = None
+        self.last_cycle: CycleRecord | None = None
         self._aborting = False
 
     # -- signals (called from the CLI's handler, in the main thread) -------------------------
+    @property
+    def session(self) -> RecordingSession | None:
+        """The running (or last) trial's recording session, once it started."""
+        recording = self.recording
+        return recording.session if recording is not None else None
+
     def interrupt(self, exc: BaseException) -> None:
         """A stop signal: raise `exc` in the running trial (the executor halts the arm and the
         trial is set aside) or, while the trial's file is written or finished, right after."""
@@ -252,12 +377,14 @@ class CampaignRunner:
     def run(self) -> list[TrialReport]:
         """Run every pending trial; stops at the first one that does not complete."""
         out = self.config.out_dir
-        todo = check_outputs(self.plan, out, resume=self.config.resume)
+        todo = check_outputs(self.plan, out, resume=self.config.resume, only=self.config.only)
         out.mkdir(parents=True, exist_ok=True)
         self._clear_way(todo)
         pending = {t.name for t in todo}
         self.reports = [TrialReport(trial=t, status="skipped", path=finished_path(out, t))
                         for t in self.plan.trials if t.name not in pending]  # fmt: skip
+        if self.config.only is not None:  # the others were not asked for, recorded or not
+            self.reports = []
         for report in self.reports:
             self._tell(report)
         for surface, trials in _by_surface(todo):
@@ -292,7 +419,10 @@ class CampaignRunner:
         for trial in todo:
             final = finished_path(out, trial)
             stale = partial_path(final)
-            if final.exists():
+            if final.is_file() and is_marked_bad(out, trial):
+                moved = _set_aside(final, REJECTED_DIR)
+                _log.warning("%s is marked bad: moved it to %s; the trial is recorded again", final, moved)
+            elif final.exists():
                 moved = _set_aside(final)
                 _log.warning(
                     "%s records no completed maneuver: moved it to %s; the trial is recorded again",
@@ -319,6 +449,7 @@ class CampaignRunner:
         self, trial: TrialSpec, endpoints: RigEndpoints, arm: Arm, sensor: FtStream | None
     ) -> TrialReport:
         recording = _Recording(lambda zero: self._session(trial, endpoints, zero, sensor))
+        self.recording, self.last_cycle = recording, None
         result: ExecutionResult | None = None
         try:
             result = self._execute(trial, arm, recording)
@@ -448,6 +579,7 @@ class CampaignRunner:
         rig = self.plan.rig
 
         def record(r: CycleRecord) -> None:
+            self.last_cycle = r
             session = recording.session
             if session is None:  # the move to the start pose and the zeroing: before the trial
                 return

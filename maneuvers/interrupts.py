@@ -21,8 +21,9 @@ class InterruptGate:
 
     The CLI's signal handler calls `interrupt(exc)`: `exc` is raised at once, or, inside a
     `hold()`, when the outermost hold ends (`hold(release=False)` keeps it for `release()`).
-    Only the main thread holds, and a handler runs between two of its bytecodes, so the plain
-    counter needs no lock.
+    Only the thread running the campaign holds (the main thread for `slipkit run`; the console's
+    worker thread, whose stops come by `post`), and a handler runs between two of its bytecodes,
+    so the plain counter needs no lock.
     """
 
     def __init__(self) -> None:
@@ -35,6 +36,13 @@ class InterruptGate:
             self.pending = self.pending or exc
             return
         raise exc
+
+    def post(self, exc: BaseException) -> None:
+        """Raise `exc` in the thread running the campaign at the end of its next hold (every
+        arm call is one: within a control cycle); called from another thread (the operator's
+        console), which it never raises in. One attribute store, so no lock a signal handler
+        could deadlock on."""
+        self.pending = self.pending or exc
 
     @contextlib.contextmanager
     def hold(self, *, release: bool = True) -> Iterator[None]:

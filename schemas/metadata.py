@@ -1,5 +1,5 @@
 """Typed, validated metadata records of a trial: `trial`, `rig`, `calibration`, `software`, `timing`,
-`contact`.
+`contact`, `detector`, `review`.
 
 Each record is stored as an MCAP metadata record whose values are the JSON encoding of each field,
 so any MCAP tool shows them as readable key/value pairs and they load back as the same dataclass.
@@ -392,7 +392,30 @@ class DetectorInfo(MetadataRecord):
         _finite("detector.rate_hz", self.rate_hz)
 
 
-METADATA_TYPES: dict[str, type[MetadataRecord]] = {
-    cls.record_name: cls
-    for cls in (TrialInfo, RigInfo, Calibration, SoftwareInfo, TimingReport, ContactInfo, DetectorInfo)
-}
+#: `review.verdict` values: the operator kept the trial, or marked it bad (exports skip it).
+VERDICTS = ("good", "bad")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Review(MetadataRecord):
+    """The operator's verdict on a finished trial (`slipkit mark`, `schemas.review.mark_trial`):
+    a `bad` trial does not count as recorded in its campaign and exports leave it out."""
+
+    record_name: ClassVar[str] = "review"
+    verdict: str  # one of VERDICTS
+    note: str = ""  # why, in the operator's words (may be empty)
+    marked_at: str = ""  # ISO 8601 UTC wall-clock time of the marking, in seconds
+    marked_by: str = ""  # the user name that marked it ("" when unknown)
+
+    def __post_init__(self) -> None:
+        if self.verdict not in VERDICTS:
+            raise MetadataError(f"review.verdict must be one of {', '.join(VERDICTS)}, got {self.verdict!r}")
+
+    @property
+    def bad(self) -> bool:
+        """Whether the trial is marked bad."""
+        return self.verdict == "bad"
+
+
+_RECORDS = (TrialInfo, RigInfo, Calibration, SoftwareInfo, TimingReport, ContactInfo, DetectorInfo, Review)
+METADATA_TYPES: dict[str, type[MetadataRecord]] = {cls.record_name: cls for cls in _RECORDS}

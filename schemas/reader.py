@@ -47,6 +47,7 @@ from schemas.metadata import (
     ContactInfo,
     DetectorInfo,
     MetadataRecord,
+    Review,
     RigInfo,
     SoftwareInfo,
     TimingReport,
@@ -221,6 +222,11 @@ class TrialReader(ClosesOnExit):
     def detector(self) -> DetectorInfo | None:
         """The detector that ran live beside the recording (None: none did)."""
         return self._informational(DetectorInfo)
+
+    @property
+    def review(self) -> Review | None:
+        """The operator's verdict (`slipkit mark`; None: the trial was never marked)."""
+        return self.record(Review)
 
     @property
     def software(self) -> SoftwareInfo | None:

@@ -297,6 +297,14 @@ def register(app: typer.Typer) -> None:
             ),
         ] = None,
         include_aborted: IncludeAborted = False,
+        include_bad: Annotated[
+            bool,
+            typer.Option(
+                "--include-bad",
+                help="Also export the trials marked bad (`slipkit mark --bad`); by default they are "
+                "left out and listed in the card.",
+            ),
+        ] = False,
     ) -> None:
         """Export trials as a balanced, leak-free dataset with a dataset card (README.md, card.json).
 
@@ -315,6 +323,7 @@ def register(app: typer.Typer) -> None:
             npy_layout=npy_layout,
             resample_hz=resample_hz,
             include_aborted=include_aborted,
+            include_bad=include_bad,
         )
         status = Console(stderr=True, highlight=False)
         chosen = select_inputs(inputs or [], catalog, where)
@@ -325,6 +334,13 @@ def register(app: typer.Typer) -> None:
             status.print(
                 f"left out {len(result.set_aside)} trials in aborted/ or rejected/ folders "
                 "(--include-aborted reads them)",
+                markup=False,
+                soft_wrap=True,
+            )
+        if result.marked_bad:
+            names = ", ".join(name for name, _ in result.marked_bad)
+            status.print(
+                f"left out {len(result.marked_bad)} trials marked bad: {names} (--include-bad exports them)",
                 markup=False,
                 soft_wrap=True,
             )

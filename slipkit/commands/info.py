@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import json
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from schemas.errors import TrialFormatError
@@ -61,6 +62,9 @@ def render(summary: TrialSummary, console: Console) -> None:
         elif t.schema != "current":
             console.print(f"note: {t.topic} cannot be decoded: {t.schema}", markup=False)
     for name, values in summary.metadata.items():
+        if name == "review" and isinstance(values.get("verdict"), str):
+            console.print(f"[bold]review[/bold]: {escape(_review_line(values))}", soft_wrap=True)
+            continue
         shown = dict(values)
         barometers = values.get("barometers")
         if name == "calibration" and isinstance(barometers, list):
@@ -72,6 +76,13 @@ def render(summary: TrialSummary, console: Console) -> None:
         )
     for line in summary.damaged_chunks:
         console.print(f"damaged: {line}", markup=False, soft_wrap=True)
+
+
+def _review_line(review: dict[str, Any]) -> str:
+    """`bad: slid off the edge (marked by ana at 2025-05-02T10:11:12+00:00)`."""
+    note = review.get("note")
+    by, at = review.get("marked_by") or "someone", review.get("marked_at") or "an unknown time"
+    return f"{review['verdict']}" + (f": {note}" if note else "") + f" (marked by {by} at {at})"
 
 
 def _barometers_in_brief(barometers: list[object]) -> str:

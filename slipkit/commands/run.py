@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import logging
 import math
 from collections.abc import Iterator
 from pathlib import Path
@@ -31,6 +32,7 @@ if TYPE_CHECKING:  # imported where used: `slipkit --help` and the other command
 SIM_START_POSE = (0.40, -0.30, 0.205, math.pi, 0.0, 0.0)
 
 _err = Console(stderr=True, highlight=False)
+_log = logging.getLogger(__name__)
 
 
 def _connected_arm(host: str, rate_hz: float) -> ConnectedArm:
@@ -76,14 +78,18 @@ def _endpoints(
     )
 
 
-def _sim_rigs(plan: Plan) -> RigProvider:
-    """One simulated rig per surface (its surface is fixed for the process's life)."""
+def _sim_rigs(plan: Plan, *, announce: bool = True) -> RigProvider:
+    """One simulated rig per surface (its surface is fixed for the process's life); `announce`
+    says so on stderr (the console's screen owns the terminal: it logs instead)."""
     from sim.launcher import SimRig, SimRigConfig  # only --sim touches the simulation
     from slipkit.devices import sim_ft300_mount, sim_ft300_url
 
     @contextlib.contextmanager
     def provide(surface: SurfaceSpec) -> Iterator[RigEndpoints]:
-        _err.print(f"starting the simulated rig with the {surface.name} surface")
+        message = f"starting the simulated rig with the {surface.name} surface"
+        if announce:
+            _err.print(message)
+        _log.info("%s", message)
         config = SimRigConfig(controller=plan.rig.sim_controller, surface=surface.name, lifetime_s=3600.0)
         rig = SimRig(config)
         try:  # not `with`: a Ctrl-C while it starts must stop it too
@@ -129,11 +135,12 @@ def _for_sim(plan: Plan) -> Plan:
 
 
 def _dry_run(plan: Plan, out_dir: Path, *, resume: bool, sim: bool) -> None:
-    from maneuvers.campaign import finished_path
+    from maneuvers.campaign import trial_status
     from maneuvers.ceilings import approach_model
 
     console = Console(highlight=False, width=max(Console().width, 110), soft_wrap=True)  # long names
-    done = {t.name for t in plan.trials if finished_path(out_dir, t).exists()}
+    status = {t.name: trial_status(out_dir, t) for t in plan.trials}  # reads no file when OUT is new
+    done = {name for name, s in status.items() if s == "recorded"}
     table = Table(title=escape(f"plan {plan.name}: {len(plan.trials)} trials → {out_dir}"))
     table.add_column("#", justify="right")
     table.add_column("trial", no_wrap=True)
@@ -151,7 +158,8 @@ def _dry_run(plan: Plan, out_dir: Path, *, resume: bool, sim: bool) -> None:
             samples += est.sync_samples
         table.add_row(
             str(trial.index),
-            escape(trial.name) + (" (recorded: skip)" if skipped else ""),
+            escape(trial.name)
+            + (" (recorded: skip)" if skipped else " (marked bad)" if status[trial.name] == "bad" else ""),
             str(trial.profile.stroke_count),
             f"{est.duration_s:.1f}",
             str(est.sync_samples),
@@ -251,6 +259,19 @@ def register(app: typer.Typer) -> None:
             str | None, typer.Option("--detector", metavar="SPEC", help=DETECTOR_HELP)
         ] = None,
         model: Annotated[Path | None, typer.Option("--model", metavar="FILE", help=MODEL_HELP)] = None,
+        only: Annotated[
+            list[str] | None,
+            typer.Option(
+                "--only",
+                metavar="NAME",
+                help="Run just this trial of the plan (repeat for several); it must not be recorded "
+                "(`slipkit mark OUT/NAME.mcap --bad` to record it again). Its old files are set aside.",
+            ),
+        ] = None,
+        next_trial: Annotated[
+            bool,
+            typer.Option("--next", help="Run just the plan's first trial not yet recorded in OUT."),
+        ] = False,
     ) -> None:
         """Run a campaign plan: surfaces x maneuvers x speeds x forces x repeats, one trial file each.
 
@@ -258,8 +279,10 @@ def register(app: typer.Typer) -> None:
         anything moves. Each trial records the TakkTile, the robot state, /sync/sample and one
         /maneuver/state per control cycle. A trial that does not complete (force limit, protective
         stop, lost connection, an error, Ctrl-C) is kept in OUT/aborted/ and stops the campaign;
-        fix the cause and rerun with --resume. Ctrl-C, SIGTERM and SIGHUP stop the arm and set the
-        trial aside (exit status 130, 143, 129); a second one stops waiting for its file to finish.
+        fix the cause and rerun with --resume. A trial marked bad (`slipkit mark --bad`) is not
+        recorded: --resume, --only or --next record it again and move its old file to
+        OUT/rejected/. Ctrl-C, SIGTERM and SIGHUP stop the arm and set the trial aside (exit status
+        130, 143, 129); a second one stops waiting for its file to finish.
         """
         from maneuvers.campaign import CampaignConfig, CampaignRunner, check_outputs
         from maneuvers.plan import load_plan
@@ -274,11 +297,12 @@ def register(app: typer.Typer) -> None:
             plan = _for_sim(plan)
         out_dir = out if out is not None else plan.output_dir
         output_directory(out_dir, "--out" if out is not None else "plan.output.directory", create=False)
+        selection = _selection(plan, out_dir, only or [], next_trial)
         if dry_run:
             load_detector_options(detector, model)  # checked, not started
-            _dry_run(plan, out_dir, resume=resume, sim=sim)
+            _dry_run(_selected_plan(plan, selection), out_dir, resume=resume, sim=sim)
             return
-        todo = check_outputs(plan, out_dir, resume=resume)
+        todo = check_outputs(plan, out_dir, resume=resume, only=selection)
         rigs = _sim_rigs(plan) if sim else _real_rigs(plan, ask=not yes)
         with contextlib.ExitStack() as stack:
             live = stack.enter_context(live_detector(detector, model))  # one for the whole campaign
@@ -289,9 +313,34 @@ def register(app: typer.Typer) -> None:
                 recorder_rig=recorder_rig(plan, rig_file.config if rig_file is not None else None),
                 git_revision=git_revision(),
                 detector=live,
+                only=selection,
             )
             runner = CampaignRunner(plan, config, rigs)
             _campaign(runner, plan, todo, out_dir)
+
+
+def _selection(plan: Plan, out_dir: Path, only: list[str], next_trial: bool) -> tuple[str, ...] | None:
+    """The trials --only or --next name (None: every pending trial)."""
+    from maneuvers.campaign import select_trials
+    from maneuvers.review import next_trial as first_left
+
+    if only and next_trial:
+        raise CliError("--only and --next exclude each other")
+    if only:
+        return tuple(t.name for t in select_trials(plan, tuple(only)))  # unknown names: one error
+    if not next_trial:
+        return None
+    trial = first_left(plan, out_dir)
+    if trial is None:
+        raise CliError(f"every trial of plan {plan.name} is recorded in {out_dir}", exit_code=1)
+    return (trial.name,)
+
+
+def _selected_plan(plan: Plan, selection: tuple[str, ...] | None) -> Plan:
+    """The plan with just the selected trials (for the dry run's list)."""
+    if selection is None:
+        return plan
+    return dataclasses.replace(plan, trials=tuple(t for t in plan.trials if t.name in selection))
 
 
 def _campaign(runner: CampaignRunner, plan: Plan, todo: list[TrialSpec], out_dir: Path) -> None:
@@ -324,6 +373,10 @@ def _campaign(runner: CampaignRunner, plan: Plan, todo: list[TrialSpec], out_dir
 
 
 def _recorded(runner: CampaignRunner) -> int:
+    if runner.config.only is not None:  # a selection reports only its own trials: count the files
+        from maneuvers.campaign import recorded
+
+        return len(recorded(runner.config.out_dir, runner.plan))
     return sum(r.status in ("recorded", "skipped") for r in runner.reports)
 
 
