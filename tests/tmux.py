@@ -59,14 +59,17 @@ class Tmux:
     def screen(self) -> str:
         return self._tmux("capture-pane", "-p", "-t", self.target)
 
-    def wait_for(self, found: Callable[[str], bool], timeout_s: float, what: str) -> str:
-        """The screen once `found(screen)` holds (AssertionError with the screen after the timeout)."""
+    def wait_for(
+        self, found: Callable[[str], bool], timeout_s: float, what: str, *, poll_s: float = 0.1
+    ) -> str:
+        """The screen once `found(screen)` holds (AssertionError with the screen after the timeout);
+        read every `poll_s` (each read costs the tmux server a redraw)."""
         deadline = time.monotonic() + timeout_s
         screen = self.screen()
         while not found(screen):
             if time.monotonic() > deadline:
                 raise AssertionError(f"no {what} within {timeout_s} s; the screen:\n{screen}")
-            time.sleep(0.1)
+            time.sleep(poll_s)
             screen = self.screen()
         return screen
 

@@ -33,7 +33,7 @@ def register(app: typer.Typer) -> None:
         plan_file: Annotated[
             Path | None,
             typer.Argument(
-                metavar="[PLAN.toml]",
+                metavar="PLAN.toml",
                 help="Campaign plan (TOML) whose trials `next` records and whose start poses `teach` "
                 "writes. Without one: the shipped demo plan, read-only (no teach).",
             ),
@@ -132,8 +132,8 @@ def _rigs(sim: bool) -> Callable[[Plan], RigProvider]:
 
 
 def _title(plan: str, source: Path, sim: bool) -> str:
-    rig = "simulated rig" if sim else "REAL RIG"
-    return f"slipkit console · plan {plan} ({source.name}) · {rig}"
+    rig = "simulated" if sim else "REAL RIG"
+    return f"slipkit console · plan {plan} · {rig}"
 
 
 @contextlib.contextmanager

@@ -12,8 +12,10 @@ import logging
 import math
 from collections import deque
 from collections.abc import Callable
+from concurrent.futures import Future
 from typing import Any, ClassVar
 
+from rich.text import Text
 from textual import events
 from textual.app import App, ComposeResult
 from textual.binding import Binding, BindingType
@@ -132,12 +134,13 @@ class ConsoleApp(App[None]):
     Screen { layout: vertical; }
     Static { text-wrap: nowrap; text-overflow: ellipsis; }
     #header { height: 1; background: $primary-background; }
-    #main { height: 1fr; }
+    #main { height: auto; }
     #live { width: 1fr; min-width: 44; border: round $accent; padding: 0 1; }
-    #side { width: 36; }
+    #side { width: 36; height: auto; }
+    #live, #campaign, #trial { height: auto; }
     #campaign { height: auto; border: round $accent; padding: 0 1; }
     #trial { height: auto; border: round $accent; padding: 0 1; }
-    #log { height: 3; }
+    #log { height: 1fr; min-height: 3; }
     #keys { height: 2; }
     #dialog { width: 70; height: auto; border: thick $accent; background: $surface; padding: 0 1; }
     .field { height: 3; }
@@ -166,6 +169,7 @@ class ConsoleApp(App[None]):
         self.step_mode = False
         self.look: TrialQuicklook | None = None
         self._jog_reason_ns = 0
+        self._shown: dict[str, str] = {}  # each panel's text as last drawn
 
     # -- layout -----------------------------------------------------------------------------
     def compose(self) -> ComposeResult:
@@ -179,6 +183,7 @@ class ConsoleApp(App[None]):
         yield Static(panels.keys_panel(), id="keys")
 
     def on_mount(self) -> None:
+        self.controller.on_trial_start = lambda name: self.call_from_thread(self.say, f"recording {name}")
         self.set_interval(REFRESH_S, self.refresh_panels)
         self.refresh_panels()
         self._in_worker(lambda: self.controller.open_surface(self.controller.surface.name))
@@ -187,7 +192,8 @@ class ConsoleApp(App[None]):
         """A line in the log panel (and the log)."""
         _log.info("%s", message)
         self.messages.append(message)
-        self.query_one("#log", Static).update(panels.log_panel(list(self.messages), LOG_LINES))
+        log = self.query_one("#log", Static)
+        self._show(log, panels.log_panel(list(self.messages), max(LOG_LINES, log.content_size.height)))
 
     # -- refresh ----------------------------------------------------------------------------
     def live_view(self) -> LiveView:
@@ -203,31 +209,51 @@ class ConsoleApp(App[None]):
     def refresh_panels(self) -> None:
         c = self.controller
         live = self.query_one("#live", Static)
-        width = live.content_size.width or 46
-        bar = max(3, width // 3 - 10)  # "p5 " + bar + " +10.5 " per channel
+        width = live.content_size.width or 40
         mode = (
             f"step {c.config.jog.step_m * 1e3:g} mm"
             if self.step_mode
             else (f"hold {c.config.jog.speed_mps * 1e3:g} mm/s")
         )
-        live.update(panels.live_panel(self.live_view(), bar_width=bar, jog_mode=mode))
+        self._show(live, panels.live_panel(self.live_view(), width=width, jog_mode=mode))
         robot = c.robot_url
-        self.query_one("#header", Static).update(f"{self.header} · {robot}" if robot else self.header)
+        self._show(
+            self.query_one("#header", Static), Text(f"{self.header} · {robot}" if robot else self.header)
+        )
         progress = c.progress()
-        self.query_one("#campaign", Static).update(
+        self._show(
+            self.query_one("#campaign", Static),
             panels.campaign_panel(
                 progress, plan=c.plan.name, surface=c.surface.name, next_trial=c.describe(progress.next_name)
-            )
+            ),
         )
         self._note_jog(c.jog_status())
-        last = c.last
+        last, trial = c.last, self.query_one("#trial", Static)
+        side = trial.content_size.width or 32
         if last is None:
-            self.query_one("#trial", Static).update(panels.trial_panel("-", "no trial yet", None, "", ""))
+            self._show(trial, panels.trial_panel("-", "no trial yet", None, "", "", width=side))
         else:
             report = last.report
-            self.query_one("#trial", Static).update(
-                panels.trial_panel(report.trial.name, report.message, self.look, last.verdict, last.note)
+            self._show(
+                trial,
+                panels.trial_panel(
+                    report.trial.name, report.message, self.look, last.verdict, last.note, width=side
+                ),
             )
+        log = self.query_one("#log", Static)
+        self._show(log, panels.log_panel(list(self.messages), max(LOG_LINES, log.content_size.height)))
+
+    def _show(self, widget: Static, content: Text) -> None:
+        """Redraw `widget` only when its text changed, and lay the screen out again only when its
+        height did: a redraw is the console's main cost, taken from the recording's threads
+        (docs/console.md, bench.console)."""
+        key = content.markup
+        previous = self._shown.get(widget.id or "")
+        if previous == key:
+            return
+        self._shown[widget.id or ""] = key
+        relayout = previous is None or previous.count("\n") != key.count("\n")
+        widget.update(content, layout=relayout)
 
     def _note_jog(self, status: JogStatus | None) -> None:
         """A new refusal or stop of the jogger, in the log in full (the panel cuts it)."""
@@ -239,20 +265,24 @@ class ConsoleApp(App[None]):
 
     # -- worker -----------------------------------------------------------------------------
     def _in_worker(self, job: Callable[[], Any], done: Callable[[Any], None] | None = None) -> None:
-        if self.controller.busy:
-            self.say(f"busy: {self.controller.busy}")
+        """A slow action on the controller's worker thread; its result (or error) comes back here."""
+        try:
+            future = self.controller.submit(job)
+        except ConsoleError as exc:
+            self.say(str(exc))
             return
 
-        def work() -> None:
+        def finished(result: Future[Any]) -> None:
+            exc = result.exception()
             try:
-                result = job()
-            except (ConsoleError, Exception) as exc:  # shown on the screen; the console goes on
-                self.call_from_thread(self.say, f"error: {exc}")
-                return
-            if done is not None:
-                self.call_from_thread(done, result)
+                if exc is not None:  # shown on the screen; the console goes on
+                    self.call_from_thread(self.say, f"error: {exc}")
+                elif done is not None:
+                    self.call_from_thread(done, result.result())
+            except RuntimeError:  # the app has ended meanwhile
+                _log.info("after the screen closed: %s", exc or "done")
 
-        self.run_worker(work, thread=True, group="rig", exit_on_error=False)
+        future.add_done_callback(finished)
 
     def _trials_done(self, reports: Any) -> None:
         for report in reports:

@@ -2,7 +2,10 @@
 no trial runs, and the trials run through the campaign runner on the rig that is already open.
 
 Threads: the app's own (the keys) calls the quick methods (jog, teach, mark, stop, snapshots);
-the slow ones (`open_surface`, `run_trials`) run in one worker thread at a time (`busy`). The
+the slow ones (`open_surface`, `run_trials`) go to `submit`, one at a time, on the controller's
+own worker thread, which lives until `close`: the simulated rig and the detector die with the
+thread that started them (PR_SET_PDEATHSIG is a thread's, not a process's), so a pool thread
+that ends would take the rig with it. The
 jogger's control thread and a trial's executor never drive the arm at once: the jogger is closed
 before a trial and opened again after it, on the same connection. A stop from the keys reaches a
 running trial through the runner's interrupt gate (`InterruptGate.post`), so it lands where a
@@ -18,9 +21,10 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 from maneuvers.arm import Arm, DelegatingArm
 from maneuvers.campaign import (
@@ -51,6 +55,7 @@ if TYPE_CHECKING:
     from maneuvers.executor import CycleRecord
 
 _log = logging.getLogger(__name__)
+T = TypeVar("T")
 
 #: How a trial stopped from the console is reported (Ctrl-C's status: the operator stopped it).
 STOPPED_FROM_CONSOLE = "stopped from the console"
@@ -109,6 +114,7 @@ class ConsoleController:
         self.plan = load()
         self.surface: SurfaceSpec = self.plan.trials[0].surface
         self.last: LastTrial | None = None
+        self.on_trial_start: Callable[[str], None] | None = None  # the screen's log line (worker thread)
         self.busy = ""  # what the worker thread is doing ("" when idle)
         self._lock = threading.Lock()
         self._stack = contextlib.ExitStack()
@@ -119,6 +125,8 @@ class ConsoleController:
         self._runner: CampaignRunner | None = None
         self._trial: TrialSpec | None = None
         self._progress: CampaignProgress | None = None
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="console-rig")
+        self._queued = False
 
     # -- the plan ---------------------------------------------------------------------------
     @property
@@ -214,16 +222,34 @@ class ConsoleController:
         self._stack.close()
         self._stack = contextlib.ExitStack()
 
+    def submit(self, job: Callable[[], T]) -> Future[T]:
+        """Run a slow action on the worker thread; refused while one is queued or running."""
+        with self._lock:
+            if self._queued:
+                raise ConsoleError(f"busy: {self.busy or 'an action is starting'}")
+            self._queued = True
+
+        def run() -> T:
+            try:
+                return job()
+            finally:
+                self._queued = False
+
+        return self._worker.submit(run)
+
     def close(self, timeout_s: float = CLOSE_TIMEOUT_S) -> None:
-        """Stop the arm and a running trial, wait for the worker to finish it (its file set aside),
-        close the rig (the sim rig stops)."""
+        """Stop the arm and a running trial, let the worker finish it (its file set aside), close
+        the rig (the sim rig stops) on the worker thread, then end that thread."""
         self.stop()
         deadline = time.monotonic() + timeout_s
         while self.busy and time.monotonic() < deadline:
             time.sleep(0.05)
         if self.busy:
             _log.warning("closing the rig while %s did not end", self.busy)
-        self._close_rig()
+        try:
+            self._worker.submit(self._close_rig).result(timeout=max(1.0, deadline - time.monotonic()))
+        finally:
+            self._worker.shutdown(wait=False, cancel_futures=True)
 
     # -- jogging -----------------------------------------------------------------------------
     def _require_jogger(self) -> Jogger:
@@ -346,6 +372,8 @@ class ConsoleController:
 
     def _started(self, trial: TrialSpec) -> None:
         self._trial = trial
+        if self.on_trial_start is not None:
+            self.on_trial_start(trial.name)
 
     def _campaign_config(self, names: tuple[str, ...]) -> CampaignConfig:
         rig_config = self.config.rig_file.config if self.config.rig_file is not None else None

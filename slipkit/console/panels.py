@@ -14,6 +14,7 @@ from maneuvers.review import CampaignProgress
 from slipkit.console.live import LiveView
 
 BAR_FULL_KPA = 10.0  # a zeroed pressure that fills a bar
+MAX_BAR = 24
 #: The fingertip's 2×3 layout seen from the back of the sensor: top row 5 4 3, bottom row 0 1 2.
 LAYOUT = ((5, 4, 3), (0, 1, 2))
 #: Stream names in the rates row (all four fit 40 columns).
@@ -42,12 +43,18 @@ def _bar(value_kpa: float, width: int) -> Text:
     return Text("█" * filled, style="cyan") + Text("·" * (width - filled), style="dim")
 
 
-def _mode_line(view: LiveView) -> Text:
+def shortened(name: str, width: int) -> str:
+    """`name` in `width` columns, its start cut (a trial's conditions are at its end; the log
+    has it whole)."""
+    return name if len(name) <= width else "…" + name[len(name) - width + 1 :]
+
+
+def _mode_line(view: LiveView, width: int) -> Text:
     recording = view.mode == "recording"
     mark = ("● ", "bold red") if recording else ("◌ ", "yellow" if view.mode != "idle" else "green")
     line = Text.assemble(mark, (view.mode, "bold"))
     if view.trial:
-        line.append(f"  {view.trial}")
+        line.append("  " + shortened(view.trial, width - len(line) - 2))
     return line
 
 
@@ -60,10 +67,12 @@ def _force_line(view: LiveView) -> Text:
     return line
 
 
-def live_panel(view: LiveView, *, bar_width: int = 8, jog_mode: str = "") -> Text:
-    """Pressures, force against target, TCP speed and ω, streams, phase and stroke."""
+def live_panel(view: LiveView, *, width: int = 40, jog_mode: str = "") -> Text:
+    """Pressures, force against target, TCP speed and ω, streams, phase and stroke, in `width`
+    columns (the pressure bars take what the numbers leave, up to MAX_BAR)."""
     x, y, z = view.pose_mm
-    rows: list[Text | str] = [_mode_line(view)]
+    bar_width = max(3, min(MAX_BAR, width // 3 - 10))  # "p5 " + bar + " +10.5 " per channel
+    rows: list[Text | str] = [_mode_line(view, width)]
     phase = view.phase or "-"
     stroke = str(view.stroke) if view.stroke >= 0 else "-"
     rows.append(f"phase {phase}  stroke {stroke}  {_fmt(view.elapsed_s, '.1f', ' s')}")
@@ -97,14 +106,17 @@ def campaign_panel(progress: CampaignProgress, *, plan: str, surface: str, next_
         Text.assemble(("plan ", "dim"), (plan, "bold"), ("  surface ", "dim"), (surface, "bold")),
         f"trials {progress.total}: done {progress.recorded}  bad {progress.bad}",
         f"left {progress.left}, ~{progress.time_left_s:.0f} s",
-        Text.assemble(("next ", "dim"), next_trial or "- (all recorded)"),
+        Text("next trial", style="dim"),
+        Text(next_trial or "- (all recorded)"),
     ]
     return _lines(rows)
 
 
-def trial_panel(name: str, status: str, look: TrialQuicklook | None, verdict: str, note: str) -> Text:
+def trial_panel(
+    name: str, status: str, look: TrialQuicklook | None, verdict: str, note: str, *, width: int = 32
+) -> Text:
     """The last trial: how it ended, its figures, and the operator's verdict."""
-    head = Text.assemble(("last ", "dim"), name)
+    head = Text.assemble(("last ", "dim"), shortened(name, width - 5))
     rows: list[Text | str] = [head]
     if look is not None:
         rows.append(f"{look.duration_s:.1f} s  slip {look.slip_fraction:.0%}")

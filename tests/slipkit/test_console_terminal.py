@@ -41,6 +41,8 @@ stroke_length_m = 0.005
 #: command line, for the trial recorded without the screen.
 RUN_ONE = ("--surface", "planar", "--kind", "asterisk", "--speed", "0.05", "--directions", "primary",
            "--force", "5")  # fmt: skip
+SHORTENED_NAME = re.compile(r"(recording|last)\s+…")
+TRIAL_POLL_S = 0.5  # how often the screen is read while a trial records (tmux redraws it each time)
 ROBOT = re.compile(r"ur://(127\.\d+\.\d+\.\d+)")
 
 
@@ -61,13 +63,32 @@ def hold(term: Tmux, key: str, *, until: Callable[[str], bool], timeout_s: float
             raise AssertionError(f"holding {key} for {timeout_s} s did not get there:\n{term.screen()}")
 
 
-def start_console(tmp_path: Path, *extra: str) -> tuple[Tmux, Path, Path]:
+def start_console(tmp_path: Path, *extra: str, size: tuple[int, int] = (80, 24)) -> tuple[Tmux, Path, Path]:
     plan, out = tmp_path / "plan.toml", tmp_path / "out"
     plan.write_text(PLAN)
-    term = Tmux(tmp_path, width=80, height=24)
+    term = Tmux(tmp_path, width=size[0], height=size[1])
     term.start(["console", str(plan), "--sim", "--out", str(out), *extra], log=tmp_path / "exit.log")
     term.wait_for(lambda s: "◌ idle" in s and "ur://" in s, 60, "the rig open and idle")
     return term, plan, out
+
+
+#: What the screen must show at every size: the live panel's fields, the campaign, the keys.
+LABELS = ("phase", "stroke", "force", "TCP x", " y ", " z ", "mm/s", "ω", "rad/s", "Hz", "dropped",
+          "gaps", "skew", "p0", "p1", "p2", "p3", "p4", "p5", "jog:", "plan bench", "surface planar",
+          "trials 1:", "done", "bad", "left", "next trial", "last", "Esc STOP", "t teach", "o run one",
+          "n next", "k keep", "b bad", "r re-record", "s surface", "q quit", "PgUp/PgDn")  # fmt: skip
+
+
+def assert_everything_shown(screen: str, recording: bool) -> None:
+    """Every field on screen, none cut short (a trial's name is shortened at its start on
+    purpose, the log has it whole)."""
+    missing = [label for label in LABELS if label not in screen]
+    assert not missing, f"{missing} not on the screen:\n{screen}"
+    cut = [line for line in screen.splitlines() if "…" in line and not SHORTENED_NAME.search(line)]
+    assert not cut, f"cut short:\n{screen}"
+    if recording:
+        for label in ("target", "tk ", "rb ", "ft ", "sync "):
+            assert label in screen, f"{label!r} not on the screen while recording:\n{screen}"
 
 
 def timing(path: Path) -> dict[str, float]:
@@ -100,8 +121,12 @@ def test_an_operator_session_in_a_real_terminal(tmp_path: Path) -> None:
         term.send("o")
         term.wait_for(lambda s: "Run one maneuver" in s, 10, "the run-one form")
         term.send("Enter")
-        term.wait_for(lambda s: "● recording" in s, 60, "the recording")
-        screen = term.wait_for(lambda s: "force RMS error" in s, 120, "the trial's summary")
+        term.wait_for(lambda s: "● recording" in s and "phase slide" in s, 60, "the recording")
+        assert_everything_shown(term.screen(), recording=True)
+        screen = term.wait_for(
+            lambda s: "force RMS error" in s, 120, "the trial's summary", poll_s=TRIAL_POLL_S
+        )
+        assert_everything_shown(screen, recording=False)
         (first,) = out.glob("manual-*.mcap")
         # Marked bad with a note, then recorded again.
         term.send("b")
@@ -111,7 +136,9 @@ def test_an_operator_session_in_a_real_terminal(tmp_path: Path) -> None:
         term.wait_for(lambda s: "marked the last trial bad" in s, 20, "the bad mark")
         term.send("r")
         term.wait_for(lambda s: "● recording" in s, 60, "the second recording")
-        term.wait_for(lambda s: "force RMS error" in s and "◌ idle" in s, 120, "the second summary")
+        term.wait_for(
+            lambda s: "force RMS error" in s and "◌ idle" in s, 120, "the second summary", poll_s=TRIAL_POLL_S
+        )
         term.send("q")
         log = tmp_path / "exit.log"
         deadline = time.monotonic() + 30
@@ -153,10 +180,15 @@ def test_an_operator_session_in_a_real_terminal(tmp_path: Path) -> None:
     (left_out,) = card["marked_bad"]
     assert left_out["note"] == "the object shifted" and left_out["file"].endswith(first.name)
 
-    # The screen did not slow the recording: the same maneuver recorded without it.
+    # The screen did not slow the recording: the same maneuver recorded without it, by
+    # `slipkit run-one` in the same kind of terminal, read as often.
     plain = tmp_path / "plain"
-    result = slipkit("run-one", str(plan), *RUN_ONE, "--sim", "--out", str(plain), timeout=300)
-    assert result.code == 0, result
+    term = Tmux(tmp_path, width=80, height=24)
+    try:
+        term.start(["run-one", str(plan), *RUN_ONE, "--sim", "--out", str(plain)], log=tmp_path / "plain.log")
+        term.wait_for(lambda s: "done: 1 of 1" in s, 120, "the run-one trial", poll_s=TRIAL_POLL_S)
+    finally:
+        term.close()
     (without,) = plain.glob("*.mcap")
     console, cli = timing(first), timing(without)
     assert console["rate_hz"] == pytest.approx(cli["rate_hz"], abs=0.05), (console, cli)
@@ -192,8 +224,9 @@ class SpeedLog:
 
 @pytest.mark.slow
 def test_closing_the_terminal_mid_jog_stops_the_arm(tmp_path: Path) -> None:
-    term, _, _ = start_console(tmp_path)
+    term, _, _ = start_console(tmp_path, size=(160, 48))
     try:
+        assert_everything_shown(term.screen(), recording=False)
         match = ROBOT.search(term.screen())
         assert match is not None
         speeds = SpeedLog(match.group(1))
