@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -11,6 +12,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from slipkit.detection import DETECTOR_HELP, MODEL_HELP, live_detector
+from slipkit.detection import load as load_detector_options
 from slipkit.errors import CliError
 from slipkit.interrupts import INTERRUPTS, Interrupted
 from slipkit.outdir import output_directory
@@ -91,6 +93,9 @@ def register(app: typer.Typer) -> None:
         load = plan_loader(source, sim=sim, rig_file=rig_file)
         plan = load()  # errors now, before the screen takes the terminal
         jog = _jog_config(jog_speed, jog_step, plan)
+        load_detector_options(detector, model)  # checked before the screen starts (not started)
+        if not (sys.stdin.isatty() and sys.stderr.isatty()):  # Textual reads stdin, draws on stderr
+            raise CliError("the console needs a terminal (its input and its screen are not one)", exit_code=2)
         out_dir = out if out is not None else (plan.output_dir if plan_file is not None else DEFAULT_OUT)
         output_directory(out_dir, "--out" if out is not None else "plan.output.directory")
         config = ConsoleConfig(

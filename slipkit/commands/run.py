@@ -343,18 +343,23 @@ def _selected_plan(plan: Plan, selection: tuple[str, ...] | None) -> Plan:
     return dataclasses.replace(plan, trials=tuple(t for t in plan.trials if t.name in selection))
 
 
-def _campaign(runner: CampaignRunner, plan: Plan, todo: list[TrialSpec], out_dir: Path) -> None:
-    """Run the trials to do and say how the campaign ended."""
+RETRY = "rerun with --resume"
+
+
+def _campaign(
+    runner: CampaignRunner, plan: Plan, todo: list[TrialSpec], out_dir: Path, *, retry: str = RETRY
+) -> None:
+    """Run the trials to do and say how the campaign ended (`retry`: how to record the rest)."""
     from maneuvers.campaign import ABORTED_DIR
     from maneuvers.errors import TrialAbortedError
 
     try:
         reports = _run(runner, todo)
     except Interrupted as exc:
-        raise exc.with_message(_interrupted_line(exc, runner, out_dir)) from exc
+        raise exc.with_message(_interrupted_line(exc, runner, out_dir, retry)) from exc
     except Exception as exc:
         if runner.reports and runner.reports[-1].error:  # the trial it ended, set aside
-            raise TrialAbortedError(_failed_line(runner)) from exc  # names where it is now
+            raise TrialAbortedError(_failed_line(runner, retry)) from exc  # names where it is now
         raise
     aborted = [r for r in reports if r.status == "aborted"]
     if aborted:
@@ -367,7 +372,7 @@ def _campaign(runner: CampaignRunner, plan: Plan, todo: list[TrialSpec], out_dir
         raise TrialAbortedError(
             f"trial {first.trial.name} ended early: {first.message} {kept}; "
             f"{_recorded(runner)} of {len(plan.trials)} trials are recorded. "
-            "Fix the cause, then rerun with --resume."
+            f"Fix the cause, then {retry}."
         )
     _err.print(f"done: {_recorded(runner)} of {len(plan.trials)} trials in {out_dir}")
 
@@ -380,7 +385,7 @@ def _recorded(runner: CampaignRunner) -> int:
     return sum(r.status in ("recorded", "skipped") for r in runner.reports)
 
 
-def _interrupted_line(exc: Interrupted, runner: CampaignRunner, out_dir: Path) -> str:
+def _interrupted_line(exc: Interrupted, runner: CampaignRunner, out_dir: Path, retry: str) -> str:
     """One line: what the signal stopped and where the campaign stands."""
     total = len(runner.plan.trials)
     last = runner.reports[-1] if runner.reports else None
@@ -389,16 +394,16 @@ def _interrupted_line(exc: Interrupted, runner: CampaignRunner, out_dir: Path) -
         what += f": trial {last.trial.name} was stopped and is kept in {last.path}"
     return (
         f"{what}; {_recorded(runner)} of {total} trials are recorded in {out_dir}. "
-        "Rerun with --resume to record the rest."
+        f"{retry[0].upper()}{retry[1:]} to record the rest."
     )
 
 
-def _failed_line(runner: CampaignRunner) -> str:
+def _failed_line(runner: CampaignRunner, retry: str) -> str:
     last = runner.reports[-1]
     return (
         f"trial {last.trial.name} failed: {last.error.rstrip('.')}. It is kept in {last.path}; "
         f"{_recorded(runner)} of {len(runner.plan.trials)} trials are recorded. Fix the cause, "
-        "then rerun with --resume."
+        f"then {retry}."
     )
 
 

@@ -181,4 +181,6 @@ def register(app: typer.Typer) -> None:
             recorder_rig=recorder_rig(plan, rig_file.config if rig_file is not None else None),
             git_revision=git_revision(),
         )
-        _campaign(CampaignRunner(plan, config, rigs), plan, todo, out_dir)
+        _campaign(
+            CampaignRunner(plan, config, rigs), plan, todo, out_dir, retry="run `slipkit run-one` again"
+        )

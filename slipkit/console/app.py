@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future
@@ -67,6 +68,27 @@ class NoteScreen(ModalScreen[str | None]):
 
     def action_cancel(self) -> None:
         self.dismiss(None)
+
+
+class ConfirmScreen(ModalScreen[bool]):
+    """A yes/no question (y or Enter: yes; n or Esc: no)."""
+
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("y,enter", "answer(True)", "yes"),
+        Binding("n,escape", "answer(False)", "no"),
+    ]
+
+    def __init__(self, question: str) -> None:
+        super().__init__()
+        self.question = question
+
+    def compose(self) -> ComposeResult:
+        with Vertical(id="dialog"):
+            yield Label(self.question)
+            yield Label("y: yes   n: no", classes="hint")
+
+    def action_answer(self, yes: bool) -> None:
+        self.dismiss(yes)
 
 
 class RunOneScreen(ModalScreen[ManualManeuver | None]):
@@ -145,7 +167,7 @@ class ConsoleApp(App[None]):
     #dialog { width: 70; height: auto; border: thick $accent; background: $surface; padding: 0 1; }
     .field { height: 3; }
     .name { width: 12; padding: 1 0; }
-    NoteScreen, RunOneScreen { align: center middle; }
+    NoteScreen, RunOneScreen, ConfirmScreen { align: center middle; }
     """
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("escape", "stop", "STOP", priority=True),
@@ -170,6 +192,7 @@ class ConsoleApp(App[None]):
         self.look: TrialQuicklook | None = None
         self._jog_reason_ns = 0
         self._shown: dict[str, str] = {}  # each panel's text as last drawn
+        self._app_thread = threading.get_ident()
 
     # -- layout -----------------------------------------------------------------------------
     def compose(self) -> ComposeResult:
@@ -183,10 +206,26 @@ class ConsoleApp(App[None]):
         yield Static(panels.keys_panel(), id="keys")
 
     def on_mount(self) -> None:
-        self.controller.on_trial_start = lambda name: self.call_from_thread(self.say, f"recording {name}")
+        self._app_thread = threading.get_ident()
+        self.controller.on_trial_start = lambda name: self._deliver(self.say, f"recording {name}")
         self.set_interval(REFRESH_S, self.refresh_panels)
         self.refresh_panels()
-        self._in_worker(lambda: self.controller.open_surface(self.controller.surface.name))
+        self._open(self.controller.surface.name)
+
+    def _open(self, name: str) -> None:
+        """Open `name`'s rig; on the real rig once the operator says the surface is mounted."""
+
+        def answered(mounted: bool | None) -> None:
+            if mounted:
+                self.say(f"opening the {name} surface")
+                self._in_worker(lambda: self.controller.open_surface(name))
+            else:
+                self.say(f"the {name} surface is not open: s opens a surface")
+
+        if self.controller.config.sim:
+            answered(True)
+        else:
+            self.push_screen(ConfirmScreen(f"Mount the {name} surface under the fingertip. Ready?"), answered)
 
     def say(self, message: str) -> None:
         """A line in the log panel (and the log)."""
@@ -276,13 +315,21 @@ class ConsoleApp(App[None]):
             exc = result.exception()
             try:
                 if exc is not None:  # shown on the screen; the console goes on
-                    self.call_from_thread(self.say, f"error: {exc}")
+                    self._deliver(self.say, f"error: {exc}")
                 elif done is not None:
-                    self.call_from_thread(done, result.result())
+                    self._deliver(done, result.result())
             except RuntimeError:  # the app has ended meanwhile
                 _log.info("after the screen closed: %s", exc or "done")
 
         future.add_done_callback(finished)
+
+    def _deliver(self, callback: Callable[[Any], None], value: Any) -> None:
+        """`callback(value)` on the app's thread (a job that ended before its callback was added
+        calls back on the app's own thread, where `call_from_thread` is refused)."""
+        if threading.get_ident() == self._app_thread:
+            callback(value)
+        else:
+            self.call_from_thread(callback, value)
 
     def _trials_done(self, reports: Any) -> None:
         for report in reports:
@@ -374,9 +421,9 @@ class ConsoleApp(App[None]):
 
     def action_surface(self) -> None:
         names = [s.name for s in self.controller.surfaces]
-        following = names[(names.index(self.controller.surface.name) + 1) % len(names)]
-        self.say(f"opening the {following} surface")
-        self._in_worker(lambda: self.controller.open_surface(following))
+        current = self.controller.surface.name
+        following = names[(names.index(current) + 1) % len(names)] if self.controller.robot_url else current
+        self._open(following)
 
     def action_quit_console(self) -> None:
         if self.controller.busy.startswith("recording"):

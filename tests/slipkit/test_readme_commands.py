@@ -35,9 +35,10 @@ def readme_commands() -> list[str]:
 
 
 def needs_the_bench(command: str) -> bool:
-    """A robot (a plan or rig file's arm), a display or an object store (an s3:// URL)."""
+    """A robot (a plan or rig file's arm), a display, a terminal (the console) or an object
+    store (an s3:// URL)."""
     words = command.split("#", 1)[0].split()
-    if "--spawn" in words or any(w.startswith("s3://") for w in words):
+    if "--spawn" in words or any(w.startswith("s3://") for w in words) or words[1] == "console":
         return True
     if "--sim" in words or "--dry-run" in words:
         return False
