@@ -23,7 +23,7 @@ from labeller.config import ExportConfig
 from labeller.contact import ContactCheck
 from labeller.errors import FrameError, MarkedBadError, UnusableTrialError
 from labeller.label import STATUSES
-from labeller.samples import LabelledTrial, label_trial
+from labeller.samples import LabelledTrial, label_loaded_trial
 from labeller.sources import LoadedTrial, load_trial, sha256_file
 from schemas.remote import RemoteFile, fetch
 
@@ -78,16 +78,8 @@ class Indexed:
 def label_loaded(loaded: LoadedTrial, config: ExportConfig) -> LabelledTrial:
     """Label and window a loaded trial as the export does with `config`."""
     try:
-        return label_trial(
-            loaded.samples,
-            trial=loaded.trial,
-            rig=loaded.rig,
-            maneuver=loaded.maneuver,
-            label=config.label,
-            window=config.window,
-            resample_hz=config.resample_hz,
-            contact=loaded.contact,
-            tare_noise_counts=loaded.tare_noise_counts,
+        return label_loaded_trial(
+            loaded, label=config.label, window=config.window, resample_hz=config.resample_hz
         )
     except FrameError as exc:
         raise UnusableTrialError(f"{loaded.path.name}: {exc}") from exc

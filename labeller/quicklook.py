@@ -13,7 +13,7 @@ import numpy as np
 import polars as pl
 
 from labeller.config import LabelConfig
-from labeller.samples import label_trial
+from labeller.samples import label_loaded_trial
 from labeller.sources import load_trial
 from labeller.summary import summarize
 from schemas.reader import TrialReader
@@ -65,15 +65,7 @@ def force_rms_error_n(maneuver: pl.DataFrame | None) -> float:
 def quicklook(path: Path, label: LabelConfig | None = None) -> TrialQuicklook:
     """The figures of one finished trial (raises `UnusableTrialError` for one that cannot be read)."""
     loaded = load_trial(path)
-    labelled = label_trial(
-        loaded.samples,
-        trial=loaded.trial,
-        rig=loaded.rig,
-        maneuver=loaded.maneuver,
-        label=label,
-        contact=loaded.contact,
-        tare_noise_counts=loaded.tare_noise_counts,
-    )
+    labelled = label_loaded_trial(loaded, label=label)
     counts = summarize(labelled.frame, len(labelled.window_ends))
     with TrialReader(path) as reader:
         timing = reader.timing

@@ -22,6 +22,7 @@ from labeller.frames import vector_columns
 from labeller.label import LABEL_COLUMNS, STATUSES, label_with_contact
 from labeller.rates import frame_rate_hz
 from labeller.resample import resample
+from labeller.sources import LoadedTrial
 from labeller.validity import INVALID_FIELDS, counts, cut_at_invalid, live_channels, non_finite
 from labeller.windows import segment_ids, segment_starts, window_ends
 from schemas.metadata import ContactInfo, RigInfo, TrialInfo
@@ -79,6 +80,27 @@ class LabelledTrial:
         slip = self.frame.get_column("slip").gather(self.window_ends).cast(pl.Int8)
         out: npt.NDArray[np.int8] = slip.to_numpy().astype(np.int8)
         return out
+
+
+def label_loaded_trial(
+    loaded: LoadedTrial,
+    *,
+    label: LabelConfig | None = None,
+    window: WindowConfig | None = None,
+    resample_hz: float | None = None,
+) -> LabelledTrial:
+    """`label_trial` on a loaded trial, with its own contact record and tare noise."""
+    return label_trial(
+        loaded.samples,
+        trial=loaded.trial,
+        rig=loaded.rig,
+        maneuver=loaded.maneuver,
+        label=label,
+        window=window,
+        resample_hz=resample_hz,
+        contact=loaded.contact,
+        tare_noise_counts=loaded.tare_noise_counts,
+    )
 
 
 def label_trial(

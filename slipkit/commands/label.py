@@ -13,7 +13,7 @@ from labeller.config import LabelConfig, WindowConfig
 from labeller.contact import ContactBasis
 from labeller.errors import FrameError, UnusableTrialError
 from labeller.rates import rate_text
-from labeller.samples import LabelledTrial, label_trial
+from labeller.samples import LabelledTrial, label_loaded_trial
 from labeller.sources import SET_ASIDE_DIRS, find_trials, load_trial
 from labeller.summary import has_strokes, slip_segments, stroke_table, summarize
 from labeller.validity import INVALID_FIELDS
@@ -150,16 +150,7 @@ def register(app: typer.Typer) -> None:
         for path in found.paths:
             try:
                 loaded = load_trial(path)
-                labelled = label_trial(
-                    loaded.samples,
-                    trial=loaded.trial,
-                    rig=loaded.rig,
-                    maneuver=loaded.maneuver,
-                    label=config,
-                    window=window_config,
-                    contact=loaded.contact,
-                    tare_noise_counts=loaded.tare_noise_counts,
-                )
+                labelled = label_loaded_trial(loaded, label=config, window=window_config)
             except (UnusableTrialError, FrameError) as exc:
                 reason = str(exc) if isinstance(exc, UnusableTrialError) else f"{path.name}: {exc}"
                 status.print(f"skipped: {reason}", markup=False, soft_wrap=True)

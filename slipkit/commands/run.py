@@ -194,6 +194,12 @@ def _dry_run(plan: Plan, out_dir: Path, *, resume: bool, sim: bool) -> None:
         console.print("start pose: read from the arm when each trial starts (its reach is checked then)")
     if done and not resume:
         console.print(f"[yellow]{len(done)} trials are already recorded; a real run needs --resume[/]")
+    left = sorted(name for name, s in status.items() if s in ("bad", "unfinished", "partial"))
+    if left and not resume:  # check_outputs refuses these without --resume, which sets them aside
+        console.print(
+            f"[yellow]{len(left)} trials have a file in {escape(str(out_dir))} that is not a completed "
+            "trial (marked bad, unfinished or partial); a real run needs --resume, which sets it aside[/]"
+        )
     console.print("dry run: nothing moved")
 
 

@@ -305,5 +305,6 @@ def test_output_directory_is_relative_to_the_plan_file(tmp_path: Path) -> None:
     relative = Path(os.path.relpath(path, elsewhere))  # ../campaigns/plan.toml
     result = slipkit_limited(["run", str(relative), "--sim", "--dry-run"], cwd=elsewhere, timeout=REFUSAL_S)
     assert result.code == 0, result
-    assert "1 trials are already recorded; a real run needs --resume" in result.out, result.out
+    # Not a trial, but in the plan's output folder: a real run would refuse it without --resume.
+    assert "1 trials have a file in ../campaigns/out that is not a completed trial" in result.out, result.out
     assert not any((elsewhere / "out").iterdir())
