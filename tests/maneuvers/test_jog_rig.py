@@ -97,12 +97,15 @@ def speed(sample: WorldSample) -> float:
 def rested_at(feed: FeedClient, since_ns: int, settle_s: float = 0.2, timeout_s: float = 3.0) -> WorldSample:
     """The first world sample after `since_ns` from which the TCP stayed at rest for `settle_s`."""
     deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
+    while True:  # read once more after the deadline: a pause of this process is not the arm moving
+        late = time.monotonic() > deadline
         after = feed.history(since_ns)
         moving = [i for i, s in enumerate(after) if speed(s) >= AT_REST_MPS]
         first = moving[-1] + 1 if moving else 0
         if first < len(after) and after[-1].stamp_ns - after[first].stamp_ns > settle_s * 1e9:
             return after[first]
+        if late:
+            break
         time.sleep(0.01)
     raise AssertionError(f"the arm was still moving {timeout_s:g} s later")
 
@@ -288,7 +291,17 @@ def test_a_console_killed_mid_jog_leaves_the_arm_stopped(sim_rig: SimRig, case: 
                 os.killpg(proc.pid, sig)
             else:
                 os.kill(proc.pid, sig)
-            rest = rested_at(feed, killed_ns)
+            try:
+                rest = rested_at(feed, killed_ns)
+            except AssertionError as exc:  # seen once in CI: say what the arm process and rig did
+                proc.kill()
+                _, err = proc.communicate(timeout=10.0)
+                speeds = [round(speed(s) * 1e3, 2) for s in feed.history(killed_ns)[-20:]]
+                status = sim_rig.faults.status()
+                raise AssertionError(
+                    f"{exc}; the last speeds (mm/s) {speeds}; rig {status}; the console's and arm "
+                    f"process's stderr:\n{err}"
+                ) from exc
             proc.wait(10.0)
             wait_until(lambda: not _alive(arm_pid), what="the arm process gone", timeout=10.0)
             wait_until(lambda: sim_rig.faults.status()["runtime_state"] == 1, what="the program stopped",
