@@ -66,7 +66,7 @@ def cluster_executor(config: ClusterConfig) -> Iterator[Executor]:
     if quiet:
         # Dask logs to stderr itself (INFO on start and close, with tracebacks of benign races
         # at shutdown); without -v the export's own progress and error line are what a user sees
-        logging.getLogger("distributed").setLevel(logging.ERROR)
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
     cluster = None
     try:
         if config.address is None:
@@ -76,7 +76,9 @@ def cluster_executor(config: ClusterConfig) -> Iterator[Executor]:
                 processes=True,
                 host="127.0.0.1",
                 dashboard_address=None,
-                silence_logs=logging.ERROR if quiet else logging.INFO,
+                # CRITICAL: a worker's heartbeat racing the scheduler's close logs an ERROR with a
+                # traceback; a task's real failure comes back through its future.
+                silence_logs=logging.CRITICAL if quiet else logging.INFO,
             )
         client = Client(cluster if cluster is not None else config.address, timeout=CONNECT_TIMEOUT_S)
     except (OSError, TimeoutError) as exc:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import math
 import threading
+import time
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future
@@ -34,6 +35,7 @@ from slipkit.console.live import LiveView, from_jog, from_recording
 _log = logging.getLogger(__name__)
 
 REFRESH_S = 0.2
+RECORDING_REFRESH_S = 0.5  # while a trial records: the screen yields to the recording (bench.console)
 LOG_LINES = 3
 #: Jog keys → base-frame directions (PgUp lifts the fingertip off the surface, PgDn lowers it).
 JOG_KEYS: dict[str, tuple[float, float, float]] = {
@@ -193,6 +195,7 @@ class ConsoleApp(App[None]):
         self._jog_reason_ns = 0
         self._shown: dict[str, str] = {}  # each panel's text as last drawn
         self._app_thread = threading.get_ident()
+        self._refreshed = 0.0
 
     # -- layout -----------------------------------------------------------------------------
     def compose(self) -> ComposeResult:
@@ -247,6 +250,10 @@ class ConsoleApp(App[None]):
 
     def refresh_panels(self) -> None:
         c = self.controller
+        now = time.monotonic()
+        if c.busy.startswith("recording") and now - self._refreshed < RECORDING_REFRESH_S:
+            return  # every redraw takes the interpreter from the recording's threads
+        self._refreshed = now
         live = self.query_one("#live", Static)
         width = live.content_size.width or 40
         mode = (

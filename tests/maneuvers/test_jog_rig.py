@@ -233,6 +233,9 @@ def test_a_hold_towards_the_workspace_boundary_stops_inside_it(sim_rig: SimRig) 
 def console(host: str, ft300_host: str, ft300_port: int, mode: str) -> None:
     """A console's jog loop: hold +z at the key-repeat rate until killed. `mode` "handled" ends
     on SIGHUP as a console should (stop, then exit through the jogger's close)."""
+    # A console dies of a hang-up unless it handles it: undo a SIG_IGN inherited from the test
+    # run's own parents (nohup), which would keep this process jogging.
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
     with console_arm(host, (ft300_host, ft300_port)) as arm:
         to_start(arm)
         with Jogger(arm, EXECUTOR) as jog:

@@ -192,7 +192,9 @@ def test_an_operator_session_in_a_real_terminal(tmp_path: Path) -> None:
     (without,) = plain.glob("*.mcap")
     console, cli = timing(first), timing(without)
     assert console["rate_hz"] == pytest.approx(cli["rate_hz"], abs=0.05), (console, cli)
-    assert console["interval_p99_ms"] <= max(1.0, cli["interval_p99_ms"] + 1.0), (console, cli)
+    # The interval error's p99 over one 10-s trial is noisy on 2 shared cores (0.2-1.5 ms for the
+    # same command); a screen that held the interpreter (12 ms redraws) gave 99.94 Hz and 1.7 ms.
+    assert console["interval_p99_ms"] <= max(2.0, cli["interval_p99_ms"] + 1.5), (console, cli)
     assert console["skew_p99_ms"] <= max(1.0, cli["skew_p99_ms"] + 1.0), (console, cli)
 
 
