@@ -5,8 +5,9 @@ files. The ones here bound what a plan or a config may ask of the executor, so t
 is finite, fits the arm, and cannot press the fingertip past the force limit.
 
 **Approach speed.** The fingertip descends at `v` until the measured force passes the contact
-threshold. The force is seen at most one control cycle after it crossed the threshold, and the
-new command acts one command latency later (``t_d = (1 + latency) · cycle``); the arm then brakes
+threshold. The force is seen at most one control cycle after its source reports it (a wrist
+sensor reports it a reading lag late: `maneuvers.force_sources.reading_lag_s`), and the new command
+acts one command latency later (``t_d = (1 + latency) · cycle + lag``); the arm then brakes
 at ``a``. Over that distance the contact stiffens at most to its stiffness at the force limit
 (the Hertz contact ``F = K d^1.5`` is convex), and the rubber's damping adds ``c · v``::
 
@@ -79,6 +80,7 @@ class ApproachModel:
     control_rate_hz: float
     latency_cycles: int
     decel_mps2: float  # the slowest braking the executor may use (speedL or stop)
+    sensor_lag_s: float = 0.0  # how late the force source reports a force (force_sources.reading_lag_s)
 
     @property
     def stiffness_n_per_m(self) -> float:
@@ -92,7 +94,7 @@ class ApproachModel:
     @property
     def delay_s(self) -> float:
         """From the force crossing the threshold to the arm starting to brake."""
-        return (1 + self.latency_cycles) * self.cycle_s
+        return (1 + self.latency_cycles) * self.cycle_s + self.sensor_lag_s
 
     def travel_m(self, speed_mps: float) -> float:
         """How far past the threshold the fingertip goes: the delay, then the braking."""
@@ -130,6 +132,7 @@ def approach_model(config: ExecutorConfig) -> ApproachModel:
         control_rate_hz=config.control_rate_hz,
         latency_cycles=config.command_latency_cycles,
         decel_mps2=min(config.speed_accel_mps2, config.stop_decel_mps2),
+        sensor_lag_s=config.force_lag_s,
     )
 
 

@@ -60,6 +60,9 @@ class ExecutorConfig:
     zero_force_sensor: bool = True  # zero the force reading at the start pose, out of contact
     zero_settle_s: float = 0.1  # rest this long before zeroing
     command_latency_cycles: int = 1  # a command shows in the state one controller cycle later
+    # How late the force source reports a force (maneuvers.force_sources.reading_lag_s): a plan sets
+    # it from its [rig.force_sensor], and an executor on a wrist sensor's arm never takes less.
+    force_lag_s: float = 0.0
     position_gain_per_s: float = 5.0  # pulls the contact point back onto the planned path
     position_correction_mps: float = 0.01  # bound on that correction
     hold_height: bool = False  # baseline for benchmarks: no regulation during the profile
@@ -85,6 +88,8 @@ class ExecutorConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ManeuverError(f"executor.{name} must be positive, got {value!r}.")
+        if not (math.isfinite(self.force_lag_s) and self.force_lag_s >= 0):
+            raise ManeuverError(f"executor.force_lag_s must be 0 or more, got {self.force_lag_s!r}.")
         if self.command_latency_cycles < 0:
             raise ManeuverError(
                 f"executor.command_latency_cycles must be 0 or more, got {self.command_latency_cycles}."
@@ -172,6 +177,14 @@ class _AbortError(Exception):
         self.state = state
 
 
+def covering_force_lag(config: ExecutorConfig, arm: Arm) -> ExecutorConfig:
+    """`config` with at least the reading lag of the force that `arm` reports (a `SensorArm`'s
+    wrist sensor), so the approach model covers the sensor the executor really regulates on,
+    whatever the caller's configuration said."""
+    lag = float(getattr(arm, "force_lag_s", 0.0))
+    return config if lag <= config.force_lag_s else dataclasses.replace(config, force_lag_s=lag)
+
+
 class ManeuverExecutor:
     """Drives one maneuver at a time on `arm`; `on_cycle` receives every cycle's record."""
 
@@ -185,11 +198,11 @@ class ManeuverExecutor:
         sleep: Callable[[float], None] = time.sleep,
     ) -> None:
         self.arm = arm
-        self.config = config
+        self.config = covering_force_lag(config, arm)
         self.on_cycle = on_cycle
         self._clock_ns = clock_ns
         self._sleep = sleep
-        self._envelope = SafetyEnvelope(config.safety, config.period_s)
+        self._envelope = SafetyEnvelope(self.config.safety, self.config.period_s)
         self._deadline_ns = 0
         self._cycles = 0
         self._max_force_n = 0.0

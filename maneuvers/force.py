@@ -51,7 +51,7 @@ class PidConfig:
     ki_mps_per_ns: float = 0.05  # (m/s) per (N s)
     kd_mps_per_nps: float = 0.0  # (m/s) per (N/s), on the measurement only
     derivative_filter_s: float = 0.02  # first-order low-pass on the measured force rate
-    output_limit_mps: float = 0.03  # bound on the commanded normal speed (under the approach ceiling)
+    output_limit_mps: float = 0.015  # bound on the commanded normal speed (under the approach ceiling)
     integral_limit_mps: float = 0.04  # bound on the integral term's contribution
 
     def __post_init__(self) -> None:

@@ -16,9 +16,10 @@ else approaching would "touch" on noise.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Final, Literal
 
 from maneuvers.errors import PlanError
+from recorder.ft300_frames import BAUD_RATE, BITS_PER_BYTE, FRAME_BYTES, STREAM_RATE_HZ
 
 Generation = Literal["cb3", "e-series"]
 FORCE_SENSORS = ("ft300", "tcp")
@@ -48,6 +49,30 @@ E_SERIES_SENSOR = SourcePrecision(
     noise_n=1.7,
     min_target_n=5.0,
 )
+
+
+#: A fresh FTDI adapter's latency timer: it holds the bytes it received this long before sending
+#: them on (docs/ft300.md). The driver warns above 2 ms but runs, so the bound assumes the default.
+FTDI_DEFAULT_LATENCY_S: Final = 0.016
+
+#: The longest time from a force at the fingertip to the FT300's reading of it at the host: the
+#: force arises just after a sample (one period at 100 Hz), the frame spends 8.3 ms on the 19200-baud
+#: line, then waits out the adapter's latency timer. 34.3 ms. (A sensor behind the URCap is relayed
+#: by the controller; its delay is not documented, so the same bound is used.)
+FT300_READING_LAG_S: Final = (
+    1.0 / STREAM_RATE_HZ + FRAME_BYTES * BITS_PER_BYTE / BAUD_RATE + FTDI_DEFAULT_LATENCY_S
+)
+
+
+def reading_lag_s(source: str) -> float:
+    """How late `source` ("ft300" or "tcp") reports a force, beyond the control cycle in which the
+    executor reads it: the approach model adds it to its reaction delay (maneuvers.ceilings). The
+    controller's own TCP force comes in its state, so within the cycle: no lag of its own."""
+    if source == "ft300":
+        return FT300_READING_LAG_S
+    if source == "tcp":
+        return 0.0
+    raise PlanError(f"unknown force source {source!r}; available: {', '.join(FORCE_SENSORS)}")
 
 
 def precision_of(source: str, generation: Generation) -> SourcePrecision:

@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 from maneuvers.arm import Arm, ArmState, Vector6, normal_force_n
 from maneuvers.ceilings import MAX_ACCEL_MPS2, ApproachModel, approach_model, check_executor
 from maneuvers.errors import ManeuverError, SafetyError
-from maneuvers.executor import ExecutorConfig
+from maneuvers.executor import ExecutorConfig, covering_force_lag
 from maneuvers.safety import SafetyEnvelope, SafetyLimits, ViolationKind
 from recorder.limits import STALE_CEILING_S, ceiling_message
 from schemas.rotations import rotvec_to_matrix
@@ -201,7 +201,8 @@ class Jogger:
         start: bool = True,
     ) -> None:
         self.config = config or JogConfig()
-        self.executor = limits if isinstance(limits, ExecutorConfig) else _executor_of(limits)
+        executor = limits if isinstance(limits, ExecutorConfig) else _executor_of(limits)
+        self.executor = covering_force_lag(executor, arm)  # a wrist sensor's lag is in the model
         check_jog(self.config, self.executor)
         self.arm = arm
         self._clock_ns = clock_ns

@@ -53,6 +53,7 @@ from maneuvers.force_sources import (
     Generation,
     check_contact_threshold,
     check_target,
+    reading_lag_s,
 )
 from maneuvers.paths import (
     OBLIQUE_DIRECTIONS_DEG,
@@ -350,7 +351,12 @@ def _rig(table: Table, default_start_pose: Vector6 | None) -> RigSettings:
             f"{force_table.key('max_force_n')}: set the force limit as plan.rig.safety.max_force_n"
         )
     force = dataclass_from(ForceConfig, force_table, {"pid": pid, "max_force_n": safety.max_force_n})
-    ex_kwargs: dict[str, Any] = {"force": force, "safety": safety}
+    sensor_table = table.table("force_sensor")
+    sensor = sensor_table.string("source", "ft300")
+    if sensor not in FORCE_SENSORS:
+        raise PlanError(f"{sensor_table.key('source')}: {sensor!r} is not one of {', '.join(FORCE_SENSORS)}")
+    # The source's reading lag is a fact of the device, not a setting: no key sets it.
+    ex_kwargs: dict[str, Any] = {"force": force, "safety": safety, "force_lag_s": reading_lag_s(sensor)}
     hints = typing.get_type_hints(ExecutorConfig)
     for f in dataclasses.fields(ExecutorConfig):
         if f.name not in ex_kwargs and table.has(f.name):
@@ -370,10 +376,6 @@ def _rig(table: Table, default_start_pose: Vector6 | None) -> RigSettings:
         gap, gap_key, "m", force.approach_max_travel_m, "the approach's travel (force.approach_max_travel_m)"
     )
     controller = _generation(table, "controller", "cb3")
-    sensor_table = table.table("force_sensor")
-    sensor = sensor_table.string("source", "ft300")
-    if sensor not in FORCE_SENSORS:
-        raise PlanError(f"{sensor_table.key('source')}: {sensor!r} is not one of {', '.join(FORCE_SENSORS)}")
     force_url = sensor_table.string("url", "")
     if force_url and not force_url.startswith(URL_SCHEMES["force"]):
         raise PlanError(

@@ -15,6 +15,7 @@ import dataclasses
 import logging
 
 from maneuvers.arm import Arm, ArmState, DelegatingArm
+from maneuvers.force_sources import reading_lag_s
 from recorder.ft_mount import FtTare
 from recorder.ft_stream import FtStream
 
@@ -31,6 +32,12 @@ class SensorArm(DelegatingArm):
         super().__init__(arm)
         self.sensor = sensor
         self.zeroed_by = f"executor: {sensor.name} tare (mean over {TARE_S:g} s) at rest at the start pose"
+
+    @property
+    def force_lag_s(self) -> float:
+        """How late the sensor reports a force (the executor and the jogger's approach model
+        count it: maneuvers.executor.covering_force_lag)."""
+        return reading_lag_s("ft300")
 
     @property
     def tare(self) -> FtTare | None:

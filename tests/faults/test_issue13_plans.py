@@ -77,12 +77,12 @@ JOBS = [
     dry_run(
         "3-approach-0.25",
         with_force({"approach_speed_mps": 0.25}),
-        "plan.rig.force.approach_speed_mps: 0.25 m/s exceeds the approach-speed ceiling 0.0378 m/s",
+        "plan.rig.force.approach_speed_mps: 0.25 m/s exceeds the approach-speed ceiling 0.0191 m/s",
     ),
     dry_run(
         "3-approach-5",
         with_force({"approach_speed_mps": 5.0}),
-        "plan.rig.force.approach_speed_mps: 5 m/s exceeds the approach-speed ceiling 0.0378 m/s",
+        "plan.rig.force.approach_speed_mps: 5 m/s exceeds the approach-speed ceiling 0.0191 m/s",
     ),
     dry_run(
         "3-pid-push-0.25",
@@ -285,7 +285,7 @@ def test_the_base_plan_is_valid(tmp_path: Path) -> None:
     result = slipkit_limited(["run", str(path), "--sim", "--dry-run", "--out", str(tmp_path / "o")],
                              cwd=tmp_path, timeout=REFUSAL_S)  # fmt: skip
     assert result.code == 0, result
-    assert "approach 0.005 m/s ≤ 0.0378 m/s" in result.out, result.out
+    assert "approach 0.005 m/s ≤ 0.0191 m/s" in result.out, result.out
 
 
 # -- item 7: relative paths in a plan are relative to the plan file -------------------------------

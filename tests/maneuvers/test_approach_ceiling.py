@@ -57,12 +57,34 @@ CEILING_MPS = approach_model(plan_with(0.005).rig.executor).ceiling_mps
 
 
 def test_the_ceiling_is_what_the_dry_run_accepts() -> None:
-    assert 0.03 < CEILING_MPS < 0.04  # 10 N, 0.5 N threshold, 125 Hz, one cycle latency, 2 m/s²
+    # 10 N, 0.5 N threshold, 125 Hz, one cycle latency, 2 m/s², and the FT300's 34.3 ms reading lag
+    assert 0.018 < CEILING_MPS < 0.02
     assert plan_with(CEILING_MPS).rig.executor.force.approach_speed_mps == CEILING_MPS
-    with pytest.raises(PlanError, match=r"^plan\.rig\.force\.approach_speed_mps: 0\.038 m/s exceeds"):
-        plan_with(0.038)
-    with pytest.raises(PlanError, match=r"approach-speed ceiling 0\.0378 m/s \(at 0\.25 m/s .* 173 N"):
+    with pytest.raises(PlanError, match=r"^plan\.rig\.force\.approach_speed_mps: 0\.0192 m/s exceeds"):
+        plan_with(0.0192)
+    with pytest.raises(PlanError, match=r"approach-speed ceiling 0\.0191 m/s \(at 0\.25 m/s .* 244 N"):
         plan_with(0.25)  # issue 13 item 3: 172.5 N measured on the simulated rig
+
+
+def test_the_force_source_sets_the_reaction_delay() -> None:
+    """The FT300 reports a force up to 34.3 ms late (a 10 ms sample period, 8.3 ms on the line, the
+    adapter's 16 ms latency timer): the model waits for it. The controller's own estimate comes in
+    its state: the delay is the two control cycles alone, and the ceiling is higher."""
+    assert plan_with(0.005).rig.executor.force_lag_s == pytest.approx(0.01 + 16 * 10 / 19200 + 0.016)
+    data = copy.deepcopy(PLAN)
+    data["rig"]["force_sensor"] = {"source": "tcp"}
+    data["rig"]["controller"] = "e-series"  # its built-in sensor resolves the thesis's 7.5 N
+    data["rig"]["force"]["contact_threshold_n"] = 5.1  # above its noise (3σ)
+    tcp = parse_plan(data).rig.executor
+    assert tcp.force_lag_s == 0.0
+    assert approach_model(tcp).delay_s == pytest.approx(2 / 125)
+    assert approach_model(plan_with(0.005).rig.executor).delay_s == pytest.approx(
+        2 / 125 + 0.01 + 1 / 120 + 0.016
+    )
+    data = copy.deepcopy(PLAN)
+    data["rig"]["force_lag_s"] = 0.0  # a fact of the device, not a setting
+    with pytest.raises(PlanError, match=r"plan\.rig\.force_lag_s"):
+        parse_plan(data)
 
 
 def test_the_model_is_the_emulators_stiffest_contact() -> None:
@@ -172,7 +194,7 @@ def _approach_peak(pool: SimRigPool, speed_mps: float, attempts: int = 6) -> tup
 @settings(max_examples=2, deadline=None, derandomize=True, phases=[Stage.explicit, Stage.generate])
 @given(speed_mps=st.floats(0.005, CEILING_MPS))
 @example(speed_mps=CEILING_MPS)  # the accepted maximum
-@example(speed_mps=0.02)
+@example(speed_mps=0.01)
 def test_every_accepted_approach_speed_stays_under_10_n(sim_rig_pool: SimRigPool, speed_mps: float) -> None:
     peak_n, result = _approach_peak(sim_rig_pool, speed_mps)
     assert result.outcome is Outcome.COMPLETED, result.message

@@ -68,7 +68,9 @@ def test_integral_tracks_a_receding_surface_without_steady_error() -> None:
     controller = ForceController(ForceConfig(), 5.0)
     plant = SpringPlant()
     _run(controller, plant, 2.0)
-    plant.surface_rate_mps = 0.02  # the surface falls away at 2 cm/s
+    # The surface falls away at 1 cm/s, within the PID's output limit (1.5 cm/s: under the approach
+    # ceiling with the FT300's reading lag); faster recession is the surface feedforward's job.
+    plant.surface_rate_mps = 0.01
     forces = _run(controller, plant, 3.0)
     assert forces[-1] == pytest.approx(5.0, abs=0.05)
     assert min(forces) > 0.5  # contact kept through the step

@@ -3,6 +3,7 @@ cycle): the dead-man, release, the force limit, the workspace, steps, faults and
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import threading
 from collections.abc import Sequence
@@ -10,9 +11,10 @@ from collections.abc import Sequence
 import numpy as np
 import pytest
 
-from maneuvers.ceilings import approach_model
+from maneuvers.ceilings import approach_model, check_executor
 from maneuvers.errors import ManeuverError, SafetyError
-from maneuvers.executor import ExecutorConfig
+from maneuvers.executor import ExecutorConfig, ManeuverExecutor
+from maneuvers.force_sources import FT300_READING_LAG_S
 from maneuvers.jog import JogConfig, Jogger, JogStatus, check_jog, press_limit_n
 from maneuvers.safety import SafetyLimits
 from tests.maneuvers.fake_arm import FakeArm
@@ -90,6 +92,35 @@ def test_the_press_limit_keeps_the_model_peak_at_the_force_limit() -> None:
     assert press_limit_n(model, 0.0) == pytest.approx(10.0)
     assert press_limit_n(model, model.ceiling_mps) == pytest.approx(model.contact_threshold_n)
     assert 8.5 < press_limit_n(model, 0.005) < 9.5  # the default jog speed stops about 0.9 N early
+
+
+class LaggingArm(FakeArm):
+    """The fake arm with its force reported as late as a wrist sensor's (a `SensorArm` on the FT300)."""
+
+    force_lag_s = FT300_READING_LAG_S
+
+
+def test_a_wrist_sensors_reading_lag_lowers_the_press_limit_and_the_ceiling() -> None:
+    """The jogger on an arm whose force comes late (the FT300: 34.3 ms) counts that lag, whatever
+    the configuration says, so the force limit holds for the true force, not only for the reading."""
+    jog = jogger(LaggingArm())
+    assert jog.executor.force_lag_s == FT300_READING_LAG_S
+    lagged = approach_model(jog.executor)
+    assert lagged.delay_s == pytest.approx(approach_model(EXECUTOR).delay_s + FT300_READING_LAG_S)
+    assert 7.4 < press_limit_n(lagged, 0.005) < 7.9  # 0.9 N earlier without the lag
+    with pytest.raises(
+        SafetyError, match=r"^jog\.speed_mps: 0\.03 m/s exceeds the approach-speed ceiling 0\.0191"
+    ):
+        jogger(LaggingArm(), speed_mps=0.03)
+    # The executor takes it the same way: an approach fine for the controller's own force is
+    # refused on the lagging one.
+    fast = dataclasses.replace(EXECUTOR, force=dataclasses.replace(EXECUTOR.force, approach_speed_mps=0.03))
+    assert ManeuverExecutor(FakeArm(), fast).config.force_lag_s == 0.0
+    assert ManeuverExecutor(LaggingArm(), fast).config.force_lag_s == FT300_READING_LAG_S
+    with pytest.raises(
+        SafetyError, match=r"approach_speed_mps: 0\.03 m/s exceeds the approach-speed ceiling 0\.0191"
+    ):
+        check_executor(ManeuverExecutor(LaggingArm(), fast).config)
 
 
 # ---- the dead-man and release ---------------------------------------------------------------

@@ -47,8 +47,6 @@ KEY_REPEAT_S = 0.03  # a terminal's key-repeat interval (25-40 Hz)
 AT_REST_MPS = 1e-4  # the fault suite's bound (tests/faults/test_issue13_arm_stops.py)
 LIMITS = SafetyLimits(workspace_min_m=(0.2, -0.5, 0.17), workspace_max_m=(0.6, -0.1, 0.45))
 EXECUTOR = ExecutorConfig(safety=LIMITS)
-#: The fault suite's bound on how far the contact force may rise past where the arm was stopped.
-FORCE_SLACK_N = 0.5
 
 
 @contextlib.contextmanager
@@ -168,7 +166,9 @@ def test_jogging_down_reports_contact_and_stops_under_the_force_limit(sim_rig: S
         f"jog down: stopped at {stopped.normal_force_n:.2f} N (jogger), true peak {peak:.2f} N, "
         f"at rest {(rest.stamp_ns - stopped_ns) / MS:.0f} ms after the status said so"
     )
-    assert peak <= EXECUTOR.safety.max_force_n + FORCE_SLACK_N, f"pressed {peak:.2f} N"
+    # The true force, not the sensor's: the press limit counts the FT300's reading lag, so the
+    # fingertip never passes the limit itself.
+    assert peak <= EXECUTOR.safety.max_force_n, f"pressed {peak:.2f} N"
     assert not up.lift_only and not up.contact
     assert final.normal_force_n < 0.1 and final.tcp_pose[2] > rest.tcp_pose[2] + 0.002
 
