@@ -29,7 +29,7 @@ import polars as pl
 from labeller.errors import CatalogError
 from labeller.sources import list_trials_in, sha256_file
 from schemas.errors import TrialError
-from schemas.remote import RemoteConfig, RemoteFile, fetch, is_url, local_path, stat
+from schemas.remote import RemoteConfig, RemoteFile, cached, fetch, is_url, local_path, stat
 from schemas.summary import summarize
 
 log = logging.getLogger(__name__)
@@ -167,8 +167,11 @@ def build_catalog(
             rows.append(old)
             reused += 1
         else:
-            local = source if isinstance(source, Path) else fetch(source, remote)
-            rows.append(describe_trial(local, url=url, version=version))
+            if isinstance(source, Path):
+                rows.append(describe_trial(source, url=url, version=version))
+            else:
+                with cached(source, remote) as local:  # evictable once described
+                    rows.append(describe_trial(local, url=url, version=version))
             read += 1
         if progress is not None:
             progress(url, k + 1, len(items))

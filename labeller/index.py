@@ -25,7 +25,7 @@ from labeller.errors import FrameError, MarkedBadError, UnusableTrialError
 from labeller.label import STATUSES
 from labeller.samples import LabelledTrial, label_loaded_trial
 from labeller.sources import LoadedTrial, load_trial, sha256_file
-from schemas.remote import RemoteFile, fetch
+from schemas.remote import RemoteFile, cached
 
 log = logging.getLogger(__name__)
 
@@ -88,7 +88,13 @@ def label_loaded(loaded: LoadedTrial, config: ExportConfig) -> LabelledTrial:
 def index_trial(source: Path | RemoteFile, staged: Path, config: ExportConfig) -> TrialIndex:
     """Load, label and window one trial (a remote one downloaded first); write its samples table
     to `staged`."""
-    path = fetch(source) if isinstance(source, RemoteFile) else source
+    if isinstance(source, RemoteFile):
+        with cached(source) as copy:  # held while read; the cache may evict it afterwards
+            return _index_local(copy, staged, config)
+    return _index_local(source, staged, config)
+
+
+def _index_local(path: Path, staged: Path, config: ExportConfig) -> TrialIndex:
     loaded = load_trial(path, skip_damaged=True, refuse_bad=not config.include_bad)
     labelled = label_loaded(loaded, config)
     export_parquet.write_table(labelled.frame, staged)

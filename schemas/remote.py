@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from schemas import remotecache
 from schemas.errors import RemoteError
 
 log = logging.getLogger(__name__)
@@ -42,10 +43,13 @@ def _default_cache() -> Path:
 
 @dataclass(frozen=True)
 class RemoteConfig:
-    """Where remote trials are cached (SLIPKIT_CACHE, else ~/.cache/slipkit) and how fsspec opens a store."""
+    """Where remote trials are cached (SLIPKIT_CACHE, else ~/.cache/slipkit), how large the cache
+    may grow (SLIPKIT_CACHE_MAX, 20G by default; `schemas.remotecache`) and how fsspec opens a store."""
 
     cache_dir: Path = field(default_factory=_default_cache)
     storage_options: dict[str, Any] = field(default_factory=dict)  # passed to fsspec.filesystem
+    cache_max_bytes: int = field(default_factory=remotecache.default_max_bytes)
+    cache_min_idle_s: float = remotecache.DEFAULT_MIN_IDLE_S
 
 
 @dataclass(frozen=True)
@@ -154,7 +158,9 @@ def _cache_entry(cache_dir: Path, url: str) -> Path:
 
 
 def fetch(item: RemoteFile | str, config: RemoteConfig | None = None) -> Path:
-    """A local copy of a remote object (cached; re-downloaded when its size or version changed).
+    """A local copy of a remote object (cached; re-downloaded when its size or version changed),
+    kept in the cache for as long as this process runs. Work that reads one copy and is done
+    with it (a task of an export) takes `cached` instead, so the cache can evict it afterwards.
 
     The copy keeps the object's file name, so readers and the dataset card name the trial as the
     store does. A download is written beside the cache entry and renamed into place, so a killed
@@ -163,23 +169,43 @@ def fetch(item: RemoteFile | str, config: RemoteConfig | None = None) -> Path:
     config = config or RemoteConfig()
     current = item if isinstance(item, RemoteFile) else stat(item, config)
     entry = _cache_entry(config.cache_dir, current.url)
+    with remotecache.shared_lock(entry):
+        remotecache.hand_out(entry)
+        return _copy_in(current, entry, config)
+
+
+@contextmanager
+def cached(item: RemoteFile | str, config: RemoteConfig | None = None) -> Iterator[Path]:
+    """A local copy of a remote object, as `fetch`, held in use (never evicted) inside the block."""
+    config = config or RemoteConfig()
+    current = item if isinstance(item, RemoteFile) else stat(item, config)
+    entry = _cache_entry(config.cache_dir, current.url)
+    with remotecache.shared_lock(entry):
+        yield _copy_in(current, entry, config)
+
+
+def _copy_in(current: RemoteFile, entry: Path, config: RemoteConfig) -> Path:
+    """The entry's copy of `current`, downloaded unless it is already there (the caller holds the entry)."""
     name = current.url.rstrip("/").rsplit("/", 1)[-1]
-    target, stamp = entry / name, entry / "source.json"
+    target, stamp = entry / name, entry / remotecache.STAMP
     expected = {"url": current.url, "size": current.size, "version": current.version}
     try:
         same = json.loads(stamp.read_text()) == expected
         if same and target.is_file() and target.stat().st_size == current.size:
             log.debug("cached copy of %s", current.url)
+            remotecache.touch(entry)
             return target
     except (OSError, ValueError):
         pass  # no or unreadable stamp: download again
     fs, path = filesystem(current.url, config)
+    remotecache.make_room(
+        config.cache_dir, current.size, config.cache_max_bytes, entry, config.cache_min_idle_s
+    )
     try:
-        entry.mkdir(parents=True, exist_ok=True)
+        fd, part = tempfile.mkstemp(dir=entry, prefix=".download-")
     except OSError as exc:
         reason = exc.strerror or exc
         raise RemoteError(f"{config.cache_dir}: cannot create the download cache: {reason}") from exc
-    fd, part = tempfile.mkstemp(dir=entry, prefix=".download-")
     os.close(fd)
     try:
         with _store_errors(current.url, "download it"):

@@ -145,3 +145,22 @@ def test_an_unauthorised_client_is_refused(
         )
         assert_error_line(slipkit("export", str(good_trials[0]), "-o", "s3://datasets/x"), "access denied")
     assert not (tmp_path / "c.parquet").exists()
+
+
+def test_an_export_larger_than_the_cache_streams_through_it(
+    bucket: str, good_trials: list[Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With room for two and a half trials, an export of six from the bucket evicts each copy once
+    its task has read it: the dataset is the local export's, and the cache ends within its limit."""
+    limit = int(2.5 * max(p.stat().st_size for p in good_trials))
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("SLIPKIT_CACHE", str(cache))
+    monkeypatch.setenv("SLIPKIT_CACHE_MAX", str(limit))
+    local = tmp_path / "local"
+    assert slipkit("export", *map(str, good_trials), "-o", str(local)).code == 0
+    proc = slipkit("-v", "export", bucket, "-o", str(tmp_path / "remote"))
+    assert proc.code == 0, proc
+    assert dataset_files(tmp_path / "remote") == dataset_files(local)
+    assert "evicted" in proc.err, proc.err
+    held = sum(f.stat().st_size for f in (cache / "remote").rglob("*") if f.is_file())
+    assert held <= limit, f"the cache holds {held} bytes, its limit is {limit}"
