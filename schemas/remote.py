@@ -224,8 +224,9 @@ def _copy_in(current: RemoteFile, entry: Path, config: RemoteConfig) -> Path:
     return target
 
 
-def is_empty_destination(url: str, config: RemoteConfig | None = None) -> bool:
-    """Whether nothing is stored at or under a URL yet (a new dataset's destination)."""
+def occupied_destination(url: str, last: str, config: RemoteConfig | None = None) -> str | None:
+    """Why a new dataset cannot go to `url` ("a file", "a dataset", "an incomplete dataset": files
+    but no `last`, the card an upload writes last), or None when nothing is stored there yet."""
     fs, path = filesystem(url, config)
     with _store_errors(url, "check the destination"):
         bucket = path.split("/", 1)[0]
@@ -235,8 +236,10 @@ def is_empty_destination(url: str, config: RemoteConfig | None = None) -> bool:
             except FileNotFoundError:
                 raise RemoteError(f"{url}: the bucket {bucket!r} does not exist (create it first)") from None
         if fs.isfile(path):
-            return False
-        return not fs.exists(path) or not fs.find(path)
+            return "a file"
+        if not fs.exists(path) or not fs.find(path):
+            return None
+        return "a dataset" if fs.isfile(f"{path.rstrip('/')}/{last}") else "an incomplete dataset"
 
 
 def upload_dataset(local_dir: Path, url: str, last: str, config: RemoteConfig | None = None) -> int:
@@ -258,11 +261,18 @@ def upload_dataset(local_dir: Path, url: str, last: str, config: RemoteConfig | 
                 fs.put_file(str(p), dest)
                 done.append(dest)
                 total += p.stat().st_size
-    except RemoteError:
+    except RemoteError as failed:
+        left = 0
         for dest in done:
             try:
                 fs.rm_file(dest)
             except Exception as exc:  # cleaning up after a failed upload: report, keep the first error
-                log.warning("could not remove %s after the failed upload: %s", dest, exc)
+                log.info("could not remove %s after the failed upload: %s", dest, exc)
+                left += 1
+        if left:
+            raise RemoteError(
+                f"{failed}; {left} of the {len(done)} files already uploaded could not be removed "
+                f"(no {last}: the dataset is marked incomplete); delete {url} before exporting there again"
+            ) from failed
         raise
     return total

@@ -157,7 +157,7 @@ def export_to(
     per-trial pass on a Dask cluster when one is given."""
     from labeller.catalog import check_hashes
     from labeller.errors import CatalogError
-    from schemas.remote import is_empty_destination, is_url, local_path, upload_dataset
+    from schemas.remote import is_url, local_path, occupied_destination, upload_dataset
 
     def exported(target: Path) -> ExportResult:
         if cluster is None:
@@ -177,7 +177,13 @@ def export_to(
 
     if not is_url(output):
         return exported(local_path(output))
-    if not is_empty_destination(output):
+    occupied = occupied_destination(output, last="card.json")
+    if occupied == "an incomplete dataset":
+        raise CliError(
+            f"{output} holds an incomplete dataset (no card.json: an upload that failed); "
+            "delete it, or choose a new dataset location"
+        )
+    if occupied is not None:  # a file, or a finished dataset
         raise CliError(f"{output} already holds files; choose a new dataset location or remove the old one")
     with tempfile.TemporaryDirectory(prefix="slipkit-export-") as scratch:
         result = exported(Path(scratch) / "dataset")

@@ -19,6 +19,7 @@ from schemas.errors import RemoteError
 from schemas.remote import RemoteConfig, fetch, stat
 from tests.cli import assert_error_line, slipkit
 from tests.labeller.conftest import dataset_files
+from tests.netfault import CuttingProxy, cutting_proxy
 
 
 @pytest.fixture(scope="module")
@@ -164,3 +165,61 @@ def test_an_export_larger_than_the_cache_streams_through_it(
     assert "evicted" in proc.err, proc.err
     held = sum(f.stat().st_size for f in (cache / "remote").rglob("*") if f.is_file())
     assert held <= limit, f"the cache holds {held} bytes, its limit is {limit}"
+
+
+def _through(proxy: CuttingProxy, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Send the slipkit subprocesses through `proxy`; two attempts per request (a user's own
+    botocore setting), so a store that is gone fails in seconds."""
+    monkeypatch.setenv("AWS_ENDPOINT_URL", proxy.endpoint)
+    monkeypatch.setenv("AWS_RETRY_MODE", "standard")
+    monkeypatch.setenv("AWS_MAX_ATTEMPTS", "2")
+
+
+def _moto(s3: S3Server) -> tuple[str, int]:
+    host, port = s3.endpoint.removeprefix("http://").rsplit(":", 1)
+    return host, int(port)
+
+
+def test_an_upload_cut_once_is_retried_and_the_dataset_is_whole(
+    s3: S3Server, bucket: str, good_trials: list[Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The connection reset in the middle of the upload (a dropped link): the client's retry
+    sends the object again, and the dataset in the bucket is the local export, card and all."""
+    local = tmp_path / "local"
+    assert slipkit("export", *map(str, good_trials), "-o", str(local)).code == 0
+    size = sum(f.stat().st_size for f in local.rglob("*") if f.is_file())
+    with cutting_proxy(_moto(s3), cut_after=size // 2, stay_down=False) as proxy:
+        _through(proxy, monkeypatch)
+        proc = slipkit("export", *map(str, good_trials), "-o", "s3://datasets-bucket/cut-once")
+        assert proxy.cuts == 1, proxy
+    assert proc.code == 0, proc
+    fs = fsspec.filesystem("s3", skip_instance_cache=True, endpoint_url=s3.endpoint)
+    fs.get("datasets-bucket/cut-once/", str(tmp_path / "remote"), recursive=True)
+    assert dataset_files(tmp_path / "remote") == dataset_files(local)
+
+
+def test_a_store_lost_mid_upload_leaves_no_dataset_that_looks_complete(
+    s3: S3Server, bucket: str, good_trials: list[Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The store goes away half-way through the upload: one error line that says what is left, no
+    card.json in the bucket (a dataset without it is incomplete), and an export to the same place
+    later is refused, naming the incomplete dataset, until it is deleted."""
+    local = tmp_path / "local"
+    assert slipkit("export", *map(str, good_trials), "-o", str(local)).code == 0
+    size = sum(f.stat().st_size for f in local.rglob("*") if f.is_file())
+    url = "s3://datasets-bucket/lost"
+    with cutting_proxy(_moto(s3), cut_after=size // 2, stay_down=True) as proxy:
+        _through(proxy, monkeypatch)
+        proc = slipkit("export", *map(str, good_trials), "-o", url)
+    line = assert_error_line(proc, "cannot upload the dataset")
+    assert "could not be removed" in line and f"delete {url}" in line, line
+    fs = fsspec.filesystem("s3", skip_instance_cache=True, endpoint_url=s3.endpoint)
+    left = [p.rsplit("/", 1)[-1] for p in fs.find("datasets-bucket/lost")]
+    assert left, "nothing was uploaded before the cut: the test cut too early"
+    assert "card.json" not in left
+    monkeypatch.setenv("AWS_ENDPOINT_URL", s3.endpoint)  # the store is back
+    again = slipkit("export", *map(str, good_trials), "-o", url)
+    assert_error_line(again, "holds an incomplete dataset (no card.json")
+    fs.rm("datasets-bucket/lost", recursive=True)
+    assert slipkit("export", *map(str, good_trials), "-o", url).code == 0
+    assert fs.isfile("datasets-bucket/lost/card.json")
