@@ -154,7 +154,8 @@ def rig_table(rig: RigSettings) -> dict[str, Any]:
         "frame_rate_hz": rig.frame_rate_hz,
         "sim_controller": rig.sim_controller,
         "controller": rig.controller,
-        **_values(ex, skip=("force", "safety")),
+        # the force source's reading lag follows from [rig.force_sensor]: no key sets it
+        **_values(ex, skip=("force", "safety", "force_lag_s")),
         "force_sensor": {
             "source": rig.force_sensor,
             "url": rig.force_url,

@@ -36,7 +36,7 @@ forces = [2.5]               # N: a short settle
 repeats = 3                  # three trials of ~2 s
 
 [rig.force]
-approach_speed_mps = 0.02
+approach_speed_mps = 0.015
 
 [[maneuvers]]
 kind = "static"
