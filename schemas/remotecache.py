@@ -1,5 +1,5 @@
 """The download cache of remote trials: one folder per object, the least recently used evicted
-past a size limit (docs/scale.md, "The download cache").
+past a size limit (docs/scale.md, the download cache).
 
 Layout: ``CACHE/<sha256(url)[:24]>/{NAME, source.json, .lock, .handed-out}``; the mtime of
 ``source.json`` is the entry's last use. Before a download, entries are removed, least recently
