@@ -96,6 +96,18 @@ class ArmState:
     program_running: bool = True
 
 
+def refusal_reason(state: ArmState) -> str:
+    """Why the controller refused a command, as far as its state shows: ur-rtde refuses when the
+    program is not running, on a protective or emergency stop (the envelope names those), and when
+    the script does not answer ready within about 3 s (docs/hardware.md)."""
+    if not state.program_running:
+        return (
+            "its control program is not running (stopped on the pendant, or by the RTDE watchdog "
+            "when the host's commands stopped coming)"
+        )
+    return "its control program did not answer ready in time (ur-rtde waits about 3 s)"
+
+
 class Arm(Protocol):
     """What the executor needs from an arm. Commands return False when the controller refuses."""
 

@@ -28,6 +28,7 @@ from maneuvers.arm import (
     Vector6,
     normal_force_n,
     offset_along_normal,
+    refusal_reason,
     sensor_to_base,
 )
 from maneuvers.ceilings import check_executor, check_profile
@@ -323,8 +324,9 @@ class ManeuverExecutor:
 
     def _refused(self, state: ArmState, command: str) -> None:
         after = self._read()
-        self._check(after)
-        raise _AbortError(Outcome.REFUSED, f"The controller refused {command}.", after)
+        self._check(after)  # a protective stop, stale state or a lost link names itself
+        why = refusal_reason(after)
+        raise _AbortError(Outcome.REFUSED, f"The controller refused {command}: {why}.", after)
 
     # ---- phases ----------------------------------------------------------------------------
 

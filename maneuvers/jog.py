@@ -38,7 +38,7 @@ from typing import Final, Self
 import numpy as np
 from numpy.typing import NDArray
 
-from maneuvers.arm import Arm, ArmState, Vector6, normal_force_n
+from maneuvers.arm import Arm, ArmState, Vector6, normal_force_n, refusal_reason
 from maneuvers.ceilings import MAX_ACCEL_MPS2, ApproachModel, approach_model, check_executor
 from maneuvers.errors import ManeuverError, SafetyError
 from maneuvers.executor import ExecutorConfig, covering_force_lag
@@ -498,7 +498,9 @@ class Jogger:
 
     def _drive(self, twist: NDArray[np.float64]) -> None:
         if not self.arm.speed(twist.tolist(), self.config.accel_mps2):
-            raise _FaultError("The controller refused speedL.", halt=False)
+            raise _FaultError(
+                f"The controller refused speedL: {refusal_reason(self.arm.read())}.", halt=False
+            )
         if not self._commanding:
             _log.debug("jogging at %s m/s", np.round(twist[:3], 4).tolist())
         self._commanding = True

@@ -54,6 +54,7 @@ class FakeArm:
         self.safety_bits = 1
         self.connected = True
         self.refuse = False
+        self.program_running = True  # False: ur-rtde refuses every command (runtime_state != 2)
         self.offset_n = 0.8  # the F/T sensor's offset, removed by zeroing
         self.zero_ref_n = 0.0
         self.frozen = False  # the controller's timestamp stops advancing
@@ -103,6 +104,7 @@ class FakeArm:
             tcp_force=_v6(f),
             safety_status_bits=self.safety_bits,
             connected=self.connected,
+            program_running=self.program_running,
         )
 
     def read_new(self, previous_controller_s: float | None, until_ns: int, poll_s: float) -> ArmState:
@@ -114,7 +116,7 @@ class FakeArm:
 
     def speed(self, twist: Sequence[float], accel_mps2: float) -> bool:
         self.commands.append(("speed", tuple(twist)))
-        if self.refuse or self.safety_bits & 0b100 or not self.connected:
+        if self.refuse or self.safety_bits & 0b100 or not self.connected or not self.program_running:
             return False
         self.target = None
         self.command = np.array(twist, dtype=np.float64)

@@ -159,6 +159,17 @@ def test_refused_command_ends_the_maneuver() -> None:
     result, _ = _run(arm, AsteriskSpec(speed_mps=0.05, directions_deg=(0.0,), pauses=PAUSES))
     assert result.outcome is Outcome.REFUSED
     assert "refused speedL" in result.message
+    assert "did not answer ready" in result.message  # its program runs: it was not ready in time
+
+
+def test_a_refusal_says_when_the_control_program_has_stopped() -> None:
+    """ur-rtde refuses every command once the controller's program stopped (the RTDE watchdog
+    after a host that fell silent, or the pendant): the message says so instead of only 'refused'."""
+    arm = FakeArm()
+    arm.program_running = False
+    result, _ = _run(arm, AsteriskSpec(speed_mps=0.05, directions_deg=(0.0,), pauses=PAUSES))
+    assert result.outcome is Outcome.REFUSED
+    assert "refused speedL: its control program is not running" in result.message, result.message
 
 
 def test_workspace_box_is_checked_before_moving() -> None:
