@@ -81,6 +81,10 @@ def _root(
     if not verbose:
         for handler in logging.getLogger().handlers:
             handler.addFilter(_hide_write_failures)
+        # fsspec's async stores (s3fs on aiohttp) leave a request's write task behind when the
+        # connection is reset, and asyncio logs it at exit as "Task exception was never retrieved"
+        # with a traceback; the failure itself is the command's `error: …` line. -v shows it.
+        logging.getLogger("asyncio").setLevel(logging.CRITICAL)
 
 
 #: A trial file that cannot be written: the disk is full, the file-size limit, the quota.

@@ -81,8 +81,10 @@ def test_force_limit_stops_and_retracts_within_one_cycle(sim_rig_pool: SimRigPoo
     rig.faults.reset()
     # A set-point stepped (1000 N/s) to 3.5 N overshoots a 4 N limit; the approach itself is
     # under its ceiling (docs/safety.md), which no longer lets one drive into the surface.
-    force = ForceConfig(approach_speed_mps=0.02, settle_force_rate_nps=1000.0,
-                        pid=PidConfig(kp_mps_per_n=0.05, output_limit_mps=0.02))  # fmt: skip
+    # (The ceilings count the wrist FT300's 34 ms reading lag: 0.0097 m/s for the approach under a
+    # 4 N limit, 0.0191 m/s for the PID's push.)
+    force = ForceConfig(approach_speed_mps=0.008, settle_force_rate_nps=1000.0,
+                        pid=PidConfig(kp_mps_per_n=0.05, output_limit_mps=0.015))  # fmt: skip
     config = ExecutorConfig(safety=dataclasses.replace(SAFETY, max_force_n=4.0), force=force)
     with ur_arm(rig) as arm:
         result, records = run(arm, static_hold(StaticSpec(hold_s=1.0)), 3.5, config=config)

@@ -104,7 +104,7 @@ def timing(path: Path) -> dict[str, float]:
 
 @pytest.mark.slow
 def test_an_operator_session_in_a_real_terminal(tmp_path: Path) -> None:
-    term, plan, out = start_console(tmp_path, "--jog-speed", "20")
+    term, plan, out = start_console(tmp_path, "--jog-speed", "15")
     try:
         # Jog down from the rig's home pose (50 mm above the plate) until contact is shown.
         screen = hold(term, "PageDown", until=lambda s: "CONTACT" in s, timeout_s=30)
