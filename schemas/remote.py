@@ -202,10 +202,19 @@ def _copy_in(current: RemoteFile, entry: Path, config: RemoteConfig) -> Path:
         config.cache_dir, current.size, config.cache_max_bytes, entry, config.cache_min_idle_s
     )
     try:
-        fd, part = tempfile.mkstemp(dir=entry, prefix=".download-")
+        _download(fs, path, current, entry, target)
+        stamp.write_text(json.dumps(expected))
     except OSError as exc:
-        reason = exc.strerror or exc
-        raise RemoteError(f"{config.cache_dir}: cannot create the download cache: {reason}") from exc
+        raise RemoteError(f"{current.url}: cannot keep a local copy: {exc.strerror or exc}") from exc
+    finally:
+        remotecache.arrived(entry)
+    log.info("downloaded %s (%d bytes)", current.url, current.size)
+    return target
+
+
+def _download(fs: Any, path: str, current: RemoteFile, entry: Path, target: Path) -> None:
+    """The object into `target`, through a temporary name (a killed download never looks complete)."""
+    fd, part = tempfile.mkstemp(dir=entry, prefix=".download-")
     os.close(fd)
     try:
         with _store_errors(current.url, "download it"):
@@ -214,14 +223,9 @@ def _copy_in(current: RemoteFile, entry: Path, config: RemoteConfig) -> Path:
         if size != current.size:
             raise RemoteError(f"{current.url}: downloaded {size} bytes, the store lists {current.size}")
         os.replace(part, target)
-        stamp.write_text(json.dumps(expected))
-    except OSError as exc:
-        raise RemoteError(f"{current.url}: cannot keep a local copy: {exc.strerror or exc}") from exc
     finally:
         if os.path.exists(part):
             os.unlink(part)
-    log.info("downloaded %s (%d bytes)", current.url, current.size)
-    return target
 
 
 def occupied_destination(url: str, last: str, config: RemoteConfig | None = None) -> str | None:

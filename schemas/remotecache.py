@@ -26,6 +26,7 @@ import logging
 import os
 import re
 import shutil
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -53,6 +54,11 @@ _LOW_WATER: Final = 0.9
 _handed_out: set[Path] = set()
 #: (bytes in the cache, when counted) per cache folder, so a download does not rescan it.
 _usage: dict[Path, tuple[int, float]] = {}
+#: Downloads of this process under way (entry -> bytes coming): a scan counts them whole, since
+#: their files are still growing.
+_incoming: dict[Path, int] = {}
+#: One room-making at a time in this process (an export's threads download side by side).
+_room_lock = threading.Lock()
 
 
 def parse_size(text: str, where: str = "SLIPKIT_CACHE_MAX") -> int:
@@ -171,15 +177,31 @@ def _try_remove(entry: Path) -> bool:
 
 
 def make_room(cache_dir: Path, incoming: int, max_bytes: int, keep: Path, min_idle_s: float) -> int:
-    """Evict least recently used entries so that `incoming` more bytes fit under `max_bytes`;
-    returns the bytes removed. `keep` (the entry being downloaded) is never removed."""
+    """Evict least recently used entries so that `incoming` more bytes fit under `max_bytes`, and
+    count them as coming to `keep` (the entry about to be downloaded, never removed) until
+    `arrived`; returns the bytes removed. Other processes' downloads under way count at their
+    current size, so the limit holds within what they are fetching at that moment."""
+    with _room_lock:
+        removed = _make_room(cache_dir, incoming, max_bytes, keep, min_idle_s)
+        _incoming[keep] = incoming
+        return removed
+
+
+def arrived(entry: Path) -> None:
+    """The download into `entry` ended (done or failed): its files now count as they are."""
+    with _room_lock:
+        _incoming.pop(entry, None)
+
+
+def _make_room(cache_dir: Path, incoming: int, max_bytes: int, keep: Path, min_idle_s: float) -> int:
     now = time.monotonic()
     counted = _usage.get(cache_dir)
     if counted is not None and now - counted[1] < _RESCAN_S and counted[0] + incoming <= max_bytes:
         _usage[cache_dir] = (counted[0] + incoming, counted[1])
         return 0
     entries = list_entries(cache_dir)
-    total = sum(e.size for e in entries)
+    sizes = {e.path: max(e.size, _incoming.get(e.path, 0)) for e in entries}
+    total = sum(sizes.values())
     if total + incoming <= max_bytes:
         _usage[cache_dir] = (total + incoming, now)
         return 0
@@ -189,11 +211,12 @@ def make_room(cache_dir: Path, incoming: int, max_bytes: int, keep: Path, min_id
     for entry in entries:
         if total <= goal:
             break
-        if entry.path == keep or entry.path in _handed_out or entry.handed_out_at > idle_before:
+        held = entry.path == keep or entry.path in _handed_out or entry.path in _incoming
+        if held or entry.handed_out_at > idle_before:
             continue
         if _try_remove(entry.path):
-            total -= entry.size
-            removed += entry.size
+            total -= sizes[entry.path]
+            removed += sizes[entry.path]
     if total + incoming > max_bytes:
         log.warning(
             "the download cache %s holds %.1f MB in use, over its limit of %.1f MB (SLIPKIT_CACHE_MAX)",

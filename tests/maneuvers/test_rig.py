@@ -68,7 +68,10 @@ def test_force_and_path_follow_the_plan(
         assert float(np.hypot(v[0], v[1])) == pytest.approx(seg.peak, rel=0.05)
         inside = [r for r in records if seg.start_s <= r.profile_time_s <= seg.end_s + 0.05]
         moved = np.subtract(inside[-1].state.tcp_pose[:2], inside[0].state.tcp_pose[:2])
-        assert float(np.hypot(*moved)) == pytest.approx(0.012, abs=0.0006)
+        # A late cycle lets the arm run on its last command for that long (the executor reports
+        # the longest gap): at 7.5 cm/s one 8 ms cycle late is 0.6 mm, seen beside another test run.
+        late_m = seg.peak * max(0.0, result.max_cycle_gap_s - 1.0 / 125.0)
+        assert float(np.hypot(*moved)) == pytest.approx(0.012, abs=0.0006 + late_m), result.max_cycle_gap_s
     # Sensor +y is base -y at home: the 135° stroke goes to base -x, -y.
     out_135 = cruise(slides[2], records)[0].state.tcp_speed
     assert out_135[0] < 0 and out_135[1] < 0

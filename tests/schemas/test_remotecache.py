@@ -134,6 +134,28 @@ def test_a_copy_another_process_was_handed_has_a_grace_period(store: str, tmp_pa
     assert "t0.mcap" not in cached_names(cfg) and "t1.mcap" in cached_names(cfg)
 
 
+def test_a_download_under_way_counts_whole(store: str, tmp_path: Path) -> None:
+    """An export's threads download side by side: room made for one download counts its bytes
+    before they arrive, so the next thread's room-making evicts for both (the limit held, where
+    counting the growing file as it stood let the cache pass its limit by a trial)."""
+    cfg = config(tmp_path, 2.5)
+    for k in range(2):
+        read(f"{store}/t{k}.mcap", cfg)
+    first, second = cfg.cache_dir / "coming-1", cfg.cache_dir / "coming-2"
+    try:
+        first.mkdir()  # as the entry's lock makes it, before any byte arrives
+        remotecache.make_room(cfg.cache_dir, SIZE, cfg.cache_max_bytes, first, 0.0)
+        assert cached_names(cfg) == {"t1.mcap"}  # t0 made room for the first
+        remotecache._usage.clear()  # another thread's scan, not this process's running count
+        second.mkdir()
+        remotecache.make_room(cfg.cache_dir, SIZE, cfg.cache_max_bytes, second, 0.0)
+        assert cached_names(cfg) == set()  # the first's 1000 bytes counted although not there yet
+        assert first.is_dir() and second.is_dir()  # downloads under way are never evicted
+    finally:
+        remotecache.arrived(first)
+        remotecache.arrived(second)
+
+
 @pytest.mark.parametrize(
     ("text", "size"),
     [

@@ -41,7 +41,7 @@ stroke_length_m = 0.005
 #: command line, for the trial recorded without the screen.
 RUN_ONE = ("--surface", "planar", "--kind", "asterisk", "--speed", "0.05", "--directions", "primary",
            "--force", "5")  # fmt: skip
-SHORTENED_NAME = re.compile(r"(recording|last)\s+…")
+SHORTENED_NAME = re.compile(r"([●◌] [a-z]+|last)\s+…")  # the mode line (any state) or the last trial
 TRIAL_POLL_S = 0.5  # how often the screen is read while a trial records (tmux redraws it each time)
 ROBOT = re.compile(r"ur://(127\.\d+\.\d+\.\d+)")
 
@@ -191,7 +191,9 @@ def test_an_operator_session_in_a_real_terminal(tmp_path: Path) -> None:
         term.close()
     (without,) = plain.glob("*.mcap")
     console, cli = timing(first), timing(without)
-    assert console["rate_hz"] == pytest.approx(cli["rate_hz"], abs=0.05), (console, cli)
+    # One-sided: the screen must cost the recording nothing; a baseline that the loaded machine
+    # spoiled (seen: 99.75 Hz with a 2.2 ms p99 beside another test run) is no fault of the console.
+    assert abs(console["rate_hz"] - 100.0) <= abs(cli["rate_hz"] - 100.0) + 0.05, (console, cli)
     # The interval error's p99 over one 10-s trial is noisy on 2 shared cores (0.2-1.5 ms for the
     # same command); a screen that held the interpreter (12 ms redraws) gave 99.94 Hz and 1.7 ms.
     assert console["interval_p99_ms"] <= max(2.0, cli["interval_p99_ms"] + 1.5), (console, cli)
