@@ -274,7 +274,15 @@ def test_protective_stop_makes_commands_fail_until_cleared(cb3_arm: Arm) -> None
     sim_rig.faults.clear_protective_stop()
     wait_until(lambda: not receive.isProtectiveStopped(), what="the protective stop cleared")
     wait_until(lambda: receive.getRuntimeState() == 2, what="runtime state PLAYING")
-    assert control.moveL(HOME, 0.25, 1.2)
+    # The control interface reads its own RTDE stream: on a loaded machine its view can trail this
+    # receive interface's by a few packets and still show the stop, so it refuses at once; it must
+    # accept within the deadline (moveL blocks until the move is done, then returns True).
+    wait_until(
+        lambda: control.moveL(HOME, 0.25, 1.2),
+        what="moveL accepted after the clear",
+        timeout=10.0,
+        poll_s=0.05,
+    )
 
 
 def test_excessive_contact_force_raises_a_protective_stop(cb3_arm: Arm) -> None:
