@@ -155,6 +155,12 @@ class DelegatingArm:
     def __init__(self, arm: Arm) -> None:
         self.arm = arm
 
+    @property
+    def force_lag_s(self) -> float:
+        """How late the wrapped arm reports a force (a wrist sensor's lag must survive any wrapper:
+        maneuvers.executor.covering_force_lag reads it)."""
+        return float(getattr(self.arm, "force_lag_s", 0.0))
+
     def read(self) -> ArmState:
         return self.arm.read()
 

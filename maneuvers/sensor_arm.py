@@ -37,7 +37,7 @@ class SensorArm(DelegatingArm):
     def force_lag_s(self) -> float:
         """How late the sensor reports a force (the executor and the jogger's approach model
         count it: maneuvers.executor.covering_force_lag)."""
-        return reading_lag_s("ft300")
+        return max(reading_lag_s("ft300"), super().force_lag_s)
 
     @property
     def tare(self) -> FtTare | None:

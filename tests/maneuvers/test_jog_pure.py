@@ -11,6 +11,7 @@ from collections.abc import Sequence
 import numpy as np
 import pytest
 
+from maneuvers.arm import DelegatingArm
 from maneuvers.ceilings import approach_model, check_executor
 from maneuvers.errors import ManeuverError, SafetyError
 from maneuvers.executor import ExecutorConfig, ManeuverExecutor
@@ -105,6 +106,8 @@ def test_a_wrist_sensors_reading_lag_lowers_the_press_limit_and_the_ceiling() ->
     the configuration says, so the force limit holds for the true force, not only for the reading."""
     jog = jogger(LaggingArm())
     assert jog.executor.force_lag_s == FT300_READING_LAG_S
+    wrapped = DelegatingArm(LaggingArm())  # any wrapper (the console's borrowed arm) keeps the lag
+    assert ManeuverExecutor(wrapped, EXECUTOR).config.force_lag_s == FT300_READING_LAG_S
     lagged = approach_model(jog.executor)
     assert lagged.delay_s == pytest.approx(approach_model(EXECUTOR).delay_s + FT300_READING_LAG_S)
     assert 7.4 < press_limit_n(lagged, 0.005) < 7.9  # 0.9 N earlier without the lag
